@@ -21,6 +21,10 @@ if TYPE_CHECKING:
 
 __all__ = ["main"]
 
+#: Modules that add their own subcommands: each has ``register(sub)`` taking the subparsers object
+#: and setting ``func`` on every parser it adds (kept apart so each command's code lives with its package).
+_COMMAND_MODULES: tuple[str, ...] = ()
+
 
 def _segment_config(args: argparse.Namespace) -> SegmentConfig:
     overrides: dict[str, object] = {}
@@ -390,6 +394,11 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", default="phaselabel-demo", help="output folder (default ./phaselabel-demo)")
     demo.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     demo.set_defaults(func=_cmd_demo)
+
+    import importlib
+
+    for name in _COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
     return parser
 
 
