@@ -1,0 +1,1 @@
+"""The review web app (SPEC §5): study set-up, server, page and the answers database."""
