@@ -12,7 +12,7 @@ from dataclasses import dataclass, fields
 
 from phaselabel.errors import ConfigError
 
-__all__ = ["EpisodeConfig", "FramesConfig", "ReasonConfig", "SegmentConfig", "frames", "odd_frames"]
+__all__ = ["AggregateConfig", "EpisodeConfig", "FramesConfig", "ReasonConfig", "SegmentConfig", "frames", "odd_frames"]
 
 
 def frames(seconds: float, fps: float, *, minimum: int = 1) -> int:
@@ -224,3 +224,36 @@ class ReasonConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or value < 0:
                 raise ConfigError(f"ReasonConfig.{name} must be an integer >= 0, got {value!r}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class AggregateConfig:
+    """Within-stream aggregation (SPEC §4) and the one step we add before it.
+
+    A kinematic phase of a moving arm often spans a whole pick or place: the arm pauses for less
+    than the minimum phase duration while the gripper closes or opens, so shaping (SPEC §2.5)
+    folds the pause into the motion around it, and one answer would have to describe reaching,
+    grasping and carrying at once. The gripper events inside such a phase are kinematic facts, so
+    by default the arm's row is cut at them before merging: the piece before a close event is an
+    approach, the close and the next ``grasp_settle_s`` a grasp (``ACQUIRE``), what follows while
+    the object is held a hold, and an open event starts a release (``RELEASE``) that absorbs the
+    withdrawal as usual. The pieces keep the phase's id, object and description; each records
+    ``split:gripper-event`` in its provenance.
+
+    Attributes:
+        split_at_events: cut the rows of arm-active phases at this arm's gripper events.
+        grasp_settle_s: how long after a close event the grasp row lasts (the gripper closing on
+            the object and settling), seconds.
+        min_piece_s: no cut is made that would leave a piece shorter than this, seconds.
+    """
+
+    split_at_events: bool = True
+    grasp_settle_s: float = 0.6
+    min_piece_s: float = 0.4
+
+    def __post_init__(self) -> None:
+        _check_positive(self, "grasp_settle_s", "min_piece_s")
+
+    def to_dict(self) -> dict[str, object]:
+        """All fields as a plain dict (for provenance in output files)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}

@@ -1,4 +1,7 @@
-"""Repairs R1–R4, exactly, through the whole aggregation of hand-built phases and answers."""
+"""Repairs R1–R4, exactly, through the whole aggregation of hand-built phases and answers.
+
+These are the SPEC §4 rules alone, so the gripper-event cut (tested in ``test_split.py``) is off.
+"""
 
 from __future__ import annotations
 
@@ -7,11 +10,13 @@ from collections.abc import Sequence
 import numpy as np
 
 from phaselabel.aggregate.streams import Aggregation, aggregate
+from phaselabel.config import AggregateConfig
 from phaselabel.reason.schema import ArmAnswer, Holding, PhaseAnswer
 from phaselabel.segment.gripper import GripperEvent
 from phaselabel.segment.pipeline import Phase
 
 FPS = 10.0
+SPEC_ONLY = AggregateConfig(split_at_events=False)
 N = 10  # frames per phase
 
 
@@ -53,7 +58,7 @@ def _episode(
 def _run(left: Sequence[tuple[str, str | None, str]], grips: Sequence[tuple[int, str]] = ()) -> Aggregation:
     phases, answers, events = _episode(left, grips)
     ts = np.arange(len(phases) * N) / FPS
-    return aggregate(phases, answers, [["vl"]] * len(phases), events, timestamps=ts, fps=FPS)
+    return aggregate(phases, answers, [["vl"]] * len(phases), events, timestamps=ts, fps=FPS, config=SPEC_ONLY)
 
 
 def _left(agg: Aggregation) -> list[tuple[str, tuple[int, ...], tuple[str, ...]]]:
@@ -161,6 +166,6 @@ def test_r4_without_opening_release_becomes_hold() -> None:
 def test_r4_ignores_the_other_arms_opening() -> None:
     phases, answers, _ = _episode([("hold", "cup", "STABLE"), ("release", "cup", "RELEASE"), ("hold", "cup", "STABLE")])
     events = [GripperEvent(arm="right", kind="open", frame=15, t_s=1.5)]
-    agg = aggregate(phases, answers, [["vl"]] * 3, events, timestamps=np.arange(30) / FPS, fps=FPS)
+    agg = aggregate(phases, answers, [["vl"]] * 3, events, timestamps=np.arange(30) / FPS, fps=FPS, config=SPEC_ONLY)
     assert [r.kind for r in agg.streams["left"]] == ["hold"]
     assert agg.streams["left"][0].gripper_events == ()

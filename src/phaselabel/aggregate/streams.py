@@ -2,11 +2,15 @@
 
 Each stream is aggregated independently. Arm streams (``left``, ``right``):
 
+0. (beyond the paper, on by default) rows of phases in which the arm moves are cut at its gripper events
+   (:mod:`phaselabel.aggregate.split`, :class:`~phaselabel.config.AggregateConfig`);
 1. one raw row per phase: class from :func:`~phaselabel.aggregate.lexicon.canonical_class` (verb, event,
    contact), the normalised verb kept in ``extra["lemmas"]``, this arm's gripper events inside the phase,
    the answer's provenance (``lexicon:unknown`` added for an unknown verb);
 2. repairs R1 (ambiguous press/touch/adjust) and R2 (place next to hold) on the raw rows;
-3. ``merge:compatible``; repairs R3 (release–hold–release) and R4 (hold–release–hold); ``merge:compatible``;
+3. ``merge:compatible``; repairs R4 (hold–release–hold) then R3 (release–hold–release); ``merge:compatible``.
+   R4 goes first because it checks a release against the gripper: a release the gripper never made
+   (a hallucination inside a long hold) must become hold, not be joined by R3 to the real release after it;
 4. ``approach+acquire->grasp``, then ``release+retract``, then a last ``merge:compatible``.
 
 The base stream: one raw row per phase with kind and direction from
@@ -38,6 +42,8 @@ from phaselabel.aggregate.merge import (
 )
 from phaselabel.aggregate.repair import repair_r1, repair_r2, repair_r3, repair_r4
 from phaselabel.aggregate.rows import STREAMS, Stream, StreamRow
+from phaselabel.aggregate.split import split_at_events
+from phaselabel.config import AggregateConfig
 from phaselabel.reason.schema import PhaseAnswer
 from phaselabel.segment.gripper import GripperEvent
 from phaselabel.segment.pipeline import Phase
@@ -169,7 +175,7 @@ def aggregate_arm(rows: Sequence[StreamRow], counts: Counter[str] | None = None)
     """Merge and repair the raw rows of one arm (the steps are in the module docstring)."""
     out = repair_r2(repair_r1(rows, counts), counts)
     out = merge_compatible(out, counts)
-    out = repair_r4(repair_r3(out, counts), counts)
+    out = repair_r3(repair_r4(out, counts), counts)
     out = merge_compatible(out, counts)
     out = release_absorbs_retract(approach_acquire_to_grasp(out, counts), counts)
     return merge_compatible(out, counts)
@@ -241,6 +247,7 @@ def aggregate(
     *,
     timestamps: ArrayLike,
     fps: float,
+    config: AggregateConfig | None = None,
 ) -> Aggregation:
     """Aggregate one episode's per-phase answers into base, left and right rows (SPEC §4).
 
@@ -251,6 +258,7 @@ def aggregate(
         events: every gripper event of the episode (each arm's stream uses its own).
         timestamps: (T,) frame times, seconds.
         fps: frame rate, Hz (the end time of the last frame).
+        config: aggregation settings (the gripper-event cut); defaults when None.
 
     Returns:
         The rows of each stream (keys ``base``, ``left``, ``right``) and the counts of unknown verbs
@@ -269,6 +277,8 @@ def aggregate(
             rows = aggregate_base(phases, answers, provenance, times, report.rules)
         else:
             raw = _raw_arm_rows(stream, phases, answers, provenance, events, times, report)
+            active = [p.arm_state in (stream.upper(), "BOTH") for p in phases]
+            raw = split_at_events(raw, times, fps, active=active, config=config, counts=report.rules)
             rows = aggregate_arm(raw, report.rules)
         check_cover(rows, n)
         streams[stream] = rows
@@ -283,6 +293,7 @@ def aggregate_streams(
     *,
     timestamps: ArrayLike,
     fps: float,
+    config: AggregateConfig | None = None,
 ) -> dict[str, list[StreamRow]]:
     """The rows of each stream; :func:`aggregate` without the report (same arguments)."""
-    return aggregate(phases, answers, provenance, events, timestamps=timestamps, fps=fps).streams
+    return aggregate(phases, answers, provenance, events, timestamps=timestamps, fps=fps, config=config).streams

@@ -8,13 +8,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from phaselabel.config import SegmentConfig
-from phaselabel.datasets.synthetic import GroundTruth
+from phaselabel.datasets.synthetic import GroundTruth, LabelInterval
 from phaselabel.episode import Episode
 from phaselabel.segment.combine import RawPhase
 from phaselabel.segment.gripper import GripperEvent
 from phaselabel.segment.pipeline import build_phases
 
-__all__ = ["truth_events", "truth_masks", "truth_phase_times", "truth_phases"]
+__all__ = ["truth_events", "truth_masks", "truth_phase_times", "truth_phases", "truth_stream_labels"]
 
 
 def truth_masks(truth: GroundTruth, timestamps: NDArray[np.float64]) -> dict[str, NDArray[np.bool_]]:
@@ -50,3 +50,55 @@ def truth_phases(truth: GroundTruth, episode: Episode, config: SegmentConfig | N
 def truth_phase_times(phases: Sequence[RawPhase], episode: Episode) -> list[tuple[float, float, str]]:
     """``(start_s, end_s, label)`` of raw phases, for figures and comparisons."""
     return [(episode.frame_time(p.start), episode.frame_time(p.end), p.label) for p in phases]
+
+
+def _fold(
+    rows: Sequence[LabelInterval], first: str, second: str, into: str, *, same_target: bool
+) -> list[LabelInterval]:
+    """Join each ``first`` row directly followed by a ``second`` row into one ``into`` row."""
+    out: list[LabelInterval] = []
+    for row in rows:
+        prev = out[-1] if out else None
+        if (
+            prev is not None
+            and prev.label == first
+            and row.label == second
+            and (not same_target or prev.target == row.target)
+        ):
+            out[-1] = LabelInterval(start_s=prev.start_s, end_s=row.end_s, label=into, target=row.target)
+        else:
+            out.append(row)
+    return out
+
+
+def truth_stream_labels(truth: GroundTruth) -> dict[str, list[LabelInterval]]:
+    """Ground-truth label streams in the vocabulary of the aggregated rows (SPEC §4).
+
+    :attr:`GroundTruth.labels` marks motion primitives (approach, grasp, hold, release, retract,
+    idle). Aggregated rows follow SPEC §4, where a same-target approach that ends in an acquire
+    *is* the grasp and a release takes in the withdrawal after it, so the truth is read the same
+    way: approach followed by a grasp of the same object becomes one ``grasp`` row; a release
+    followed by a retract one ``release`` row. Base ``NAV`` rows become ``turn`` when their
+    direction is a turn and ``navigate`` otherwise.
+
+    Returns:
+        Per stream (``left``, ``right``, ``base``), contiguous rows covering the episode.
+    """
+    out: dict[str, list[LabelInterval]] = {}
+    for stream, rows in truth.labels.items():
+        if stream == "base":
+            out[stream] = [
+                LabelInterval(
+                    start_s=r.start_s,
+                    end_s=r.end_s,
+                    label=("turn" if r.target in ("turn_left", "turn_right") else "navigate")
+                    if r.label == "NAV"
+                    else r.label,
+                    target=r.target,
+                )
+                for r in rows
+            ]
+            continue
+        folded = _fold(rows, "approach", "grasp", "grasp", same_target=True)
+        out[stream] = _fold(folded, "release", "retract", "release", same_target=False)
+    return out
