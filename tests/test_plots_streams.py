@@ -122,3 +122,15 @@ def test_row_texts_name_kind_verb_object_and_rules(short: _Labelled) -> None:
     assert "hold" in texts
     idle = next(r for r in short.streams["left"] if r.kind == "idle")
     assert plots._row_texts(idle)[0] == "idle"
+
+
+def test_long_episode_wraps_into_stacked_blocks(short: _Labelled, tmp_path: Path) -> None:
+    # the same rows drawn with 60 s per line: as many blocks as needed, each as tall as one figure
+    duration = short.episode.n_frames / short.episode.fps
+    one = _png_size(plots.plot_streams(short.phases, short.answers, short.streams, tmp_path / "one.png"))
+    wrap_s = duration / 3.0 + 1e-6
+    three = _png_size(
+        plots.plot_streams(short.phases, short.answers, short.streams, tmp_path / "three.png", wrap_s=wrap_s)
+    )
+    assert three[0] == round(18.0 * plots.DPI)  # wrapped figures have a fixed width
+    assert 2.6 * one[1] < three[1] < 3.2 * one[1]

@@ -14,6 +14,7 @@ fits there, measured in pixels on the final layout.
 from __future__ import annotations
 
 import io
+import math
 import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -1072,18 +1073,31 @@ def _stream_figure(
     Raises:
         MissingExtraError: matplotlib is not installed.
     """
+    width = figure_width_in(x1 - x0)
+    fig = _blank_figure(width, float(sum(heights_in)) + 0.75 + extra_in)
+    axes = _rails(fig, x0, x1, heights_in, width)
+    fig.suptitle(title, fontsize=_TITLE_FONT)
+    return fig, axes
+
+
+def _blank_figure(width_in: float, height_in: float) -> Figure:
+    """An empty constrained-layout figure on an Agg canvas, inches."""
     try:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
     except ImportError as exc:
         raise MissingExtraError("matplotlib", "plots") from exc
-    height = float(sum(heights_in)) + 0.75 + extra_in
-    fig = Figure(figsize=(figure_width_in(x1 - x0), height), dpi=DPI, layout="constrained")
+    fig = Figure(figsize=(width_in, height_in), dpi=DPI, layout="constrained")
     FigureCanvasAgg(fig)
-    grid = fig.add_gridspec(len(heights_in), 1, height_ratios=list(heights_in))
+    return fig
+
+
+def _rails(container: Any, x0: float, x1: float, heights_in: Sequence[float], width_in: float) -> list[Axes]:
+    """Full-width rails in ``container`` (a figure or subfigure) sharing the time axis ``[x0, x1]``, s."""
+    grid = container.add_gridspec(len(heights_in), 1, height_ratios=list(heights_in))
     axes: list[Axes] = []
     for i in range(len(heights_in)):
-        ax = fig.add_subplot(grid[i, 0], sharex=axes[0] if axes else None)
+        ax = container.add_subplot(grid[i, 0], sharex=axes[0] if axes else None)
         ax.tick_params(labelsize=_FONT)
         ax.grid(axis="x", color="#e6e6e6", linewidth=0.6)
         ax.set_axisbelow(True)
@@ -1092,9 +1106,8 @@ def _stream_figure(
         axes.append(ax)
     axes[0].set_xlim(x0, x1)
     axes[-1].set_xlabel("time (s)", fontsize=_LABEL_FONT)
-    _time_ticks(axes[-1], fig.get_figwidth())
-    fig.suptitle(title, fontsize=_TITLE_FONT)
-    return fig, axes
+    _time_ticks(axes[-1], width_in)
+    return axes
 
 
 def _class_color(kind: str) -> str:
@@ -1190,76 +1203,53 @@ def _time_range(
     return lo, hi if hi > lo else lo + 1.0
 
 
-def plot_streams(
+#: Longest stretch of an episode on one line of the stream figure, seconds; longer episodes wrap.
+STREAM_WRAP_S = 150.0
+# width of a wrapped stream figure, inches (its lines are at most STREAM_WRAP_S long)
+_WRAPPED_WIDTH_IN = 18.0
+
+
+def _clip(x0: float, x1: float, lo: float, hi: float) -> tuple[float, float]:
+    return max(x0, lo), min(x1, hi)
+
+
+def _stream_block(
+    axes: Sequence[Axes],
+    window: tuple[float, float],
     phases: Sequence[Phase],
     answers: Sequence[PhaseAnswer],
     streams: Mapping[str, Sequence[StreamRow]],
-    path: str | Path,
+    reference: Sequence[ReferenceAnnotation],
+    levels: Sequence[str],
+    fitter: _TextFitter,
+    sep: float,
     *,
-    reference: Sequence[ReferenceAnnotation] = (),
-    title: str | None = None,
-) -> Path:
-    """Phase-localised descriptions and within-stream aggregation (the paper's aggregation figure).
+    legend: bool = True,
+) -> tuple[set[str], bool]:
+    """Draw the rails of :func:`plot_streams` for the time ``window`` (s); returns classes used, any repair."""
+    lo, hi = window
 
-    Rails, on one time axis in seconds: the phases (label colour, short summary); then for the
-    left arm, the right arm and the base, the raw per-phase answer (verb and object, or the nav
-    target for the base), coloured by its canonical class, followed by the stream's aggregated
-    rows (``kind: verb (object)``, outlined, a ◆ above rows a repair rule R1–R4 shaped); then
-    the dataset's reference annotations, one rail per level. Classes have one colour throughout
-    (:data:`CLASS_COLORS`). Text is written only where it fits its bar.
+    def visible(x0: float, x1: float) -> bool:
+        return x1 > lo and x0 < hi
 
-    Args:
-        phases: the phases (:attr:`Segmentation.phases`).
-        answers: one answer per phase, in phase order.
-        streams: stream name (``left``, ``right``, ``base``) to its aggregated rows
-            (:func:`~phaselabel.aggregate.aggregate_streams`); a missing or empty stream gets a note.
-        path: PNG file to write (folders are created).
-        reference: the dataset's own annotations, one rail per annotation level.
-        title: figure title; default counts phases and rows.
+    def text(ax: Axes, x0: float, x1: float, y: float, candidates: Sequence[str], **kw: Any) -> None:
+        if visible(x0, x1):
+            a, b = _clip(x0, x1, lo, hi)
+            fitter.add(ax, a, b, y, candidates, **kw)
 
-    Returns:
-        The written path.
-
-    Raises:
-        ValueError: ``answers`` does not have one answer per phase.
-        MissingExtraError: matplotlib is not installed.
-    """
-    if len(answers) != len(phases):
-        raise ValueError(f"plot_streams needs one answer per phase: {len(phases)} phases, {len(answers)} answers")
-    levels: list[str] = []
-    for r in reference:
-        if r.level not in levels:
-            levels.append(r.level)
-    # levels named after a stream in the streams' order, then the others as they come
-    levels.sort(key=lambda lev: _STREAM_ORDER.index(lev) if lev in _STREAM_ORDER else len(_STREAM_ORDER))
-    x0, x1 = _time_range(phases, streams, reference)
-    # thin separators where phases are only a few pixels wide
-    sep = 0.6 if figure_width_in(x1 - x0) * DPI / max(x1 - x0, 1e-9) >= 8.0 else 0.25
-    heights = [_RAIL_H] + [_RAIL_H * 0.8, _RAIL_H] * len(_STREAM_ORDER) + [_RAIL_H * 0.8] * len(levels)
-    if title is None:
-        n_rows = sum(len(streams.get(s, ())) for s in _STREAM_ORDER)
-        title = (
-            f"Phase-localised descriptions and within-stream aggregation — {len(phases)} phases, "
-            f"{n_rows} stream rows, {x1 - x0:.1f} s"
-        )
-    fig, axes = _stream_figure(x0, x1, heights, title, extra_in=0.35)
-    fitter = _TextFitter()
     rows = iter(axes)
-
     ax = next(rows)
-    _label_bars(
-        ax,
-        [p.start_s for p in phases],
-        [p.end_s for p in phases],
-        [p.label for p in phases],
-        [_summary_texts(a.summary, p.label) for p, a in zip(phases, answers, strict=True)],
-        fitter,
-    )
+    shown = [(p, a) for p, a in zip(phases, answers, strict=True) if visible(p.start_s, p.end_s)]
+    label_colors = [LABEL_COLORS.get(p.label, _UNKNOWN_COLOR) for p, _ in shown]
+    _bars(ax, [p.start_s for p, _ in shown], [p.end_s for p, _ in shown], (0.1, 0.8), label_colors, edgecolor="white")
+    for (p, a), c in zip(shown, label_colors, strict=True):
+        text(ax, p.start_s, p.end_s, 0.5, _summary_texts(a.summary, p.label), color=_text_color(c))
     _rail(ax, "phases")
     if not phases:
         _note_text(ax, "no phases")
     seen_labels = [lab for lab in LABELS if any(p.label == lab for p in phases)]
-    _legend(ax, [_patch(LABEL_COLORS[lab], lab) for lab in seen_labels], ncol=2)
+    if legend:
+        _legend(ax, [_patch(LABEL_COLORS[lab], lab) for lab in seen_labels], ncol=2)
 
     used: set[str] = set()
     repaired = False
@@ -1278,9 +1268,9 @@ def plot_streams(
             edgecolor="white",
             linewidth=sep,
         )
-        for p, (kind, text), c in zip(phases, raw, colors, strict=True):
+        for p, (kind, label), c in zip(phases, raw, colors, strict=True):
             if kind != "idle":
-                fitter.add(ax, p.start_s, p.end_s, 0.5, _truncations(text), color=_text_color(c))
+                text(ax, p.start_s, p.end_s, 0.5, _truncations(label), color=_text_color(c))
         _rail(ax, f"{name}\nraw per phase")
 
         ax = next(rows)
@@ -1300,8 +1290,9 @@ def plot_streams(
             linewidth=0.5,
         )
         for row, c in zip(srows, colors, strict=True):
-            fitter.add(ax, row.start_s, row.end_s, 0.41, _row_texts(row), color=_text_color(c))
+            text(ax, row.start_s, row.end_s, 0.41, _row_texts(row), color=_text_color(c))
         marks = [(row.start_s + row.end_s) / 2.0 for row in srows if _repairs(row)]
+        marks = [m for m in marks if lo <= m <= hi]
         if marks:
             repaired = True
             ax.plot(
@@ -1330,8 +1321,86 @@ def plot_streams(
             linewidth=0.8,
         )
         for r in items:
-            fitter.add(ax, r.start_s, r.end_s, 0.5, _truncations(r.text))
+            text(ax, r.start_s, r.end_s, 0.5, _truncations(r.text))
         _rail(ax, f"reference\n{level}")
+    return used, repaired
+
+
+def plot_streams(
+    phases: Sequence[Phase],
+    answers: Sequence[PhaseAnswer],
+    streams: Mapping[str, Sequence[StreamRow]],
+    path: str | Path,
+    *,
+    reference: Sequence[ReferenceAnnotation] = (),
+    title: str | None = None,
+    wrap_s: float = STREAM_WRAP_S,
+) -> Path:
+    """Phase-localised descriptions and within-stream aggregation (the paper's aggregation figure).
+
+    Rails, on one time axis in seconds: the phases (label colour, short summary); then for the
+    left arm, the right arm and the base, the raw per-phase answer (verb and object, or the nav
+    target for the base), coloured by its canonical class, followed by the stream's aggregated
+    rows (``kind: verb (object)``, outlined, a ◆ above rows a repair rule R1–R4 shaped); then
+    the dataset's reference annotations, one rail per level. Classes have one colour throughout
+    (:data:`CLASS_COLORS`). Text is written only where it fits its bar.
+
+    Args:
+        phases: the phases (:attr:`Segmentation.phases`).
+        answers: one answer per phase, in phase order.
+        streams: stream name (``left``, ``right``, ``base``) to its aggregated rows
+            (:func:`~phaselabel.aggregate.aggregate_streams`); a missing or empty stream gets a note.
+        path: PNG file to write (folders are created).
+        reference: the dataset's own annotations, one rail per annotation level.
+        title: figure title; default counts phases and rows.
+        wrap_s: longest stretch of time on one line, seconds; a longer episode is drawn as several
+            stacked blocks of equal length (all rails each), so a 10-minute episode stays legible.
+
+    Returns:
+        The written path.
+
+    Raises:
+        ValueError: ``answers`` does not have one answer per phase.
+        MissingExtraError: matplotlib is not installed.
+    """
+    if len(answers) != len(phases):
+        raise ValueError(f"plot_streams needs one answer per phase: {len(phases)} phases, {len(answers)} answers")
+    levels: list[str] = []
+    for r in reference:
+        if r.level not in levels:
+            levels.append(r.level)
+    # levels named after a stream in the streams' order, then the others as they come
+    levels.sort(key=lambda lev: _STREAM_ORDER.index(lev) if lev in _STREAM_ORDER else len(_STREAM_ORDER))
+    x0, x1 = _time_range(phases, streams, reference)
+    duration = max(x1 - x0, 1e-9)
+    n_blocks = max(1, math.ceil(duration / wrap_s - 1e-9))
+    block_s = duration / n_blocks
+    width = figure_width_in(duration) if n_blocks == 1 else _WRAPPED_WIDTH_IN
+    # thin separators where phases are only a few pixels wide
+    sep = 0.6 if width * DPI / block_s >= 8.0 else 0.25
+    heights = [_RAIL_H] + [_RAIL_H * 0.8, _RAIL_H] * len(_STREAM_ORDER) + [_RAIL_H * 0.8] * len(levels)
+    if title is None:
+        n_rows = sum(len(streams.get(s, ())) for s in _STREAM_ORDER)
+        title = (
+            f"Phase-localised descriptions and within-stream aggregation — {len(phases)} phases, "
+            f"{n_rows} stream rows, {x1 - x0:.1f} s"
+        )
+    block_h = float(sum(heights)) + 0.55
+    fig = _blank_figure(width, block_h * n_blocks + 0.55)
+    fig.suptitle(title, fontsize=_TITLE_FONT)
+    subfigures: Any = fig.subfigures(n_blocks, 1) if n_blocks > 1 else None
+    containers: list[Any] = [fig] if subfigures is None else list(subfigures)
+    fitter = _TextFitter()
+    used: set[str] = set()
+    repaired = False
+    for i, container in enumerate(containers):
+        window = (x0 + i * block_s, x0 + (i + 1) * block_s)
+        axes = _rails(container, window[0], window[1], heights, width)
+        kinds, any_repair = _stream_block(
+            axes, window, phases, answers, streams, reference, levels, fitter, sep, legend=i == 0
+        )
+        used |= kinds
+        repaired = repaired or any_repair
 
     handles: list[Artist] = [_patch(CLASS_COLORS[k], k, edgecolor="#999999", linewidth=0.4) for k in CLASS_COLORS]
     handles += [_patch(_UNKNOWN_COLOR, "other")] if used - set(CLASS_COLORS) else []

@@ -5,8 +5,10 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import shutil
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pyarrow as pa  # type: ignore[import-untyped, unused-ignore]
@@ -15,7 +17,7 @@ import pytest
 
 from phaselabel.aggregate.rows import STREAMS, StreamRow
 from phaselabel.datasets.lerobot import open_lerobot
-from phaselabel.datasets.synthetic import generate
+from phaselabel.datasets.synthetic import SyntheticEpisode, generate
 from phaselabel.datasets.writers import write_lerobot
 from phaselabel.errors import DatasetError
 from phaselabel.export.lerobot_writeback import (
@@ -219,15 +221,195 @@ def test_unknown_episode(dataset: Path, tmp_path: Path) -> None:
         write_back(dataset, tmp_path / "out", {99: {}})
 
 
-def test_official_lerobot_loads_the_copy(tmp_path: Path) -> None:
-    lerobot_dataset = pytest.importorskip("lerobot.datasets.lerobot_dataset")
-    items = [generate("pick_place", seed=0, fps=15.0), generate("navigate_then_pick", seed=1, fps=15.0)]
-    src = write_lerobot(items, tmp_path / "src", version="v3.0", layout="galaxea", videos=False)
+# --- the official ``lerobot`` package (optional: ``pip install lerobot``; these tests skip without it) ---
+#
+# Checked against lerobot 0.4.4 (codebase v3.0). What it reads is summed up in the docstring of
+# ``phaselabel.export.lerobot_writeback``.
+
+
+def _items() -> list[SyntheticEpisode]:
+    return [generate("pick_place", seed=0, fps=15.0), generate("navigate_then_pick", seed=1, fps=15.0)]
+
+
+@pytest.fixture
+def official(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> Any:
+    """``lerobot.datasets.lerobot_dataset``, never reaching the Hub and caching under ``tmp_path``."""
+    monkeypatch.setenv("HF_HUB_OFFLINE", "1")  # read when huggingface_hub is first imported ...
+    module = pytest.importorskip("lerobot.datasets.lerobot_dataset")
+    import datasets.config
+    import huggingface_hub.constants
+
+    monkeypatch.setattr(huggingface_hub.constants, "HF_HUB_OFFLINE", True)  # ... and looked up at each call
+    monkeypatch.setattr(datasets.config, "HF_DATASETS_CACHE", tmp_path / "hf-datasets-cache")
+    return module
+
+
+def _expected(ep: int, n: int) -> dict[int, tuple[str, str, str]]:
+    """Per-stream labels that :func:`_rows_for` gives at some frames of an ``n``-frame episode."""
+    half, third = n // 2, n // 3
+    return {
+        0: ("idle", f"approach: reach (cup{ep})", "hold: hold"),
+        third - 1: ("idle", f"approach: reach (cup{ep})", "hold: hold"),
+        third: ("idle", f"approach: reach (cup{ep})", ""),
+        half: ("idle", f"grasp: pick (cup{ep})", ""),
+        n - 1: ("idle", f"grasp: pick (cup{ep})", ""),
+    }
+
+
+_NEW_COLUMNS = [SUBTASK_INDEX, *ANNOTATION_COLUMNS.values(), *INDEX_COLUMNS.values()]
+
+
+@pytest.mark.lerobot
+def test_official_lerobot_loads_the_copy(official: Any, tmp_path: Path) -> None:
+    torch = pytest.importorskip("torch")
+    src = write_lerobot(_items(), tmp_path / "src", version="v3.0", layout="galaxea", videos=False)
     lengths = _lengths(src)
     dest = write_back(src, tmp_path / "out", _rows_for(lengths))
-    ds = lerobot_dataset.LeRobotDataset("local/annotated", root=dest)
+    orig = official.LeRobotDataset("local/src", root=src)
+    ds = official.LeRobotDataset("local/annotated", root=dest)
+
+    # frames and columns intact, the new columns declared
+    assert len(ds) == len(orig) == sum(lengths.values())
+    assert ds.num_episodes == len(lengths)
+    assert list(ds.features) == [*orig.features, *_NEW_COLUMNS]
+    for s in STREAMS:
+        assert ds.features[ANNOTATION_COLUMNS[s]]["dtype"] == "string"
+        assert ds.features[INDEX_COLUMNS[s]]["dtype"] == "int64"
+    assert ds.features[SUBTASK_INDEX]["dtype"] == "int64"
+    old_table, new_table = orig.hf_dataset.data, ds.hf_dataset.data
+    assert new_table.column_names == [*old_table.column_names, *_NEW_COLUMNS]
+    for name in old_table.column_names:
+        assert new_table.column(name).to_pylist() == old_table.column(name).to_pylist(), name
+
+    # lerobot resolves item["subtask"] as meta.subtasks.iloc[subtask_index]: row i must be subtask i
+    subtasks = ds.meta.subtasks
+    assert subtasks is not None
+    assert [int(i) for i in subtasks["subtask_index"]] == list(range(len(subtasks)))
+    texts = [str(t) for t in subtasks.index]
+
+    for ep, n in lengths.items():
+        start = int(ds.meta.episodes[ep]["dataset_from_index"])
+        for frame, want in _expected(ep, n).items():
+            item, before = ds[start + frame], orig[start + frame]
+            assert (int(item["episode_index"]), int(item["frame_index"])) == (ep, frame)
+            for key, value in before.items():
+                assert torch.equal(item[key], value) if isinstance(value, torch.Tensor) else item[key] == value, key
+            assert tuple(item[ANNOTATION_COLUMNS[s]] for s in STREAMS) == want, (ep, frame)
+            for s, text in zip(STREAMS, want, strict=True):
+                idx = int(item[INDEX_COLUMNS[s]])
+                assert (idx == -1) if not text else (texts[idx] == text)
+            assert item["subtask"] == combined_label(dict(zip(STREAMS, want, strict=True)))
+            assert texts[int(item[SUBTASK_INDEX])] == item["subtask"]
+        # the per-episode lists ride along in meta.episodes
+        meta = ds.meta.episodes[ep]
+        assert meta["subtasks/left"] == [f"approach: reach (cup{ep})", f"grasp: pick (cup{ep})"]
+        assert meta["subtasks/left/from_frame"] == [0, n // 2]
+        assert meta["subtasks/left/to_frame"] == [n // 2, n]
+        assert meta["subtasks/right/to_frame"] == [n // 3]
+
+    assert ds[0]["subtask"] == "base: idle | left: approach: reach (cup0) | right: hold: hold"
+    # one episode only; a training batch collates the strings into lists
+    one = official.LeRobotDataset("local/annotated", root=dest, episodes=[1])
+    assert len(one) == lengths[1]
+    assert one[0]["subtask"] == combined_label(dict(zip(STREAMS, _expected(1, lengths[1])[0], strict=True)))
+    batch = next(iter(torch.utils.data.DataLoader(ds, batch_size=4)))
+    assert batch["subtask"] == [ds[0]["subtask"]] * 4
+    assert batch[ANNOTATION_COLUMNS["left"]] == ["approach: reach (cup0)"] * 4
+    assert tuple(batch[SUBTASK_INDEX].shape) == (4,)
+
+
+@pytest.mark.lerobot
+@pytest.mark.filterwarnings("ignore:The video decoding and encoding capabilities of torchvision:UserWarning")
+def test_official_lerobot_decodes_the_copied_videos(official: Any, tmp_path: Path) -> None:
+    # pyav: the default torchcodec backend needs FFmpeg's shared libraries (libavutil) on the system
+    torch = pytest.importorskip("torch")
+    pytest.importorskip("av")
+    items = _items()
+    src = write_lerobot(items, tmp_path / "src", version="v3.0", layout="galaxea", video_size=(32, 32))
+    lengths = _lengths(src)
+    dest = write_back(src, tmp_path / "out", _rows_for(lengths))
+    orig = official.LeRobotDataset("local/src", root=src, video_backend="pyav")
+    ds = official.LeRobotDataset("local/annotated", root=dest, video_backend="pyav")
+    assert ds.meta.video_keys == orig.meta.video_keys
+    assert ds.meta.video_keys
+    start = int(ds.meta.episodes[1]["dataset_from_index"])
+    for index in (0, start - 1, start, len(ds) - 1):
+        item, before = ds[index], orig[index]
+        for key in ds.meta.video_keys:
+            assert torch.equal(item[key], before[key]), (index, key)
+        assert isinstance(item["subtask"], str)
+    assert ds[start]["subtask"] == combined_label(dict(zip(STREAMS, _expected(1, lengths[1])[0], strict=True)))
+
+
+@pytest.mark.lerobot
+def test_official_converter_keeps_the_v21_annotations(official: Any, tmp_path: Path) -> None:
+    convert = pytest.importorskip("lerobot.datasets.v30.convert_dataset_v21_to_v30")
+    compat = pytest.importorskip("lerobot.datasets.backward_compatibility")
+    src = write_lerobot(_items(), tmp_path / "src", version="v2.1", layout="galaxea", videos=False)
+    lengths = _lengths(src)
+    parent = tmp_path / "hub"
+    dest = write_back(src, parent / "annotated", _rows_for(lengths))
+    with pytest.raises(compat.BackwardCompatibilityError):  # lerobot 0.4 reads v3.0 only
+        official.LeRobotDataset("local/annotated", root=dest)
+
+    convert.convert_dataset("annotated", root=parent, push_to_hub=False)  # offline; the v2.1 copy -> annotated_old
+    assert json.loads((dest / "meta" / "info.json").read_text())["codebase_version"] == "v3.0"
+    ds = official.LeRobotDataset("local/annotated", root=dest)
     assert len(ds) == sum(lengths.values())
-    item = ds[0]
-    assert item[ANNOTATION_COLUMNS["left"]] == "approach: reach (cup0)"
-    if "subtask" in item:
-        assert item["subtask"] == "base: idle | left: approach: reach (cup0) | right: hold: hold"
+    assert all(name in ds.features for name in _NEW_COLUMNS)
+    assert ds[0][ANNOTATION_COLUMNS["left"]] == "approach: reach (cup0)"
+    assert ds.meta.episodes[0]["subtasks/left/from_frame"] == [0, lengths[0] // 2]
+    # the converter rebuilds meta/ and leaves the subtask table behind ...
+    assert ds.meta.subtasks is None
+    assert "subtask" not in ds[0]
+    # ... which write_back also wrote as parquet for this step
+    shutil.copy2(parent / "annotated_old" / "meta" / "subtasks.parquet", dest / "meta" / "subtasks.parquet")
+    ds = official.LeRobotDataset("local/annotated", root=dest)
+    for ep, n in lengths.items():
+        start = int(ds.meta.episodes[ep]["dataset_from_index"])
+        for frame, want in _expected(ep, n).items():
+            assert ds[start + frame]["subtask"] == combined_label(dict(zip(STREAMS, want, strict=True)))
+
+
+@pytest.mark.lerobot
+def test_official_lerobot_reads_our_writer(official: Any, tmp_path: Path) -> None:
+    """``write_lerobot`` galaxea v3.0 loads with every column value as written; v2.1 is refused."""
+    torch = pytest.importorskip("torch")
+    compat = pytest.importorskip("lerobot.datasets.backward_compatibility")
+    src = write_lerobot(_items(), tmp_path / "v30", version="v3.0", layout="galaxea", videos=False)
+    ds = official.LeRobotDataset("local/v30", root=src)
+    ours = open_lerobot(src, profile="galaxea")
+    assert ds.num_episodes == len(ours.indices())
+    assert len(ds) == sum(ours.load(i).n_frames for i in ours.indices())
+    table = pa.concat_tables([pq.read_table(f) for f in sorted((src / "data").glob("*/*.parquet"))])
+    assert ds.hf_dataset.data.column_names == table.column_names
+    for index in (0, 1, int(ds.meta.episodes[1]["dataset_from_index"]), len(ds) - 1):
+        item = ds[index]
+        for name in table.column_names:
+            want = np.asarray(table[name][index].as_py(), dtype=np.float64).reshape(-1)
+            np.testing.assert_allclose(item[name].to(torch.float64).numpy().reshape(-1), want, rtol=1e-6, err_msg=name)
+        assert item["task"] == ds.meta.tasks.index[int(item["task_index"])]
+
+    old = write_lerobot(_items(), tmp_path / "v21", version="v2.1", layout="galaxea", videos=False)
+    with pytest.raises(compat.BackwardCompatibilityError):
+        official.LeRobotDataset("local/v21", root=old)
+
+
+@pytest.mark.lerobot
+def test_official_lerobot_needs_dense_episode_indices(official: Any, tmp_path: Path) -> None:
+    """A discrepancy of ``write_lerobot(layout="behavior1k")`` v3.0 (reported, not fixed here).
+
+    BEHAVIOR-1K numbers episodes ``task * 10000 + n`` (here 10 and 30010). ``LeRobotDataset`` expects
+    ``episode_index`` to be ``0 … total_episodes - 1`` (``_check_cached_episodes_sufficient``); otherwise
+    it takes the local copy as incomplete and goes to the Hub, which offline is an error. If this test
+    fails because the writer now numbers episodes densely, check that the copy loads and drop this test.
+    """
+    hub_errors = pytest.importorskip("huggingface_hub.errors")
+    src = write_lerobot(_items(), tmp_path / "b1k", version="v3.0", layout="behavior1k", videos=False)
+    eps = sorted(
+        {int(e) for f in (src / "data").glob("*/*.parquet") for e in pq.read_table(f)["episode_index"].to_pylist()}
+    )
+    total = json.loads((src / "meta" / "info.json").read_text())["total_episodes"]
+    assert eps != list(range(total)), eps
+    with pytest.raises(hub_errors.OfflineModeIsEnabled):
+        official.LeRobotDataset("local/b1k", root=src)

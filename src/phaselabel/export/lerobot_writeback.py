@@ -1,31 +1,48 @@
 """Write stream rows back into a copy of a LeRobot dataset as per-frame subtask annotations.
 
-What LeRobot itself does (read with the search tool, December 2026):
+What the official ``lerobot`` package does with such a copy (checked by running
+``tests/export/test_lerobot_writeback.py``'s ``lerobot``-marked tests against ``lerobot==0.4.4``, the
+newest release on PyPI in December 2026, with torch 2.10.0, and by reading its installed source):
 
-* ``huggingface/lerobot`` ``docs/source/dataset_subtask.mdx`` ("Using Subtasks in LeRobot Datasets",
-  https://huggingface.co/docs/lerobot/main/dataset_subtask; the same page is in the 0.5.1 docs): subtasks
-  live in ``meta/subtasks.parquet``, which "maps subtask indices to their natural language descriptions"
-  — an int ``subtask_index`` column with the subtask text as the (pandas) index, exactly like
-  ``meta/tasks.parquet`` — and "each frame in the dataset can include a ``subtask_index`` field that
-  references the subtasks parquet file". A loaded sample then carries ``subtask_index`` and the
-  ``subtask`` text; ``dataset.features["subtask_index"]`` is present when the dataset has subtasks.
-* ``src/lerobot/datasets/utils.py`` (the stored version with ``DEFAULT_SUBTASKS_PATH``, index id
-  43548405960 of the code corpus): ``DEFAULT_TASKS_PATH = "meta/tasks.parquet"``,
-  ``DEFAULT_SUBTASKS_PATH = "meta/subtasks.parquet"``, and ``DEFAULT_FEATURES`` declares every
-  per-frame index (``frame_index``, ``task_index``, …) as ``{"dtype": "int64", "shape": (1,)}``.
-* ``src/lerobot/datasets/dataset_metadata.py`` (commit 000c716dee659050ca18aac456316325302d937c) is a
-  newer main that moved on to ``language_persistent`` / ``language_events`` columns (LeRobot "v3.1",
-  ``lerobot-annotate``); that format is not released in v3.0 and is not written here.
-* No LeRobot source found defines per-episode subtask lists in ``meta/episodes`` nor any subtask
-  format for v2.x (whose tasks are ``meta/tasks.jsonl``); those parts below are this module's own,
-  modelled on the neighbouring LeRobot files.
+* ``lerobot.datasets.lerobot_dataset.LeRobotDataset(repo_id, root=copy)`` loads a v3.0 copy offline
+  (``HF_HUB_OFFLINE=1``; ``repo_id`` is then only a name). It falls back to the Hub — and so fails
+  offline — when ``meta/info.json``, ``meta/tasks.parquet`` or ``meta/episodes/*/*.parquet`` is missing,
+  when ``data/*/*.parquet`` is empty, or when the data's ``episode_index`` values are not
+  ``0 … total_episodes - 1``. Its features come from ``meta/info.json`` (a ``[1]``-shaped feature is a
+  scalar ``datasets.Value``; a ``string`` one reaches the sample as a Python ``str``).
+* Subtasks (``lerobot/datasets/utils.py`` ``DEFAULT_SUBTASKS_PATH``, ``load_subtasks``;
+  ``LeRobotDataset.__getitem__``): ``meta/subtasks.parquet`` is read with ``pandas.read_parquet``
+  into ``dataset.meta.subtasks`` (the text is the frame's index); when ``"subtask_index"`` is a feature,
+  each sample gets ``item["subtask"] = meta.subtasks.iloc[item["subtask_index"]].name`` — a
+  *positional* lookup, so row ``i`` of the table must be subtask ``i`` (the ``subtask_index`` column is
+  not consulted). Nothing else in ``lerobot.datasets`` reads subtasks; ``stats.json`` needs no entry for
+  the new columns (policies take only ``observation.*`` / ``action*`` features).
+* Per-episode subtask lists: the only ones any lerobot code reads are SARM's
+  (``lerobot/data_processing/sarm_annotations/subtask_annotation.py``,
+  ``lerobot/policies/sarm/processor_sarm.py``): ``meta/episodes`` columns
+  ``{sparse,dense}_subtask_names``, ``…_subtask_start_times`` / ``…_end_times`` (seconds) and
+  ``…_subtask_start_frames`` / ``…_end_frames``, one sequence of stages per episode, together with
+  ``meta/temporal_proportions_{sparse,dense}.json``. That is a reward-model training format, not written
+  here. The ``subtasks/<stream>…`` columns below are this module's own: ``LeRobotDataset`` keeps them in
+  ``dataset.meta.episodes`` untouched.
+* v2.x: ``lerobot`` 0.4 refuses any v2.1 dataset (``BackwardCompatibilityError``) and points to
+  ``python -m lerobot.datasets.v30.convert_dataset_v21_to_v30``; ``lerobot`` 0.3.x (the v2.1 releases)
+  has no subtask concept at all. That converter (``convert_dataset(name, root=parent,
+  push_to_hub=False)`` works offline) keeps every data column and the extra ``meta/episodes.jsonl``
+  keys but rebuilds ``meta/`` from scratch, so ``meta/subtasks.*`` is left behind in the
+  ``<name>_old`` folder: copy its ``meta/subtasks.parquet`` into the converted dataset and
+  ``item["subtask"]`` is back.
+* Newer lerobot main (commit 000c716dee659050ca18aac456316325302d937c) moved on to
+  ``language_persistent`` / ``language_events`` columns (LeRobot "v3.1", ``lerobot-annotate``); that
+  format is not released and is not written here.
 
 What :func:`write_back` writes, in a copy (the original is never modified; videos are hard-linked
 or copied untouched):
 
-* ``meta/subtasks.parquet`` (v3.0; ``subtask_index`` int64 and the text as the pandas index, as
-  LeRobot writes ``tasks.parquet``) or ``meta/subtasks.jsonl`` (v2.x; ``{"subtask_index", "subtask"}``
-  lines, as ``tasks.jsonl``). The table holds every per-stream label and every combined label.
+* ``meta/subtasks.parquet`` (``subtask_index`` int64 and the text as the pandas index, as LeRobot
+  writes ``tasks.parquet``; row ``i`` is subtask ``i``). v2.x copies also get ``meta/subtasks.jsonl``
+  (``{"subtask_index", "subtask"}`` lines, as ``tasks.jsonl``) and keep the parquet for after the
+  official conversion to v3.0. The table holds every per-stream label and every combined label.
 * In every data parquet file, keeping all columns, row order and schema metadata (the
   ``huggingface`` features entry is extended with the new columns):
 
@@ -85,7 +102,7 @@ ANNOTATION_COLUMNS: dict[Stream, str] = {s: f"annotation.{s}" for s in STREAMS}
 #: Per-stream index columns (into ``meta/subtasks``; -1: no row).
 INDEX_COLUMNS: dict[Stream, str] = {s: f"subtask_index.{s}" for s in STREAMS}
 
-_V3_SUBTASKS = "meta/subtasks.parquet"
+_SUBTASKS_PARQUET = "meta/subtasks.parquet"  # lerobot ``DEFAULT_SUBTASKS_PATH``
 _V2_SUBTASKS = "meta/subtasks.jsonl"
 _V2_EPISODES = "meta/episodes.jsonl"
 
@@ -367,9 +384,9 @@ def write_back(
             rel = path.relative_to(src_abs)
             _annotate_data_file(ds, copy / rel, rel.as_posix(), episodes, rows, labels)
         texts = list(labels.texts)
-        if ds.version == "v3.0":
-            _write_parquet(_subtasks_table(texts), copy / _V3_SUBTASKS)
-        else:
+        # lerobot looks a subtask up by position (``meta.subtasks.iloc[subtask_index]``): row i is subtask i.
+        _write_parquet(_subtasks_table(texts), copy / _SUBTASKS_PARQUET)
+        if ds.version != "v3.0":
             body = "".join(
                 json.dumps({SUBTASK_INDEX: i, "subtask": t}, ensure_ascii=False) + "\n" for i, t in enumerate(texts)
             )
