@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -14,7 +14,14 @@ from phaselabel.segment.combine import RawPhase
 from phaselabel.segment.gripper import GripperEvent
 from phaselabel.segment.pipeline import build_phases
 
-__all__ = ["truth_events", "truth_masks", "truth_phase_times", "truth_phases", "truth_stream_labels"]
+__all__ = [
+    "stream_label_rows",
+    "truth_events",
+    "truth_masks",
+    "truth_phase_times",
+    "truth_phases",
+    "truth_stream_labels",
+]
 
 
 def truth_masks(truth: GroundTruth, timestamps: NDArray[np.float64]) -> dict[str, NDArray[np.bool_]]:
@@ -72,20 +79,28 @@ def _fold(
 
 
 def truth_stream_labels(truth: GroundTruth) -> dict[str, list[LabelInterval]]:
+    """:func:`stream_label_rows` of a synthetic episode's :attr:`GroundTruth.labels`."""
+    return stream_label_rows(truth.labels)
+
+
+def stream_label_rows(labels: Mapping[str, Sequence[LabelInterval]]) -> dict[str, list[LabelInterval]]:
     """Ground-truth label streams in the vocabulary of the aggregated rows (SPEC §4).
 
-    :attr:`GroundTruth.labels` marks motion primitives (approach, grasp, hold, release, retract,
+    The synthetic :attr:`GroundTruth.labels` mark motion primitives (approach, grasp, hold, release, retract,
     idle). Aggregated rows follow SPEC §4, where a same-target approach that ends in an acquire
     *is* the grasp and a release takes in the withdrawal after it, so the truth is read the same
     way: approach followed by a grasp of the same object becomes one ``grasp`` row; a release
     followed by a retract one ``release`` row. Base ``NAV`` rows become ``turn`` when their
     direction is a turn and ``navigate`` otherwise.
 
+    Args:
+        labels: per stream (``left``, ``right``, ``base``), primitive label rows in time order.
+
     Returns:
-        Per stream (``left``, ``right``, ``base``), contiguous rows covering the episode.
+        Per stream, contiguous rows covering the same time.
     """
     out: dict[str, list[LabelInterval]] = {}
-    for stream, rows in truth.labels.items():
+    for stream, rows in labels.items():
         if stream == "base":
             out[stream] = [
                 LabelInterval(

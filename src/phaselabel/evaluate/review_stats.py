@@ -1,0 +1,845 @@
+"""Statistics of a review database (SPEC §5, paper §V-B): fair rates, consensus, reviewer profiles, tasks.
+
+Definitions (one place, used by every table):
+
+* An answer is *retained* when it is ``fair``, ``not_fair`` or ``cannot_judge`` (``not_applicable`` is the
+  app's mark for a hidden question and is ignored) and its question is not *excluded* for its clip: a
+  semantic question (``left``, ``right``, ``base``) is excluded where the clip's stream is wholly idle, the
+  ``time`` question only where all three streams are.
+* Counts ``F``/``N``/``C`` are retained Fair / Not fair / Cannot judge answers. The judgeable fair rate is
+  ``F / (F + N)``; the cannot-judge rate is ``C / (F + N + C)``. Rates are fractions in [0, 1] (``None``
+  where the denominator is 0).
+* Question sets: the four questions, ``arms`` (left and right pooled) and ``semantics`` (left, right and
+  base pooled: the paper's "active semantics").
+* Episode groups are ``clips.episode_index``; ``all`` pools every clip.
+* A consensus item is one retained (clip, question) with at least one retained answer; the arm items are
+  (clip, left) and (clip, right) together. It is ``all_fair`` when every answer is Fair, ``all_not_fair``
+  when every answer is Not fair, ``split`` otherwise (a Cannot judge answer breaks unanimity).
+* Profile groups are equal-reviewer means: each reviewer's own pooled fair rate, averaged over the
+  reviewers of the group (reviewers without a judgeable answer are left out of the mean).
+* Task rates are equal-episode means: per task, each (dataset, episode_index) unit's pooled fair rate,
+  averaged over the task's units.
+* Confidence intervals: percentile bootstrap over clips (the items reviewers saw), resampled with
+  replacement inside the group the rate is computed on, with a seeded numpy generator.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+import sqlite3
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from phaselabel.errors import ConfigError, MissingExtraError, PhaselabelError
+from phaselabel.export.atomic import atomic_write_bytes, atomic_write_json, atomic_write_text
+from phaselabel.review.schema import QUESTIONS, connect
+
+__all__ = [
+    "CONSENSUS_COMPONENTS",
+    "QUESTION_NAMES",
+    "QUESTION_SETS",
+    "BootstrapConfig",
+    "ConsensusRow",
+    "ProfileRow",
+    "QuestionRow",
+    "ReviewClip",
+    "ReviewData",
+    "ReviewStats",
+    "Reviewer",
+    "TaskRow",
+    "format_table",
+    "is_excluded",
+    "load_review",
+    "review_stats",
+    "write_review_figures",
+    "write_review_stats",
+]
+
+#: Question sets reported: each question alone, the two arms pooled, and every semantic question pooled.
+QUESTION_SETS: dict[str, tuple[str, ...]] = {
+    "base": ("base",),
+    "left": ("left",),
+    "right": ("right",),
+    "time": ("time",),
+    "arms": ("left", "right"),
+    "semantics": ("left", "right", "base"),
+}
+#: Readable names of the question sets, as the paper's tables name them.
+QUESTION_NAMES: dict[str, str] = {
+    "base": "Robot body",
+    "left": "Left arm",
+    "right": "Right arm",
+    "time": "Time divisions",
+    "arms": "Arm labels",
+    "semantics": "Active semantics",
+}
+#: Consensus components: the time question, the body question and both arm questions combined.
+CONSENSUS_COMPONENTS: dict[str, tuple[str, ...]] = {"time": ("time",), "base": ("base",), "arms": ("left", "right")}
+_RETAINED = ("fair", "not_fair", "cannot_judge")
+_YES_LEVELS = ("some", "regular")
+
+
+@dataclass(frozen=True, kw_only=True)
+class BootstrapConfig:
+    """Settings of the percentile-bootstrap confidence intervals.
+
+    Attributes:
+        n_boot: bootstrap resamples (0 switches the intervals off).
+        confidence: central coverage of each interval, a fraction in (0, 1) (0.95: the 2.5th to 97.5th
+            percentile).
+        seed: seed of the numpy generator; the same seed gives the same intervals.
+    """
+
+    n_boot: int = 2000
+    confidence: float = 0.95
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if isinstance(self.n_boot, bool) or not isinstance(self.n_boot, int) or self.n_boot < 0:
+            raise ConfigError(f"n_boot must be an integer >= 0, got {self.n_boot!r}")
+        if not 0.0 < float(self.confidence) < 1.0:
+            raise ConfigError(f"confidence must lie in (0, 1), got {self.confidence!r}")
+
+
+# ---------------------------------------------------------------------------------------------- data
+@dataclass(frozen=True, kw_only=True)
+class ReviewClip:
+    """One review clip: its episode unit and which streams are wholly idle in it."""
+
+    clip_id: str
+    dataset: str
+    task: str
+    episode_index: int
+    idle_left: bool
+    idle_right: bool
+    idle_base: bool
+
+
+@dataclass(frozen=True, kw_only=True)
+class Reviewer:
+    """One reviewer and the self-reported profile (``None`` where unanswered)."""
+
+    reviewer_id: str
+    robotics_experience: str | None = None
+    annotation_experience: str | None = None
+    dataset_familiarity: str | None = None
+
+
+@dataclass(frozen=True, kw_only=True)
+class ReviewData:
+    """Everything the statistics read from a review database.
+
+    Attributes:
+        clips: clips in ``clip_id`` order.
+        reviewers: reviewers in ``reviewer_id`` order.
+        answers: ``(reviewer_id, clip_id, question, answer)`` rows.
+        source: where it was read from (for messages).
+    """
+
+    clips: tuple[ReviewClip, ...]
+    reviewers: tuple[Reviewer, ...]
+    answers: tuple[tuple[str, str, str, str], ...]
+    source: str = ""
+
+
+def is_excluded(clip: ReviewClip, question: str) -> bool:
+    """Whether ``question`` is left out for ``clip``: its stream is wholly idle (``time``: all three are)."""
+    if question == "time":
+        return clip.idle_left and clip.idle_right and clip.idle_base
+    if question in ("left", "right", "base"):
+        return bool(getattr(clip, f"idle_{question}"))
+    raise ValueError(f"unknown question {question!r}; expected one of {QUESTIONS}")
+
+
+def load_review(path: str | os.PathLike[str]) -> ReviewData:
+    """Read clips, reviewers and answers from a review database.
+
+    Args:
+        path: the SQLite file written by the review app.
+
+    Raises:
+        PhaselabelError: the file is missing or not a review database, or an answer names an unknown clip.
+    """
+    p = Path(path)
+    try:
+        con = connect(p, create=False)
+    except (FileNotFoundError, sqlite3.DatabaseError) as exc:
+        raise PhaselabelError(f"{p}: cannot open the review database: {exc}") from exc
+    try:
+        clips = tuple(
+            ReviewClip(
+                clip_id=str(r[0]),
+                dataset=str(r[1]),
+                task=str(r[2]),
+                episode_index=int(r[3]),
+                idle_left=bool(r[4]),
+                idle_right=bool(r[5]),
+                idle_base=bool(r[6]),
+            )
+            for r in con.execute(
+                "SELECT clip_id, dataset, task, episode_index, idle_left, idle_right, idle_base "
+                "FROM clips ORDER BY clip_id"
+            )
+        )
+        reviewers = tuple(
+            Reviewer(
+                reviewer_id=str(r[0]), robotics_experience=r[1], annotation_experience=r[2], dataset_familiarity=r[3]
+            )
+            for r in con.execute(
+                "SELECT reviewer_id, robotics_experience, annotation_experience, dataset_familiarity "
+                "FROM reviewers ORDER BY reviewer_id"
+            )
+        )
+        answers = tuple(
+            (str(r[0]), str(r[1]), str(r[2]), str(r[3]))
+            for r in con.execute("SELECT reviewer_id, clip_id, question, answer FROM answers ORDER BY rowid")
+        )
+    except sqlite3.DatabaseError as exc:
+        raise PhaselabelError(f"{p}: cannot read the review database: {exc}") from exc
+    finally:
+        con.close()
+    data = ReviewData(clips=clips, reviewers=reviewers, answers=answers, source=str(p))
+    _check(data)
+    return data
+
+
+def _check(data: ReviewData) -> None:
+    clip_ids = {c.clip_id for c in data.clips}
+    reviewer_ids = {r.reviewer_id for r in data.reviewers}
+    for reviewer_id, clip_id, question, answer in data.answers:
+        where = f"{data.source or 'review data'}: answer of reviewer {reviewer_id!r} on clip {clip_id!r}"
+        if clip_id not in clip_ids:
+            raise PhaselabelError(f"{where}: field 'clip_id' names no clip in the clips table")
+        if reviewer_id not in reviewer_ids:
+            raise PhaselabelError(f"{where}: field 'reviewer_id' names no reviewer in the reviewers table")
+        if question not in QUESTIONS:
+            raise PhaselabelError(f"{where}: field 'question' is {question!r}, expected one of {QUESTIONS}")
+        if answer not in (*_RETAINED, "not_applicable"):
+            raise PhaselabelError(f"{where}: field 'answer' is {answer!r}")
+
+
+# ---------------------------------------------------------------------------------------------- results
+@dataclass(frozen=True, kw_only=True)
+class QuestionRow:
+    """Counts and rates of one question set in one episode group.
+
+    Attributes:
+        group: the episode index as text, or ``all``.
+        question: a key of :data:`QUESTION_SETS`.
+        fair, not_fair, cannot_judge: retained answer counts F, N, C.
+        excluded: answers dropped by the exclusion rules (``not_applicable`` answers not counted).
+        fair_rate: F / (F + N), fraction (None without a judgeable answer).
+        cannot_judge_rate: C / (F + N + C), fraction (None without a retained answer).
+        ci_low, ci_high: bootstrap interval of ``fair_rate``, fractions (None without intervals).
+    """
+
+    group: str
+    question: str
+    fair: int
+    not_fair: int
+    cannot_judge: int
+    excluded: int
+    fair_rate: float | None
+    cannot_judge_rate: float | None
+    ci_low: float | None = None
+    ci_high: float | None = None
+
+
+@dataclass(frozen=True, kw_only=True)
+class ConsensusRow:
+    """Reviewer agreement on the items of one component in one episode group.
+
+    Attributes:
+        group: the episode index as text, or ``all``.
+        component: ``time``, ``base`` or ``arms``.
+        items: consensus items.
+        all_fair, split, all_not_fair: item counts per class (they sum to ``items``).
+    """
+
+    group: str
+    component: str
+    items: int
+    all_fair: int
+    split: int
+    all_not_fair: int
+
+    def rate(self, name: str) -> float | None:
+        """Share of items in class ``name`` (``all_fair``, ``split``, ``all_not_fair``), fraction."""
+        return int(getattr(self, name)) / self.items if self.items else None
+
+
+@dataclass(frozen=True, kw_only=True)
+class ProfileRow:
+    """Equal-reviewer mean fair rates of one profile group.
+
+    Attributes:
+        profile: ``annotation``, ``familiarity`` or ``robotics``.
+        group: ``yes``, ``no`` or ``unknown`` (profile not answered).
+        n: reviewers in the group.
+        semantics_rate, time_rate: mean over the group's reviewers of their own fair rate, fractions.
+        semantics_ci, time_ci: bootstrap intervals ``(low, high)``, fractions, or None.
+    """
+
+    profile: str
+    group: str
+    n: int
+    semantics_rate: float | None
+    time_rate: float | None
+    semantics_ci: tuple[float, float] | None = None
+    time_ci: tuple[float, float] | None = None
+
+
+@dataclass(frozen=True, kw_only=True)
+class TaskRow:
+    """Equal-episode mean fair rates of one task.
+
+    Attributes:
+        task: the task text.
+        episodes: (dataset, episode_index) units of the task.
+        temporal_rate: mean over units of their time-question fair rate, fraction.
+        semantic_rate: mean over units of their pooled semantic fair rate, fraction.
+        temporal_ci, semantic_ci: bootstrap intervals ``(low, high)``, fractions, or None.
+    """
+
+    task: str
+    episodes: int
+    temporal_rate: float | None
+    semantic_rate: float | None
+    temporal_ci: tuple[float, float] | None = None
+    semantic_ci: tuple[float, float] | None = None
+
+
+def _pct(x: float | None) -> str:
+    return "-" if x is None else f"{100.0 * x:.1f}%"
+
+
+def _ci_text(ci: tuple[float, float] | None) -> str:
+    return "" if ci is None else f"[{100 * ci[0]:.1f}, {100 * ci[1]:.1f}]"
+
+
+def format_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    """An aligned plain-text table: first column left-aligned, the others right-aligned."""
+    widths = [max(len(str(r[i])) for r in [header, *rows]) for i in range(len(header))]
+
+    def line(cells: Sequence[str]) -> str:
+        parts = [
+            str(c).ljust(w) if i == 0 else str(c).rjust(w) for i, (c, w) in enumerate(zip(cells, widths, strict=True))
+        ]
+        return "  ".join(parts).rstrip()
+
+    rule = "  ".join("-" * w for w in widths)
+    return "\n".join([line(header), rule, *(line(r) for r in rows)])
+
+
+@dataclass(frozen=True, kw_only=True)
+class ReviewStats:
+    """Every table of :func:`review_stats`.
+
+    Attributes:
+        questions: per episode group (then ``all``) and question set, counts and rates.
+        consensus: per episode group (then ``all``) and component, the consensus classes.
+        profiles: per profile and group, equal-reviewer means.
+        tasks: per task, equal-episode means.
+        n_clips: clips in the database.
+        n_reviewers: reviewers in the database.
+        bootstrap: the interval settings used.
+    """
+
+    questions: tuple[QuestionRow, ...]
+    consensus: tuple[ConsensusRow, ...]
+    profiles: tuple[ProfileRow, ...]
+    tasks: tuple[TaskRow, ...]
+    n_clips: int
+    n_reviewers: int
+    bootstrap: BootstrapConfig = field(default_factory=BootstrapConfig)
+
+    def question(self, group: str | int, question: str) -> QuestionRow:
+        """The row of one episode group (an index or ``"all"``) and question set."""
+        for row in self.questions:
+            if row.group == str(group) and row.question == question:
+                return row
+        raise KeyError(f"no row for group {group!r}, question {question!r}")
+
+    def consensus_row(self, component: str, group: str | int = "all") -> ConsensusRow:
+        """The consensus row of one component (``time``, ``base``, ``arms``) in one group."""
+        for row in self.consensus:
+            if row.group == str(group) and row.component == component:
+                return row
+        raise KeyError(f"no consensus row for group {group!r}, component {component!r}")
+
+    def profile(self, profile: str, group: str) -> ProfileRow:
+        """The row of one profile (``annotation``, ``familiarity``, ``robotics``) and group (``yes``/``no``)."""
+        for row in self.profiles:
+            if row.profile == profile and row.group == group:
+                return row
+        raise KeyError(f"no profile row {profile!r}/{group!r}")
+
+    def task(self, task: str) -> TaskRow:
+        """The row of one task."""
+        for row in self.tasks:
+            if row.task == task:
+                return row
+        raise KeyError(f"no task {task!r}")
+
+    # ------------------------------------------------------------------ output
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready document (rates are fractions)."""
+        return {
+            "schema_version": 1,
+            "n_clips": self.n_clips,
+            "n_reviewers": self.n_reviewers,
+            "bootstrap": {
+                "n_boot": self.bootstrap.n_boot,
+                "confidence": self.bootstrap.confidence,
+                "seed": self.bootstrap.seed,
+            },
+            "questions": [vars(r) for r in self.questions],
+            "consensus": [
+                {
+                    **vars(r),
+                    "all_fair_rate": r.rate("all_fair"),
+                    "split_rate": r.rate("split"),
+                    "all_not_fair_rate": r.rate("all_not_fair"),
+                }
+                for r in self.consensus
+            ],
+            "profiles": [_listed(vars(r)) for r in self.profiles],
+            "tasks": [_listed(vars(r)) for r in self.tasks],
+        }
+
+    def csv_tables(self) -> dict[str, str]:
+        """CSV text of each table: ``questions``, ``consensus``, ``profiles``, ``tasks``."""
+        doc = self.to_dict()
+        out: dict[str, str] = {}
+        for name in ("questions", "consensus", "profiles", "tasks"):
+            rows: list[dict[str, Any]] = doc[name]
+            buf = io.StringIO()
+            if rows:
+                flat = [_flat(r) for r in rows]
+                writer = csv.DictWriter(buf, fieldnames=list(flat[0]), lineterminator="\n")
+                writer.writeheader()
+                writer.writerows(flat)
+            out[name] = buf.getvalue()
+        return out
+
+    def format(self) -> str:
+        """The printed tables: fair rates (paper Table II), consensus, profiles and tasks (Table III)."""
+        blocks = []
+        rows = [
+            [
+                r.group,
+                QUESTION_NAMES[r.question],
+                f"{_pct(r.fair_rate)} ({r.fair}/{r.not_fair}/{r.cannot_judge})",
+                _ci_text(None if r.ci_low is None or r.ci_high is None else (r.ci_low, r.ci_high)),
+                _pct(r.cannot_judge_rate),
+                str(r.excluded),
+            ]
+            for r in self.questions
+        ]
+        blocks.append(
+            "judgeable fair rate F/(F+N) with counts (F/N/C)\n"
+            + format_table(["episode", "question", "fair rate (F/N/C)", "CI", "cannot judge", "excluded"], rows)
+        )
+        rows = [
+            [
+                r.group,
+                f"{QUESTION_NAMES[r.component]} ({r.items})",
+                _pct(r.rate("all_fair")),
+                _pct(r.rate("split")),
+                _pct(r.rate("all_not_fair")),
+            ]
+            for r in self.consensus
+        ]
+        blocks.append(
+            "reviewer consensus per item\n"
+            + format_table(["episode", "component (items)", "all fair", "split", "all not fair"], rows)
+        )
+        rows = [
+            [
+                r.profile,
+                r.group,
+                str(r.n),
+                f"{_pct(r.semantics_rate)} {_ci_text(r.semantics_ci)}".rstrip(),
+                f"{_pct(r.time_rate)} {_ci_text(r.time_ci)}".rstrip(),
+            ]
+            for r in self.profiles
+        ]
+        blocks.append(
+            "reviewer profiles (equal-reviewer means)\n"
+            + format_table(["profile", "group", "n", "active semantics", "time divisions"], rows)
+        )
+        rows = [
+            [
+                r.task,
+                str(r.episodes),
+                f"{_pct(r.temporal_rate)} {_ci_text(r.temporal_ci)}".rstrip(),
+                f"{_pct(r.semantic_rate)} {_ci_text(r.semantic_ci)}".rstrip(),
+            ]
+            for r in self.tasks
+        ]
+        blocks.append(
+            "tasks (equal-episode means)\n" + format_table(["task", "episodes", "temporal", "semantic"], rows)
+        )
+        return "\n\n".join(blocks)
+
+
+def _listed(d: Mapping[str, Any]) -> dict[str, Any]:
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}
+
+
+def _flat(d: Mapping[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if isinstance(v, list):
+            out[f"{k}_low"], out[f"{k}_high"] = (v[0], v[1]) if v else (None, None)
+        elif v is None and k.endswith("_ci"):
+            out[f"{k}_low"] = out[f"{k}_high"] = None
+        else:
+            out[k] = v
+    return out
+
+
+# ---------------------------------------------------------------------------------------------- computing
+@dataclass(frozen=True)
+class _Counts:
+    """Retained answer counts per question: arrays (n_clips, n_reviewers) of F, N, C and excluded answers."""
+
+    fair: dict[str, NDArray[np.int64]]
+    not_fair: dict[str, NDArray[np.int64]]
+    cannot: dict[str, NDArray[np.int64]]
+    excluded: dict[str, NDArray[np.int64]]
+
+    def of(self, which: str, questions: Sequence[str]) -> NDArray[np.int64]:
+        table = {"fair": self.fair, "not_fair": self.not_fair, "cannot": self.cannot, "excluded": self.excluded}
+        total = np.zeros_like(table[which][questions[0]])
+        for q in questions:
+            total = total + table[which][q]
+        return total
+
+
+def _counts(data: ReviewData) -> _Counts:
+    clip_pos = {c.clip_id: i for i, c in enumerate(data.clips)}
+    rev_pos = {r.reviewer_id: j for j, r in enumerate(data.reviewers)}
+    shape = (len(data.clips), len(data.reviewers))
+    arrays = {k: {q: np.zeros(shape, dtype=np.int64) for q in QUESTIONS} for k in (*_RETAINED, "excluded")}
+    for reviewer_id, clip_id, question, answer in data.answers:
+        if answer == "not_applicable":
+            continue
+        i, j = clip_pos[clip_id], rev_pos[reviewer_id]
+        key = "excluded" if is_excluded(data.clips[i], question) else answer
+        arrays[key][question][i, j] += 1
+    return _Counts(arrays["fair"], arrays["not_fair"], arrays["cannot_judge"], arrays["excluded"])
+
+
+def _mean_rate(fair: NDArray[np.int64], not_fair: NDArray[np.int64]) -> float | None:
+    """Mean over units (columns) of sum(F) / sum(F + N) over clips (rows); units without a judgeable answer drop."""
+    f = fair.sum(axis=0).astype(np.float64)
+    d = f + not_fair.sum(axis=0)
+    ok = d > 0
+    return float(np.mean(f[ok] / d[ok])) if ok.any() else None
+
+
+def _bootstrap(
+    fair: NDArray[np.int64], not_fair: NDArray[np.int64], config: BootstrapConfig, rng: np.random.Generator
+) -> tuple[float, float] | None:
+    """Percentile interval of :func:`_mean_rate` with the clips (rows) resampled with replacement."""
+    n = fair.shape[0]
+    if config.n_boot == 0 or n == 0 or not (fair.sum() + not_fair.sum()):
+        return None
+    idx = rng.integers(0, n, size=(config.n_boot, n))
+    f = fair[idx].sum(axis=1).astype(np.float64)  # (n_boot, units)
+    d = f + not_fair[idx].sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rates = np.where(d > 0, f / np.where(d > 0, d, 1.0), np.nan)
+    valid = ~np.isnan(rates)
+    counts = valid.sum(axis=1)
+    sums = np.where(valid, rates, 0.0).sum(axis=1)
+    means = sums[counts > 0] / counts[counts > 0]
+    if means.size == 0:
+        return None
+    alpha = (1.0 - config.confidence) / 2.0
+    low, high = np.quantile(means, [alpha, 1.0 - alpha])
+    return float(low), float(high)
+
+
+def _question_rows(
+    data: ReviewData, counts: _Counts, config: BootstrapConfig, rng: np.random.Generator
+) -> list[QuestionRow]:
+    groups: list[tuple[str, NDArray[np.bool_]]] = [
+        (str(e), np.array([c.episode_index == e for c in data.clips], dtype=bool))
+        for e in sorted({c.episode_index for c in data.clips})
+    ]
+    groups.append(("all", np.ones(len(data.clips), dtype=bool)))
+    rows = []
+    for name, mask in groups:
+        for qset, questions in QUESTION_SETS.items():
+            f = counts.of("fair", questions)[mask].sum(axis=1, keepdims=True)
+            nf = counts.of("not_fair", questions)[mask].sum(axis=1, keepdims=True)
+            c = int(counts.of("cannot", questions)[mask].sum())
+            F, N = int(f.sum()), int(nf.sum())
+            ci = _bootstrap(f, nf, config, rng)
+            rows.append(
+                QuestionRow(
+                    group=name,
+                    question=qset,
+                    fair=F,
+                    not_fair=N,
+                    cannot_judge=c,
+                    excluded=int(counts.of("excluded", questions)[mask].sum()),
+                    fair_rate=F / (F + N) if F + N else None,
+                    cannot_judge_rate=c / (F + N + c) if F + N + c else None,
+                    ci_low=None if ci is None else ci[0],
+                    ci_high=None if ci is None else ci[1],
+                )
+            )
+    return rows
+
+
+def _consensus_rows(data: ReviewData, counts: _Counts) -> list[ConsensusRow]:
+    episodes = sorted({c.episode_index for c in data.clips})
+    tallies: dict[tuple[str, str], list[int]] = {}
+    for component, questions in CONSENSUS_COMPONENTS.items():
+        for q in questions:
+            f, nf, c = counts.fair[q], counts.not_fair[q], counts.cannot[q]
+            for i, clip in enumerate(data.clips):
+                total = int(f[i].sum() + nf[i].sum() + c[i].sum())
+                if total == 0:
+                    continue
+                cls = 0 if f[i].sum() == total else 2 if nf[i].sum() == total else 1
+                for group in (str(clip.episode_index), "all"):
+                    tallies.setdefault((group, component), [0, 0, 0])[cls] += 1
+    rows = []
+    for group in [*map(str, episodes), "all"]:
+        for component in CONSENSUS_COMPONENTS:
+            t = tallies.get((group, component), [0, 0, 0])
+            rows.append(
+                ConsensusRow(
+                    group=group, component=component, items=sum(t), all_fair=t[0], split=t[1], all_not_fair=t[2]
+                )
+            )
+    return rows
+
+
+def _profile_group(reviewer: Reviewer, profile: str) -> str:
+    if profile == "familiarity":
+        value = reviewer.dataset_familiarity
+        return "unknown" if value is None else value
+    level = reviewer.annotation_experience if profile == "annotation" else reviewer.robotics_experience
+    if level is None:
+        return "unknown"
+    return "yes" if level in _YES_LEVELS else "no"
+
+
+def _profile_rows(
+    data: ReviewData, counts: _Counts, config: BootstrapConfig, rng: np.random.Generator
+) -> list[ProfileRow]:
+    sem = QUESTION_SETS["semantics"]
+    rows = []
+    for profile in ("annotation", "familiarity", "robotics"):
+        labels = [_profile_group(r, profile) for r in data.reviewers]
+        for group in ("yes", "no", "unknown"):
+            cols = np.array([lab == group for lab in labels], dtype=bool)
+            if not cols.any():
+                continue
+            sf, sn = counts.of("fair", sem)[:, cols], counts.of("not_fair", sem)[:, cols]
+            tf, tn = counts.fair["time"][:, cols], counts.not_fair["time"][:, cols]
+            rows.append(
+                ProfileRow(
+                    profile=profile,
+                    group=group,
+                    n=int(cols.sum()),
+                    semantics_rate=_mean_rate(sf, sn),
+                    time_rate=_mean_rate(tf, tn),
+                    semantics_ci=_bootstrap(sf, sn, config, rng),
+                    time_ci=_bootstrap(tf, tn, config, rng),
+                )
+            )
+    return rows
+
+
+def _task_rows(data: ReviewData, counts: _Counts, config: BootstrapConfig, rng: np.random.Generator) -> list[TaskRow]:
+    sem = QUESTION_SETS["semantics"]
+    per_clip = {
+        "sf": counts.of("fair", sem).sum(axis=1),
+        "sn": counts.of("not_fair", sem).sum(axis=1),
+        "tf": counts.fair["time"].sum(axis=1),
+        "tn": counts.not_fair["time"].sum(axis=1),
+    }
+    rows = []
+    for task in sorted({c.task for c in data.clips}):
+        members = [i for i, c in enumerate(data.clips) if c.task == task]
+        units = sorted({(data.clips[i].dataset, data.clips[i].episode_index) for i in members})
+        col = {u: k for k, u in enumerate(units)}
+        one_hot = np.zeros((len(members), len(units)), dtype=np.int64)
+        for r, i in enumerate(members):
+            one_hot[r, col[(data.clips[i].dataset, data.clips[i].episode_index)]] = 1
+        m = {k: one_hot * v[members][:, None] for k, v in per_clip.items()}
+        rows.append(
+            TaskRow(
+                task=task,
+                episodes=len(units),
+                temporal_rate=_mean_rate(m["tf"], m["tn"]),
+                semantic_rate=_mean_rate(m["sf"], m["sn"]),
+                temporal_ci=_bootstrap(m["tf"], m["tn"], config, rng),
+                semantic_ci=_bootstrap(m["sf"], m["sn"], config, rng),
+            )
+        )
+    return rows
+
+
+def review_stats(data: ReviewData, *, bootstrap: BootstrapConfig | None = None) -> ReviewStats:
+    """Every table of the review: fair rates, consensus, profile groups and tasks (definitions: module docstring).
+
+    Args:
+        data: what :func:`load_review` read.
+        bootstrap: interval settings (default :class:`BootstrapConfig`).
+
+    Returns:
+        The tables; the same data and seed give the same numbers.
+    """
+    cfg = bootstrap or BootstrapConfig()
+    rng = np.random.default_rng(cfg.seed)
+    counts = _counts(data)
+    return ReviewStats(
+        questions=tuple(_question_rows(data, counts, cfg, rng)),
+        consensus=tuple(_consensus_rows(data, counts)),
+        profiles=tuple(_profile_rows(data, counts, cfg, rng)),
+        tasks=tuple(_task_rows(data, counts, cfg, rng)),
+        n_clips=len(data.clips),
+        n_reviewers=len(data.reviewers),
+        bootstrap=cfg,
+    )
+
+
+# ---------------------------------------------------------------------------------------------- writing
+def write_review_stats(stats: ReviewStats, out_dir: str | os.PathLike[str], *, figures: bool = True) -> list[Path]:
+    """Write ``review_stats.json``, one ``review_<table>.csv`` per table, the text tables and (optionally) figures.
+
+    Args:
+        stats: the tables.
+        out_dir: the output folder (created).
+        figures: also draw the bar charts (:func:`write_review_figures`; needs matplotlib).
+
+    Returns:
+        The files written.
+    """
+    out = Path(out_dir)
+    written = [atomic_write_json(out / "review_stats.json", stats.to_dict())]
+    for name, text in stats.csv_tables().items():
+        written.append(atomic_write_text(out / f"review_{name}.csv", text))
+    written.append(atomic_write_text(out / "review_stats.txt", stats.format() + "\n"))
+    if figures:
+        written += write_review_figures(stats, out)
+    return written
+
+
+def _err(rate: float | None, ci: tuple[float, float] | None) -> tuple[float, float]:
+    if rate is None or ci is None:
+        return 0.0, 0.0
+    return max(0.0, rate - ci[0]) * 100, max(0.0, ci[1] - rate) * 100
+
+
+def _bar_chart(
+    path: Path,
+    title: str,
+    categories: Sequence[str],
+    series: Sequence[tuple[str, Sequence[float | None], Sequence[tuple[float, float] | None]]],
+) -> Path:
+    """Grouped bars (percent) with bootstrap intervals as error bars, saved as PNG atomically."""
+    try:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+    except ImportError as exc:
+        raise MissingExtraError("matplotlib", "plots") from exc
+    width_in = min(16.0, 3.0 + 0.55 * len(categories) * max(1, len(series)))
+    fig = Figure(figsize=(width_in, 3.6), dpi=110, layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(1, 1, 1)
+    x = np.arange(len(categories), dtype=np.float64)
+    w = 0.8 / max(1, len(series))
+    colors = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b")
+    for k, (name, rates, cis) in enumerate(series):
+        heights = [0.0 if r is None else 100.0 * r for r in rates]
+        errs = np.array([_err(r, c) for r, c in zip(rates, cis, strict=True)]).T.reshape(2, len(rates))
+        ax.bar(x + (k - (len(series) - 1) / 2) * w, heights, w, label=name, color=colors[k % len(colors)])
+        ax.errorbar(
+            x + (k - (len(series) - 1) / 2) * w, heights, yerr=errs, fmt="none", ecolor="#333333", capsize=2, lw=0.8
+        )
+    ax.set_xticks(x)
+    ax.set_xticklabels(
+        categories,
+        fontsize=7,
+        rotation=30 if len(categories) > 6 else 0,
+        ha="right" if len(categories) > 6 else "center",
+    )
+    ax.set_ylim(0, 105)
+    ax.set_ylabel("fair rate (%)", fontsize=8)
+    ax.set_title(title, fontsize=10)
+    ax.grid(axis="y", color="#e6e6e6", linewidth=0.6)
+    ax.set_axisbelow(True)
+    if len(series) > 1:
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=min(len(series), 6), frameon=False)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    return atomic_write_bytes(path, buf.getvalue())
+
+
+def write_review_figures(stats: ReviewStats, out_dir: str | os.PathLike[str]) -> list[Path]:
+    """Bar charts: fair rate per question and episode group, per profile group, and per task (PNG).
+
+    Raises:
+        MissingExtraError: matplotlib is not installed.
+    """
+    out = Path(out_dir)
+    groups = list(dict.fromkeys(r.group for r in stats.questions))
+    questions = ("base", "left", "right", "time")
+    series = []
+    for g in groups:
+        rows = [stats.question(g, q) for q in questions]
+        series.append(
+            (
+                f"episode {g}" if g != "all" else "all",
+                [r.fair_rate for r in rows],
+                [None if r.ci_low is None or r.ci_high is None else (r.ci_low, r.ci_high) for r in rows],
+            )
+        )
+    written = [
+        _bar_chart(out / "review_questions.png", "judgeable fair rate", [QUESTION_NAMES[q] for q in questions], series)
+    ]
+    if stats.profiles:
+        cats = [f"{r.profile}: {r.group} (n={r.n})" for r in stats.profiles]
+        written.append(
+            _bar_chart(
+                out / "review_profiles.png",
+                "fair rate by reviewer profile (equal-reviewer means)",
+                cats,
+                [
+                    (
+                        "active semantics",
+                        [r.semantics_rate for r in stats.profiles],
+                        [r.semantics_ci for r in stats.profiles],
+                    ),
+                    ("time divisions", [r.time_rate for r in stats.profiles], [r.time_ci for r in stats.profiles]),
+                ],
+            )
+        )
+    if stats.tasks:
+        written.append(
+            _bar_chart(
+                out / "review_tasks.png",
+                "fair rate by task (equal-episode means)",
+                [r.task[:40] for r in stats.tasks],
+                [
+                    ("temporal", [r.temporal_rate for r in stats.tasks], [r.temporal_ci for r in stats.tasks]),
+                    ("semantic", [r.semantic_rate for r in stats.tasks], [r.semantic_ci for r in stats.tasks]),
+                ],
+            )
+        )
+    return written
