@@ -81,6 +81,8 @@ def test_reason_with_an_openai_endpoint_caches_and_prices(
         assert main([*args, "--repeat", "1"]) == 0  # a repeat index asks again, into its own file
         assert len(srv.requests) == 2 * n
         assert read_reasoning(out / "episode_000000" / "reasoning_repeat1.json").repeat == 1
+        assert json.loads((out / "reason_summary_repeat1.json").read_text())["repeat"] == 1
+        assert json.loads((out / "reason_summary.json").read_text())["repeat"] == 0  # not overwritten
 
         assert main([*args, "--no-cache"]) == 0
         assert len(srv.requests) == 3 * n

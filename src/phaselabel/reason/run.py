@@ -651,7 +651,7 @@ def reason_dataset(
 
     Per episode: load, segment, write ``phases.json`` when missing (or when it no longer matches),
     reason (:func:`reason_episode`), write ``reasoning.json`` (``reasoning_repeat{K}.json`` for a
-    repeat index K > 0) atomically. At the end ``DIR/reason_summary.json``.
+    repeat index K > 0) atomically. At the end ``DIR/reason_summary.json`` (``reason_summary_repeat{K}.json``).
 
     Args:
         source: the dataset.
@@ -772,5 +772,6 @@ def reason_dataset(
     summary.wall_s = time.perf_counter() - started
     summary.peak_in_flight = lim.stats().peak_in_flight
     summary.cache = cache.stats() if cache is not None else None
-    atomic_write_json(out / "reason_summary.json", summary.to_dict())
+    name = "reason_summary.json" if repeat == 0 else f"reason_summary_repeat{repeat}.json"
+    atomic_write_json(out / name, summary.to_dict())
     return summary
