@@ -192,6 +192,10 @@ def test_synthetic_suite_equals_the_benchmark(tmp_path: Path) -> None:
     bench = _bench().score_phaselabel(items, SegmentConfig())
     for margin in (0.5, 1.0):
         assert report.phase_total(margin) == bench.boundaries[margin]
+    # phases.json carries the segmenter's own activity runs, so the IoU is the bench's too
+    summary = report.summary()
+    for stream in ("left", "right", "base"):
+        assert summary["phase_iou"][stream] == pytest.approx(float(np.mean(bench.iou[stream])), abs=1e-12)
     # the truth.json files segment writes give the same totals without regenerating episodes
     from_files = compare_labels(tmp_path, "truth")
     assert [from_files.phase_total(m) for m in (0.5, 1.0)] == [report.phase_total(m) for m in (0.5, 1.0)]

@@ -314,7 +314,15 @@ class EpisodeComparison:
 
 
 def _phase_masks(phases: PhasesFile, n_frames: int) -> dict[str, NDArray[np.bool_]]:
+    """Per stream, the segmenter's own activity (``activity`` runs of ``phases.json``) where written,
+    else activity read off the phases (an arm is active in the phases whose arm state names it)."""
     out = {s: np.zeros(n_frames, dtype=bool) for s in STREAMS}
+    runs = (phases.model_extra or {}).get("activity")
+    if isinstance(runs, dict) and all(s in runs for s in ("left", "right")):
+        for s in STREAMS:
+            for start, end in runs.get(s, []):
+                out[s][int(start) : min(int(end), n_frames)] = True
+        return out
     for p in phases.phases:
         extra = p.model_extra or {}
         arm_state = str(extra.get("arm_state", p.label if p.label in ("LEFT", "RIGHT", "BOTH") else "STABLE"))

@@ -13,6 +13,7 @@ from phaselabel import __version__
 from phaselabel.errors import PhaselabelError
 from phaselabel.export.atomic import atomic_write_json
 from phaselabel.segment.pipeline import Segmentation
+from phaselabel.segment.runs import true_runs
 
 __all__ = [
     "PHASES_SCHEMA_VERSION",
@@ -20,6 +21,7 @@ __all__ = [
     "PhaseRecord",
     "PhaseSpan",
     "PhasesFile",
+    "activity_runs",
     "phases_document",
     "read_phases",
     "write_phases",
@@ -70,6 +72,23 @@ class PhasesFile(BaseModel):
     events: list[EventRecord]
 
 
+def activity_runs(seg: Segmentation) -> dict[str, list[list[int]]]:
+    """Per stream, the half-open frame runs ``[start, end)`` in which it moves by itself.
+
+    ``left``/``right``: arm activity after removing torso-carried motion; ``base``: NAV activity
+    (absent without a base); ``torso_only``: torso motion while both arms are still.
+    """
+    masks = {arm: seg.arm_active[arm] for arm in sorted(seg.arm_active)}
+    if seg.base is not None:
+        masks["base"] = seg.base.mask
+    masks["torso_only"] = seg.torso.torso_only
+    out: dict[str, list[list[int]]] = {}
+    for name, mask in masks.items():
+        starts, ends = true_runs(mask)
+        out[name] = [[int(a), int(b)] for a, b in zip(starts, ends, strict=True)]
+    return out
+
+
 def phases_document(seg: Segmentation, *, extra: dict[str, object] | None = None) -> dict[str, object]:
     """The JSON document for one segmentation (SPEC §7 keys plus provenance)."""
     doc: dict[str, object] = {
@@ -82,6 +101,7 @@ def phases_document(seg: Segmentation, *, extra: dict[str, object] | None = None
         "arm_signal": seg.arm_signal,
         "phases": [p.to_dict() for p in seg.phases],
         "events": [e.to_dict() for e in seg.events],
+        "activity": activity_runs(seg),
         "segment_config": seg.config.to_dict(),
         "generator": f"phaselabel {__version__}",
     }
