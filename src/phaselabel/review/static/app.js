@@ -1,0 +1,775 @@
+// phaselabel review page: plain JavaScript, no build step, no network beyond this server.
+"use strict";
+
+(() => {
+  const QUESTIONS = [
+    { id: "time", title: "Time divisions", stream: null,
+      text: "Do the row boundaries divide the motion fairly?" },
+    { id: "left", title: "Left arm", stream: "left",
+      text: "Does each active left-arm row describe the action and its target correctly?" },
+    { id: "right", title: "Right arm", stream: "right",
+      text: "Does each active right-arm row describe the action and its target correctly?" },
+    { id: "base", title: "Robot body", stream: "base",
+      text: "Does each active robot-body row describe the movement and its destination correctly?" },
+  ];
+  const CHOICES = [
+    { id: "fair", label: "Fair", key: "f" },
+    { id: "not_fair", label: "Not fair", key: "n" },
+    { id: "cannot_judge", label: "Cannot judge", key: "c" },
+  ];
+  const STREAMS = [
+    { id: "left", title: "Left arm" },
+    { id: "right", title: "Right arm" },
+    { id: "base", title: "Robot body" },
+  ];
+  const PROFILE_LABELS = {
+    none: "None", some: "Some", regular: "Regular", no: "No", yes: "Yes",
+  };
+  const SYNC_TOLERANCE_S = 0.2;
+  const RETRY_MAX_MS = 10000;
+
+  const $ = (id) => document.getElementById(id);
+  const el = (tag, cls, text) => {
+    const e = document.createElement(tag);
+    if (cls) e.className = cls;
+    if (text !== undefined && text !== null) e.textContent = text;
+    return e;
+  };
+  const fmt = (t) => (Math.round(t * 10) / 10).toFixed(1);
+
+  const state = {
+    study: null,
+    reviewer: null,
+    clips: [],
+    pos: 0,
+    clip: null,
+    episode: null,
+    episodes: {},
+    answers: {},
+    activeQ: null,
+    focusStream: "left",
+    loop: null,
+    player: null,
+    current: { left: -1, right: -1, base: -1 },
+    retryMs: 1000,
+    flushing: false,
+    retryTimer: null,
+  };
+  window.review = state;  // for tests and curious reviewers
+
+  // ------------------------------------------------------------------ server
+  async function api(method, path, body) {
+    const opts = { method, headers: {}, credentials: "same-origin" };
+    if (body !== undefined) {
+      opts.headers["Content-Type"] = "application/json";
+      opts.body = JSON.stringify(body);
+    }
+    const res = await fetch(path, opts);
+    let data = null;
+    try { data = await res.json(); } catch (_) { data = null; }
+    if (!res.ok) {
+      const err = new Error((data && data.error) || `${method} ${path}: HTTP ${res.status}`);
+      err.status = res.status;
+      throw err;
+    }
+    return data;
+  }
+
+  function toast(message, kind) {
+    const t = $("toast");
+    t.textContent = message;
+    t.dataset.kind = kind || "info";
+    t.hidden = false;
+    clearTimeout(toast.timer);
+    toast.timer = setTimeout(() => { t.hidden = true; }, 4000);
+  }
+
+  // ------------------------------------------------------------------ unsent answers (kept in localStorage)
+  const pendingKey = () => `phaselabel.review.pending.${state.reviewer.reviewer_id}`;
+  function loadPending() {
+    try { return JSON.parse(localStorage.getItem(pendingKey()) || "{}"); } catch (_) { return {}; }
+  }
+  function savePending(p) { localStorage.setItem(pendingKey(), JSON.stringify(p)); }
+  function newClientId() {
+    if (window.crypto && crypto.randomUUID) return crypto.randomUUID();
+    return `${Date.now()}-${Math.random().toString(16).slice(2)}`;
+  }
+
+  function queueAnswers(clipId, answers) {
+    const p = loadPending();
+    const entry = p[clipId] || { answers: {} };
+    Object.assign(entry.answers, answers);
+    entry.client_id = newClientId();
+    p[clipId] = entry;
+    savePending(p);
+    showSaveState();
+    flush();
+  }
+
+  function showSaveState(error) {
+    const n = Object.keys(loadPending()).length;
+    const box = $("save-status");
+    if (error) {
+      box.dataset.state = "error";
+      $("save-text").textContent = `${n} clip(s) unsent — retrying`;
+    } else if (n > 0) {
+      box.dataset.state = "pending";
+      $("save-text").textContent = `saving ${n} clip(s)…`;
+    } else {
+      box.dataset.state = "saved";
+      $("save-text").textContent = "all answers saved";
+    }
+  }
+
+  async function flush() {
+    if (state.flushing) return;
+    state.flushing = true;
+    clearTimeout(state.retryTimer);
+    let failed = false;
+    try {
+      for (const [clipId, entry] of Object.entries(loadPending())) {
+        try {
+          const res = await api("POST", "/api/answers", {
+            reviewer_id: state.reviewer.reviewer_id, clip_id: clipId,
+            answers: entry.answers, client_id: entry.client_id,
+          });
+          const p = loadPending();
+          if (p[clipId] && p[clipId].client_id === entry.client_id) delete p[clipId];
+          savePending(p);
+          updateClipProgress(clipId, res.answers);
+        } catch (err) {
+          if (err.status && err.status >= 400 && err.status < 500) {
+            // the server will never take this one: drop it and say why
+            const p = loadPending();
+            if (p[clipId] && p[clipId].client_id === entry.client_id) delete p[clipId];
+            savePending(p);
+            toast(`answer for ${clipId} not saved: ${err.message}`, "error");
+          } else {
+            failed = true;
+            break;
+          }
+        }
+      }
+    } finally {
+      state.flushing = false;
+    }
+    if (failed) {
+      showSaveState(true);
+      state.retryTimer = setTimeout(flush, state.retryMs);
+      state.retryMs = Math.min(RETRY_MAX_MS, state.retryMs * 2);
+    } else {
+      state.retryMs = 1000;
+      showSaveState(false);
+      if (Object.keys(loadPending()).length) flush();
+    }
+  }
+  window.addEventListener("online", () => { state.retryMs = 1000; flush(); });
+
+  // ------------------------------------------------------------------ the player (head video is the clock)
+  function makePlayer(head, wrists, fps) {
+    const hasVideo = !!head.src;
+    let vTime = 0, vPaused = true, vRate = 1, vLast = 0;
+    const p = {
+      get time() {
+        if (hasVideo) return head.currentTime;
+        if (!vPaused) { const now = performance.now(); vTime += (now - vLast) / 1000 * vRate; vLast = now; }
+        return vTime;
+      },
+      get paused() { return hasVideo ? head.paused : vPaused; },
+      seek(t) {
+        if (hasVideo) { head.currentTime = t; for (const w of wrists) w.currentTime = t; }
+        else { vTime = t; vLast = performance.now(); }
+      },
+      play() {
+        if (hasVideo) {
+          head.play().catch(() => {});
+          for (const w of wrists) w.play().catch(() => {});
+        } else { vPaused = false; vLast = performance.now(); }
+      },
+      pause() {
+        if (hasVideo) { head.pause(); for (const w of wrists) w.pause(); }
+        else { p.time; vPaused = true; }
+      },
+      set rate(r) { vRate = r; head.playbackRate = r; for (const w of wrists) w.playbackRate = r; },
+      sync() {
+        if (!hasVideo) return;
+        for (const w of wrists) {
+          if (w.readyState < 1) continue;
+          if (Math.abs(w.currentTime - head.currentTime) > SYNC_TOLERANCE_S) w.currentTime = head.currentTime;
+          if (head.paused !== w.paused) { if (head.paused) w.pause(); else w.play().catch(() => {}); }
+        }
+      },
+      frame: 1 / (fps || 15),
+    };
+    return p;
+  }
+
+  // ------------------------------------------------------------------ rendering
+  const frac = (t) => (t - state.clip.start_s) / (state.clip.end_s - state.clip.start_s);
+  const pct = (t) => `${Math.max(0, Math.min(1, frac(t))) * 100}%`;
+
+  function rowsInClip(stream) {
+    const c = state.clip;
+    return state.episode.streams[stream]
+      .map((r, i) => ({ ...r, i }))
+      .filter((r) => r.start_s < c.end_s && r.end_s > c.start_s);
+  }
+
+  function rowLabel(r) {
+    if (r.kind === "idle") return "idle";
+    const words = [r.verb && r.verb !== r.kind ? r.verb : null, r.object].filter(Boolean).join(" ");
+    return words ? `${r.kind} · ${words}` : r.kind;
+  }
+
+  function segment(lane, start, end, cls, label, title) {
+    const s = el("div", `seg ${cls}`);
+    s.style.left = pct(start);
+    s.style.width = `calc(${(Math.min(1, frac(end)) - Math.max(0, frac(start))) * 100}% - 2px)`;
+    s.dataset.start = start;
+    s.dataset.end = end;
+    s.title = title;
+    s.appendChild(el("span", "seg-label", label));
+    lane.appendChild(s);
+    return s;
+  }
+
+  function renderTimeline() {
+    const tracks = $("tracks");
+    tracks.textContent = "";
+    const c = state.clip;
+    for (const s of STREAMS) {
+      const row = el("div", "track");
+      row.dataset.stream = s.id;
+      const label = el("div", "track-label", s.title);
+      if (c.idle[s.id]) label.appendChild(el("span", "idle-tag", "idle"));
+      row.appendChild(label);
+      const lane = el("div", "lane");
+      lane.id = `lane-${s.id}`;
+      for (const r of rowsInClip(s.id)) {
+        const seg = segment(lane, Math.max(r.start_s, c.start_s), Math.min(r.end_s, c.end_s), `kind-${r.kind}`,
+          rowLabel(r), `${r.kind}: ${r.description}\n${fmt(r.start_s)}–${fmt(r.end_s)} s`);
+        seg.dataset.row = r.i;
+        seg.dataset.stream = s.id;
+        seg.dataset.rowStart = r.start_s;
+        seg.dataset.rowEnd = r.end_s;
+      }
+      if (s.id !== "base") {
+        for (const e of state.episode.events.filter((e) => e.arm === s.id && e.t_s >= c.start_s && e.t_s < c.end_s)) {
+          const tick = el("div", `event event-${e.kind}`);
+          tick.style.left = pct(e.t_s);
+          tick.title = `gripper ${e.kind} at ${fmt(e.t_s)} s`;
+          lane.appendChild(tick);
+        }
+      }
+      row.appendChild(lane);
+      tracks.appendChild(row);
+    }
+    const phaseRow = el("div", "track track-small");
+    phaseRow.appendChild(el("div", "track-label", "Phases"));
+    const phaseLane = el("div", "lane");
+    phaseLane.id = "lane-phases";
+    for (const ph of state.episode.phases.filter((p) => p.start_s < c.end_s && p.end_s > c.start_s)) {
+      const seg = segment(phaseLane, Math.max(ph.start_s, c.start_s), Math.min(ph.end_s, c.end_s),
+        `phase-${ph.label}`, ph.label, `phase ${ph.index}: ${ph.label} ${(ph.context || []).join(", ")}`);
+      seg.dataset.rowStart = ph.start_s;
+    }
+    phaseRow.appendChild(phaseLane);
+    tracks.appendChild(phaseRow);
+    const refs = state.episode.reference.filter((r) => r.level !== "task" && r.start_s < c.end_s && r.end_s > c.start_s);
+    if (refs.length) {
+      const refRow = el("div", "track track-small");
+      refRow.appendChild(el("div", "track-label", "Reference"));
+      const refLane = el("div", "lane");
+      refLane.id = "lane-reference";
+      for (const r of refs) {
+        const seg = segment(refLane, Math.max(r.start_s, c.start_s), Math.min(r.end_s, c.end_s), "ref", r.text,
+          `${r.level}: ${r.text}`);
+        seg.dataset.rowStart = r.start_s;
+      }
+      refRow.appendChild(refLane);
+      tracks.appendChild(refRow);
+    }
+    const axis = $("axis");
+    axis.textContent = "";
+    const span = c.end_s - c.start_s;
+    const step = span > 60 ? 10 : span > 25 ? 5 : span > 8 ? 2 : 1;
+    for (let t = Math.ceil(c.start_s / step) * step; t <= c.end_s + 1e-6; t += step) {
+      const tick = el("div", "tick", `${t}s`);
+      tick.style.left = pct(t);
+      axis.appendChild(tick);
+    }
+    state.current = { left: -1, right: -1, base: -1 };
+  }
+
+  function renderQuestions() {
+    const box = $("questions");
+    box.textContent = "";
+    const hidden = new Set(state.clip.hidden);
+    for (const [n, q] of QUESTIONS.entries()) {
+      if (hidden.has(q.id)) continue;
+      const card = el("div", "question");
+      card.dataset.question = q.id;
+      card.addEventListener("click", () => setActive(q.id));
+      const head = el("div", "q-head");
+      head.appendChild(el("kbd", "q-key", String(n + 1)));
+      head.appendChild(el("span", "q-title", q.title));
+      card.appendChild(head);
+      card.appendChild(el("div", "q-text", q.text));
+      const row = el("div", "choices");
+      for (const ch of CHOICES) {
+        const b = el("button", `choice choice-${ch.id}`);
+        b.type = "button";
+        b.dataset.answer = ch.id;
+        b.appendChild(el("span", null, ch.label));
+        b.appendChild(el("kbd", null, ch.key.toUpperCase()));
+        b.addEventListener("click", (ev) => { ev.stopPropagation(); answer(q.id, ch.id); });
+        row.appendChild(b);
+      }
+      card.appendChild(row);
+      box.appendChild(card);
+    }
+    const notAsked = QUESTIONS.filter((q) => hidden.has(q.id)).map((q) => q.title);
+    $("not-asked").textContent = notAsked.length
+      ? `Not asked here (stream idle in this clip): ${notAsked.join(", ")}` : "";
+    if (!QUESTIONS.some((q) => !hidden.has(q.id))) {
+      $("questions").appendChild(el("div", "q-none", "Nothing moves in this clip: no question. Go on to the next clip."));
+    }
+    showAnswers();
+    const firstOpen = visibleQuestions().find((q) => !state.answers[q]) || visibleQuestions()[0] || null;
+    setActive(firstOpen);
+  }
+
+  const visibleQuestions = () => QUESTIONS.map((q) => q.id).filter((q) => !state.clip.hidden.includes(q));
+
+  function showAnswers() {
+    for (const card of document.querySelectorAll(".question")) {
+      const a = state.answers[card.dataset.question];
+      card.classList.toggle("answered", !!a);
+      for (const b of card.querySelectorAll(".choice")) b.classList.toggle("selected", b.dataset.answer === a);
+    }
+  }
+
+  function setActive(q) {
+    state.activeQ = q;
+    for (const card of document.querySelectorAll(".question")) card.classList.toggle("active", card.dataset.question === q);
+    const stream = QUESTIONS.find((x) => x.id === q);
+    if (stream && stream.stream) setFocus(stream.stream);
+  }
+
+  function setFocus(stream) {
+    state.focusStream = stream;
+    for (const t of document.querySelectorAll(".track")) t.classList.toggle("focused", t.dataset.stream === stream);
+  }
+
+  function answer(q, a) {
+    if (!visibleQuestions().includes(q)) return;
+    state.answers[q] = a;
+    showAnswers();
+    queueAnswers(state.clip.clip_id, { [q]: a });
+    const vis = visibleQuestions();
+    const next = vis.slice(vis.indexOf(q) + 1).concat(vis).find((x) => !state.answers[x]);
+    setActive(next || q);
+    renderProgress();
+  }
+
+  function updateClipProgress(clipId, stored) {
+    const c = state.clips.find((x) => x.clip_id === clipId);
+    if (!c) return;
+    c.answered = Object.values(stored).filter((a) => a !== "not_applicable").length;
+    renderProgress();
+  }
+
+  function renderProgress() {
+    const done = state.clips.filter((c) => localDone(c) >= c.n_questions).length;
+    $("progress-text").textContent = `Clip ${state.pos + 1} of ${state.clips.length} · ${done} done`;
+    const strip = $("clip-strip");
+    if (strip.children.length !== state.clips.length) {
+      strip.textContent = "";
+      state.clips.forEach((c, i) => {
+        const d = el("button", "pip");
+        d.type = "button";
+        d.title = `clip ${i + 1}: episode ${c.episode_index}, ${fmt(c.start_s)}–${fmt(c.end_s)} s`;
+        d.addEventListener("click", () => openClip(i));
+        strip.appendChild(d);
+      });
+    }
+    state.clips.forEach((c, i) => {
+      const d = strip.children[i];
+      d.classList.toggle("done", localDone(c) >= c.n_questions);
+      d.classList.toggle("partial", localDone(c) > 0 && localDone(c) < c.n_questions);
+      d.classList.toggle("here", i === state.pos);
+    });
+  }
+
+  function localDone(c) {
+    if (state.clip && c.clip_id === state.clip.clip_id) {
+      return visibleQuestions().filter((q) => state.answers[q]).length;
+    }
+    const pend = loadPending()[c.clip_id];
+    return pend ? Math.max(c.answered, Object.keys(pend.answers).length) : c.answered;
+  }
+
+  // ------------------------------------------------------------------ per-frame update
+  function rowAt(stream, t) {
+    const rows = state.episode.streams[stream];
+    for (let i = 0; i < rows.length; i++) if (rows[i].start_s <= t && t < rows[i].end_s) return i;
+    return t >= state.clip.end_s && rows.length ? rows.length - 1 : -1;
+  }
+
+  function renderNow(t) {
+    const now = $("now");
+    if (!now.dataset.built) {
+      now.textContent = "";
+      for (const s of STREAMS) {
+        const box = el("div", "now-row");
+        box.dataset.stream = s.id;
+        const top = el("div", "now-top");
+        top.appendChild(el("span", "now-title", s.title));
+        top.appendChild(el("span", "badge", ""));
+        top.appendChild(el("span", "now-span", ""));
+        box.appendChild(top);
+        const desc = el("div", "now-desc", "");
+        desc.addEventListener("click", () => desc.classList.toggle("open"));
+        box.appendChild(desc);
+        now.appendChild(box);
+      }
+      now.dataset.built = "1";
+    }
+    for (const s of STREAMS) {
+      const i = rowAt(s.id, t);
+      if (i === state.current[s.id]) continue;
+      state.current[s.id] = i;
+      const box = now.querySelector(`.now-row[data-stream="${s.id}"]`);
+      const r = state.episode.streams[s.id][i];
+      box.querySelector(".badge").textContent = r ? r.kind : "";
+      box.querySelector(".badge").className = `badge kind-${r ? r.kind : "none"}`;
+      box.querySelector(".now-span").textContent = r ? `${fmt(r.start_s)}–${fmt(r.end_s)} s` : "";
+      const desc = box.querySelector(".now-desc");
+      desc.textContent = r ? r.description : "—";
+      desc.title = r ? r.description : "";
+      for (const seg of document.querySelectorAll(`#lane-${s.id} .seg`)) {
+        seg.classList.toggle("current", Number(seg.dataset.row) === i);
+      }
+    }
+  }
+
+  function tick() {
+    const p = state.player;
+    if (p && state.clip) {
+      let t = p.time;
+      if (state.loop && !p.paused && t >= state.loop.end) { p.seek(state.loop.start); t = state.loop.start; }
+      if (!p.paused && t >= state.clip.end_s) { p.pause(); p.seek(state.clip.end_s - p.frame / 2); t = p.time; }
+      if (t < state.clip.start_s - 0.05) { p.seek(state.clip.start_s); t = state.clip.start_s; }
+      p.sync();
+      $("playhead").style.left = `calc(var(--label-w) + (100% - var(--label-w) - var(--pad)) * ${Math.max(0, Math.min(1, frac(t)))})`;
+      $("clock").textContent = `${fmt(t - state.clip.start_s)} / ${fmt(state.clip.end_s - state.clip.start_s)} s  ·  episode ${fmt(t)} s`;
+      $("overlay-time").textContent = `${fmt(t)} s`;
+      $("play-label").textContent = p.paused ? "Play" : "Pause";
+      renderNow(t);
+    }
+    requestAnimationFrame(tick);
+  }
+
+  // ------------------------------------------------------------------ controls
+  function seek(t) {
+    const c = state.clip;
+    const target = Math.max(c.start_s, Math.min(c.end_s - state.player.frame / 2, t));
+    state.player.seek(target);
+  }
+  function togglePlay() {
+    const p = state.player;
+    if (p.paused) {
+      if (p.time >= state.clip.end_s - p.frame) seek(state.loop ? state.loop.start : state.clip.start_s);
+      p.play();
+    } else p.pause();
+  }
+  function step(dt) { state.player.pause(); seek(state.player.time + dt); }
+  function jumpRow(dir) {
+    const rows = rowsInClip(state.focusStream);
+    const t = state.player.time;
+    const starts = rows.map((r) => Math.max(r.start_s, state.clip.start_s));
+    let target;
+    if (dir > 0) target = starts.find((s) => s > t + 1e-3);
+    else target = starts.filter((s) => s < t - 0.25).pop();
+    if (target === undefined) target = dir > 0 ? null : state.clip.start_s;
+    if (target !== null) seek(target);
+  }
+  function toggleLoop() {
+    if (state.loop) { state.loop = null; renderLoop(); return; }
+    const i = rowAt(state.focusStream, state.player.time);
+    const r = state.episode.streams[state.focusStream][i];
+    if (!r) return;
+    state.loop = { start: Math.max(r.start_s, state.clip.start_s), end: Math.min(r.end_s, state.clip.end_s), stream: state.focusStream };
+    renderLoop();
+    seek(state.loop.start);
+    state.player.play();
+  }
+  function renderLoop() {
+    const band = $("loopband");
+    $("btn-loop").classList.toggle("on", !!state.loop);
+    if (!state.loop) { band.hidden = true; return; }
+    band.hidden = false;
+    const lw = "var(--label-w)", inner = "(100% - var(--label-w) - var(--pad))";
+    band.style.left = `calc(${lw} + ${inner} * ${frac(state.loop.start)})`;
+    band.style.width = `calc(${inner} * ${frac(state.loop.end) - frac(state.loop.start)})`;
+  }
+
+  function laneClick(ev) {
+    const seg = ev.target.closest(".seg");
+    const lane = ev.target.closest(".lane");
+    if (!lane) return;
+    if (seg && seg.dataset.stream) setFocus(seg.dataset.stream);
+    if (seg && seg.dataset.rowStart !== undefined) {
+      seek(Math.max(Number(seg.dataset.rowStart), state.clip.start_s));
+      return;
+    }
+    const box = lane.getBoundingClientRect();
+    const f = (ev.clientX - box.left) / box.width;
+    seek(state.clip.start_s + f * (state.clip.end_s - state.clip.start_s));
+  }
+  function axisSeek(ev) {
+    const box = $("axis").getBoundingClientRect();
+    const f = Math.max(0, Math.min(1, (ev.clientX - box.left) / box.width));
+    seek(state.clip.start_s + f * (state.clip.end_s - state.clip.start_s));
+  }
+
+  function onKey(ev) {
+    if (ev.target && ["INPUT", "SELECT", "TEXTAREA"].includes(ev.target.tagName)) return;
+    if (!$("login").hidden || !$("profile").hidden) return;
+    if (!$("help").hidden) { if (ev.key === "Escape" || ev.key === "?") $("help").hidden = true; return; }
+    if (!state.clip) return;
+    const k = ev.key;
+    let handled = true;
+    if (k === " ") togglePlay();
+    else if (k === "ArrowLeft") step(ev.shiftKey ? -1 : -state.player.frame);
+    else if (k === "ArrowRight") step(ev.shiftKey ? 1 : state.player.frame);
+    else if (k === "[") jumpRow(-1);
+    else if (k === "]") jumpRow(1);
+    else if (k === "l" || k === "L") toggleLoop();
+    else if (k === "Escape") { state.loop = null; renderLoop(); }
+    else if (["1", "2", "3", "4"].includes(k)) {
+      const q = QUESTIONS[Number(k) - 1].id;
+      if (visibleQuestions().includes(q)) setActive(q);
+    } else if (["f", "n", "c", "F", "N", "C"].includes(k) && !ev.ctrlKey && !ev.metaKey) {
+      const ch = CHOICES.find((c) => c.key === k.toLowerCase());
+      if (state.activeQ) answer(state.activeQ, ch.id);
+    } else if (k === "Enter") openClip(state.pos + (ev.shiftKey ? -1 : 1));
+    else if (k === "?") $("help").hidden = false;
+    else handled = false;
+    if (handled) ev.preventDefault();
+  }
+
+  // ------------------------------------------------------------------ clips
+  async function loadEpisode(index) {
+    if (!state.episodes[index]) state.episodes[index] = await api("GET", `/api/episodes/${index}`);
+    return state.episodes[index];
+  }
+
+  function setUpVideos(ep) {
+    const head = $("video-head");
+    const wristBox = $("wrists");
+    wristBox.textContent = "";
+    const cams = ep.cameras;
+    const headCam = cams.find((c) => c.name === "head") || cams[0];
+    const wrists = [];
+    if (headCam) {
+      if (head.dataset.src !== headCam.url) { head.src = headCam.url; head.dataset.src = headCam.url; }
+      head.hidden = false;
+      $("novideo").hidden = true;
+    } else {
+      head.removeAttribute("src");
+      head.dataset.src = "";
+      head.load();
+      head.hidden = true;
+      $("novideo").hidden = false;
+    }
+    for (const cam of cams.filter((c) => c !== headCam)) {
+      const fig = el("figure", "wrist");
+      const v = el("video");
+      v.muted = true;
+      v.playsInline = true;
+      v.preload = "auto";
+      v.src = cam.url;
+      v.id = `video-${cam.name}`;
+      fig.appendChild(v);
+      fig.appendChild(el("figcaption", null, cam.name.replace("_", " ")));
+      wristBox.appendChild(fig);
+      wrists.push(v);
+    }
+    state.player = makePlayer(head, wrists, ep.fps);
+    state.player.rate = Number($("speed").value);
+  }
+
+  async function openClip(i) {
+    if (i < 0 || i >= state.clips.length) {
+      if (i >= state.clips.length) toast("That was the last clip. Thank you!", "info");
+      return;
+    }
+    if (state.player) state.player.pause();
+    state.pos = i;
+    const clip = state.clips[i];
+    const url = new URL(location.href);
+    url.searchParams.set("clip", clip.clip_id);
+    history.replaceState(null, "", url);
+    const [ep, stored] = await Promise.all([
+      loadEpisode(clip.episode_index),
+      api("GET", `/api/reviewers/${encodeURIComponent(state.reviewer.reviewer_id)}/answers/${encodeURIComponent(clip.clip_id)}`),
+    ]);
+    const switching = !state.episode || state.episode.episode_index !== ep.episode_index;
+    state.clip = clip;
+    state.episode = ep;
+    state.loop = null;
+    state.answers = {};
+    for (const [q, a] of Object.entries(stored.answers)) if (a !== "not_applicable") state.answers[q] = a;
+    const pend = loadPending()[clip.clip_id];
+    if (pend) Object.assign(state.answers, pend.answers);
+    if (switching || !state.player) setUpVideos(ep);
+    $("now").dataset.built = "";
+    $("clip-info").textContent = "";
+    $("clip-info").appendChild(el("div", "task", ep.task || `episode ${ep.episode_index}`));
+    $("clip-info").appendChild(el("div", "sub",
+      `episode ${ep.episode_index} · ${fmt(clip.start_s)}–${fmt(clip.end_s)} s of ${fmt(ep.duration_s)} s`));
+    renderTimeline();
+    renderQuestions();
+    renderLoop();
+    renderProgress();
+    seek(clip.start_s);
+    if (clip.hidden.length && !Object.keys(stored.answers).length) queueAnswers(clip.clip_id, {});
+    document.body.dataset.clip = clip.clip_id;
+  }
+
+  // ------------------------------------------------------------------ reviewer set-up
+  function askProfile() {
+    return new Promise((resolve) => {
+      const form = $("profile-form");
+      const levels = {
+        robotics_experience: state.study.experience_levels,
+        annotation_experience: state.study.experience_levels,
+        dataset_familiarity: state.study.familiarity,
+      };
+      for (const fs of form.querySelectorAll("fieldset")) {
+        for (const old of fs.querySelectorAll("label")) old.remove();
+        for (const v of levels[fs.dataset.field]) {
+          const lab = el("label", "pill");
+          const inp = el("input");
+          inp.type = "radio";
+          inp.name = fs.dataset.field;
+          inp.value = v;
+          inp.required = true;
+          lab.appendChild(inp);
+          lab.appendChild(el("span", null, PROFILE_LABELS[v] || v));
+          fs.appendChild(lab);
+        }
+      }
+      $("profile").hidden = false;
+      form.onsubmit = async (ev) => {
+        ev.preventDefault();
+        const data = Object.fromEntries(new FormData(form).entries());
+        try {
+          state.reviewer = await api("PUT", `/api/reviewers/${encodeURIComponent(state.reviewer.reviewer_id)}/profile`, data);
+          $("profile").hidden = true;
+          resolve();
+        } catch (err) { $("profile-error").textContent = err.message; }
+      };
+    });
+  }
+
+  function askLogin() {
+    return new Promise((resolve) => {
+      $("login").hidden = false;
+      $("login-id").value = localStorage.getItem("phaselabel.review.last") || "";
+      $("login-id").focus();
+      $("login-form").onsubmit = async (ev) => {
+        ev.preventDefault();
+        try {
+          const r = await api("POST", "/api/reviewers", { reviewer_id: $("login-id").value.trim(), name: $("login-name").value.trim() });
+          $("login").hidden = true;
+          resolve(r);
+        } catch (err) { $("login-error").textContent = err.message; }
+      };
+    });
+  }
+
+  async function start() {
+    const params = new URLSearchParams(location.search);
+    if (params.has("token")) {  // the server set a cookie; keep the token out of the address bar
+      const url = new URL(location.href);
+      url.searchParams.delete("token");
+      history.replaceState(null, "", url);
+    }
+    state.study = await api("GET", "/api/study");
+    let rid = params.get("reviewer");
+    let rec = null;
+    if (rid) {
+      try { rec = await api("POST", "/api/reviewers", { reviewer_id: rid }); } catch (err) { toast(err.message, "error"); }
+    }
+    if (!rec) rec = await askLogin();
+    rid = rec.reviewer_id;
+    localStorage.setItem("phaselabel.review.last", rid);
+    const url = new URL(location.href);
+    url.searchParams.set("reviewer", rid);
+    history.replaceState(null, "", url);
+    state.reviewer = rec;
+    if (!rec.profile) await askProfile();
+    const full = await api("GET", `/api/reviewers/${encodeURIComponent(rid)}`);
+    state.reviewer = full;
+    state.clips = full.clips;
+    $("who").textContent = full.name ? `${full.name} (${rid})` : rid;
+    $("app").hidden = false;
+    showSaveState(false);
+    flush();
+    const want = params.get("clip");
+    let i = state.clips.findIndex((c) => c.clip_id === want);
+    if (i < 0) i = Math.max(0, state.clips.findIndex((c) => localDone(c) < c.n_questions));
+    await openClip(i);
+    document.body.dataset.ready = "1";
+  }
+
+  function renderLegend() {
+    const box = $("legend");
+    box.textContent = "";
+    const kinds = ["approach", "grasp", "hold", "release", "retract", "contact", "tool-use", "idle", "navigate", "turn"];
+    for (const k of kinds) {
+      const item = el("span", "legend-item");
+      item.appendChild(el("span", `swatch kind-${k}`));
+      item.appendChild(document.createTextNode(k));
+      box.appendChild(item);
+    }
+    const ev = el("span", "legend-item");
+    ev.appendChild(el("span", "swatch event-close"));
+    ev.appendChild(document.createTextNode("gripper closes (dashed: opens)"));
+    box.appendChild(ev);
+    box.appendChild(el("span", "legend-hint", "press ? for keyboard shortcuts"));
+  }
+
+  // ------------------------------------------------------------------ wiring
+  renderLegend();
+  $("btn-play").addEventListener("click", togglePlay);
+  $("btn-back").addEventListener("click", (e) => step(e.shiftKey ? -1 : -state.player.frame));
+  $("btn-fwd").addEventListener("click", (e) => step(e.shiftKey ? 1 : state.player.frame));
+  $("btn-prev-row").addEventListener("click", () => jumpRow(-1));
+  $("btn-next-row").addEventListener("click", () => jumpRow(1));
+  $("btn-loop").addEventListener("click", toggleLoop);
+  $("btn-prev-clip").addEventListener("click", () => openClip(state.pos - 1));
+  $("btn-next-clip").addEventListener("click", () => openClip(state.pos + 1));
+  $("speed").addEventListener("change", () => { state.player.rate = Number($("speed").value); $("speed").blur(); });
+  $("tracks").addEventListener("click", laneClick);
+  $("axis").addEventListener("mousedown", (ev) => {
+    axisSeek(ev);
+    const move = (e) => axisSeek(e);
+    const up = () => { window.removeEventListener("mousemove", move); window.removeEventListener("mouseup", up); };
+    window.addEventListener("mousemove", move);
+    window.addEventListener("mouseup", up);
+  });
+  $("video-head").addEventListener("click", togglePlay);
+  $("help-button").addEventListener("click", () => { $("help").hidden = false; });
+  $("help-close").addEventListener("click", () => { $("help").hidden = true; });
+  document.addEventListener("keydown", onKey);
+  // a clicked button gives the focus back, so that Space and Enter stay shortcuts and never re-click it
+  document.addEventListener("click", (e) => {
+    const b = e.target.closest && e.target.closest("button");
+    if (b && !b.closest("form")) setTimeout(() => b.blur(), 0);
+  }, true);
+  requestAnimationFrame(tick);
+  start().catch((err) => toast(`could not start: ${err.message}`, "error"));
+})();
