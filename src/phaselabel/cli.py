@@ -23,7 +23,7 @@ __all__ = ["main"]
 
 #: Modules that add their own subcommands: each has ``register(sub)`` taking the subparsers object
 #: and setting ``func`` on every parser it adds (kept apart so each command's code lives with its package).
-_COMMAND_MODULES: tuple[str, ...] = ()
+_COMMAND_MODULES: tuple[str, ...] = ("phaselabel.review.cli", "phaselabel.evaluate.cli")
 
 
 def _segment_config(args: argparse.Namespace) -> SegmentConfig:
@@ -210,60 +210,184 @@ def _cmd_reason(args: argparse.Namespace) -> int:
     first = next((o for o in summary.outcomes if o.ok and o.files), None)
     if first is not None:
         print(f"outputs: {out}/episode_XXXXXX/ (first: {out / first.files[-1]})")
-    print(f"summary: {out / 'reason_summary.json'}")
+    name = "reason_summary.json" if args.repeat == 0 else f"reason_summary_repeat{args.repeat}.json"
+    print(f"summary: {out / name}")
     return 1 if summary.failed else 0
+
+
+def _label_out(out: str, name: str) -> str:
+    """The output folder of dataset ``name`` of a several-dataset run: ``OUT/NAME`` (a path or a URL)."""
+    from phaselabel.batch.store import is_url
+
+    if is_url(out):
+        return f"{out.rstrip('/')}/{name}"
+    return str(Path(out) / name)
+
+
+def _label_datasets(args: argparse.Namespace) -> list[tuple[str, str]]:
+    """``(name, dataset)`` of every dataset the ``label`` arguments name (with ``--discover``: found below them)."""
+    from phaselabel.batch import discover_datasets
+
+    given = [args.dataset, *args.more_datasets]
+    if not args.discover:
+        named: list[tuple[str, str]] = []
+        taken: set[str] = set()
+        for ds in given:
+            base = Path(ds).name or ds
+            name, n = base, 1
+            while name in taken:
+                n += 1
+                name = f"{base}-{n}"
+            taken.add(name)
+            named.append((name, ds))
+        return named
+    found = []
+    for root in given:
+        for d in discover_datasets(root):
+            name = d.name if len(given) == 1 else f"{Path(root).name}/{d.name}"
+            found.append((name, str(d.path)))
+    return found
 
 
 def _cmd_label(args: argparse.Namespace) -> int:
-    from phaselabel.run import label_dataset
+    from tqdm import tqdm
 
-    run = _Session(args)
-    source, backend, out = run.source, run.backend, run.out
+    from phaselabel.batch import BackendSpec, BatchTaskConfig, DatasetJob, SourceSpec, make_executor, plan_run
+    from phaselabel.batch.runner import DatasetPlan, run_batch
+    from phaselabel.batch.store import is_url
+    from phaselabel.batch.tasks import EpisodeResult
+    from phaselabel.datasets.selection import select
+    from phaselabel.datasets.source import EpisodeSource, open_source
+
+    config = _reason_config(args)
+    backend = _backend(args, config)  # checks the flags (and says when no API key is set)
+    close = getattr(backend, "close", None)
+    if callable(close):
+        close()
+    spec = BackendSpec(
+        kind="openai" if backend.name == "openai" else "kinematic",
+        model=args.model,
+        base_url=args.base_url,
+        api_key=(os.environ.get(args.api_key_env) or None) if backend.visual else None,
+        structured=args.structured,
+    )
+    executor = make_executor(args.executor, workers=args.workers, address=args.address)
+    out: str = args.out
+    named = _label_datasets(args)
+    several = args.discover or len(named) > 1
+    if several and args.write_back:
+        raise ConfigError("--write-back applies to a run over one LeRobot dataset")
+    jobs: list[DatasetJob] = []
+    only: EpisodeSource | None = None
+    for name, ds in named:
+        source = open_source(ds, profile=args.profile, mapping=args.mapping)
+        for note in getattr(source, "notes", ()):
+            print(f"note: {note}" if not several else f"note: {name}: {note}", file=sys.stderr)
+        indices = select(source.indices(), args.episodes)
+        jobs.append(
+            DatasetJob(
+                name=name,
+                source=SourceSpec(dataset=ds, profile=args.profile, mapping=args.mapping),
+                out_dir=_label_out(out, name) if several else out,
+                indices=tuple(indices),
+            )
+        )
+        only = None if several else source
+    cache_path: str | None = None
+    if backend.visual and not args.no_cache:
+        if args.cache:
+            cache_path = args.cache
+        elif is_url(out):
+            raise ConfigError("--out is a URL: give --cache FILE, a local (or shared-disk) SQLite file")
+        else:
+            cache_path = str(Path(out) / "vl_cache.sqlite")
+    task_config = BatchTaskConfig(
+        backend=spec,
+        reason=config,
+        frames=FramesConfig(),
+        segment=_segment_config(args),
+        cache_path=cache_path,
+        figures=not args.no_figures,
+    )
+
+    def show_plan(plans: Sequence[DatasetPlan]) -> None:
+        todo = sum(len(p.todo) for p in plans)
+        done = sum(len(p.done) for p in plans)
+        if several or args.dry_run:
+            print(f"manifest: {len(plans)} dataset(s), {todo} episode(s) to label, {done} already done")
+            for p in plans:
+                print(f"  {p.job.name}: {len(p.todo)} to do, {len(p.done)} done ({len(p.job.indices)} selected)")
+
+    if args.dry_run:
+        show_plan(plan_run(jobs, force=args.force))
+        return 0
+    bar = tqdm(total=0, desc="label", unit="episode", disable=args.quiet or None)
+    n_failed = 0
+
+    def planned(plans: Sequence[DatasetPlan]) -> None:
+        show_plan(plans)
+        bar.total = sum(len(p.todo) for p in plans)
+        bar.refresh()
+
+    def finished(result: EpisodeResult) -> None:
+        nonlocal n_failed
+        n_failed += not result.ok
+        bar.update(1)
+        if n_failed:
+            bar.set_postfix(failed=n_failed)
+
     try:
-        summary = label_dataset(
-            source,
-            out,
-            indices=run.indices,
-            backend=backend,
-            reason_config=run.config,
-            frames=FramesConfig(),
-            config=_segment_config(args),
-            cache=run.cache,
+        batch = run_batch(
+            jobs,
+            config=task_config,
+            executor=executor,
             force=args.force,
-            figures=not args.no_figures,
-            progress=run.bars,
+            out_dir=out,
+            on_plan=planned,
+            on_result=finished,
         )
     finally:
-        run.close()
-    d = summary.to_dict()
-    rows = d["rows"]
-    assert isinstance(rows, dict)
-    print(
-        f"labelled {d['episodes_done']} episode(s) ({d['episodes_skipped']} already done, "
-        f"{d['episodes_failed']} failed): {d['phases']} phases -> rows base {rows.get('base', 0)}, "
-        f"left {rows.get('left', 0)}, right {rows.get('right', 0)}"
-    )
-    repairs = ", ".join(f"{k} {v}" for k, v in dict(d["repairs"]).items()) or "none"  # type: ignore[call-overload]
-    unknown = sum(summary.unknown_verbs.values())
-    print(f"  repairs applied: {repairs}; unknown verbs: {unknown}")
-    if summary.reasoning is not None:
-        r = summary.reasoning
+        bar.close()
+    for name, summary in zip(batch.names, batch.datasets, strict=True):
+        d = summary.to_dict()
+        rows = d["rows"]
+        assert isinstance(rows, dict)
+        head = f"{name}: " if several else ""
         print(
-            f"  reasoning with {backend.name} ({backend.model}): VL calls {r.get('vl_calls')}, cached hits "
-            f"{r.get('cached_hits')}, tokens in {r.get('tokens_in')}, out {r.get('tokens_out')}, "
-            f"estimated cost {r.get('estimated_cost', 0.0)}"
+            f"{head}labelled {d['episodes_done']} episode(s) ({d['episodes_skipped']} already done, "
+            f"{d['episodes_failed']} failed): {d['phases']} phases -> rows base {rows.get('base', 0)}, "
+            f"left {rows.get('left', 0)}, right {rows.get('right', 0)}"
         )
-    for index, error in summary.failed:
-        print(f"  episode {index}: {error}", file=sys.stderr)
-    print(f"outputs: {out}/episode_XXXXXX/streams.json, {out}/labels.jsonl, {out}/labels.csv")
-    print(f"summary: {out / 'run_summary.json'}")
-    if args.write_back:
+        repairs = ", ".join(f"{k} {v}" for k, v in dict(d["repairs"]).items()) or "none"  # type: ignore[call-overload]
+        unknown = sum(summary.unknown_verbs.values())
+        print(f"  repairs applied: {repairs}; unknown verbs: {unknown}")
+        if summary.reasoning is not None:
+            r = summary.reasoning
+            print(
+                f"  reasoning with {backend.name} ({backend.model}): VL calls {r.get('vl_calls')}, cached hits "
+                f"{r.get('cached_hits')}, tokens in {r.get('tokens_in')}, out {r.get('tokens_out')}, "
+                f"estimated cost {r.get('estimated_cost', 0.0)}"
+            )
+    done = sum(len(s.done) for s in batch.datasets)
+    print(
+        f"{done} episode(s) in {batch.wall_s:.1f} s ({done / max(batch.wall_s, 1e-9):.2f} episodes/s) with {executor!r}"
+    )
+    failures = batch.failed
+    if failures:
+        print(f"{len(failures)} episode(s) failed:", file=sys.stderr)
+    for name, index, error in failures:
+        print(f"  {name + ' ' if several else ''}episode {index}: {error}", file=sys.stderr)
+    where = f"{out}/NAME" if several else out
+    print(f"outputs: {where}/episode_XXXXXX/streams.json, {where}/labels.jsonl, {where}/labels.csv")
+    print(f"summary: {out.rstrip('/')}/run_summary.json, manifest: {out.rstrip('/')}/manifest.json")
+    if args.write_back and only is not None:
         from phaselabel.run import write_back_labels
 
-        labelled = sorted(set(summary.done) | set(summary.skipped))
-        dest = write_back_labels(source, out, args.write_back, indices=labelled)
+        s = batch.datasets[0]
+        labelled = sorted(set(s.done) | set(s.skipped))
+        dest = write_back_labels(only, out, args.write_back, indices=labelled)
         print(f"labelled copy of the dataset: {dest}")
-    return 1 if summary.failed else 0
+    return 1 if failures else 0
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
@@ -376,6 +500,31 @@ def build_parser() -> argparse.ArgumentParser:
         "repaired base/left/right label streams. Finished episodes are skipped unless --force.",
     )
     _add_reason_args(lab)
+    lab.add_argument(
+        "more_datasets",
+        nargs="*",
+        metavar="DATASET",
+        help="more datasets for the same run: each is labelled into DIR/NAME/ (NAME: the folder's name)",
+    )
+    lab.add_argument(
+        "--discover",
+        action="store_true",
+        help="DATASET is a root folder: label every LeRobot/RLDS dataset below it, into DIR/RELATIVE/PATH/",
+    )
+    lab.add_argument(
+        "--executor",
+        choices=("local", "ray", "inline"),
+        default="local",
+        help="local: a process pool on this machine (default); ray: tasks on a Ray cluster (--address); "
+        "inline: this process only",
+    )
+    lab.add_argument(
+        "--workers", type=int, default=None, help="worker processes for --executor local (default: one per CPU)"
+    )
+    lab.add_argument(
+        "--address", default=None, help="Ray cluster for --executor ray: auto (default) or ray://HOST:10001"
+    )
+    lab.add_argument("--dry-run", action="store_true", help="print the manifest (what would be labelled) and stop")
     lab.add_argument("--force", action="store_true", help="redo episodes whose streams.json exists")
     lab.add_argument("--no-figures", action="store_true", help="write no streams.png")
     lab.add_argument(

@@ -1,4 +1,7 @@
-"""Batch orchestration: run a stage over the selected episodes of a source, isolating failures."""
+"""Run a stage over the selected episodes of a source, isolating failures; one episode's whole ``label`` job.
+
+The batch machinery (executors, resume, progress, several datasets) is :mod:`phaselabel.batch`.
+"""
 
 from __future__ import annotations
 
@@ -10,7 +13,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from phaselabel import __version__
-from phaselabel.config import SegmentConfig
+from phaselabel.config import FramesConfig, ReasonConfig, SegmentConfig
 from phaselabel.datasets.source import EpisodeSource
 from phaselabel.episode import Episode
 from phaselabel.errors import PhaselabelError
@@ -20,18 +23,22 @@ from phaselabel.segment.pipeline import Segmentation, segment_episode
 
 if TYPE_CHECKING:
     from phaselabel.aggregate.streams import AggregationReport
-    from phaselabel.config import FramesConfig, ReasonConfig
+    from phaselabel.batch.executors import Executor
+    from phaselabel.batch.tasks import BackendSpec, SourceSpec
     from phaselabel.reason.backends.base import Backend
     from phaselabel.reason.cache import ResponseCache
-    from phaselabel.reason.run import ReasonProgress
+    from phaselabel.reason.limits import RequestLimiter
+    from phaselabel.reason.run import ReasonProgress, ReasonTotals
 
 __all__ = [
+    "EpisodeLabels",
     "EpisodeOutcome",
     "LabelSummary",
     "RunSummary",
     "episode_dir",
     "label_dataset",
     "label_episode",
+    "label_one",
     "segment_dataset",
     "segment_one",
     "write_back_labels",
@@ -193,7 +200,10 @@ def segment_dataset(
 
 @dataclass
 class LabelSummary:
-    """What one ``label`` run did: reasoning totals plus the aggregation counts.
+    """What one ``label`` run did for one dataset: reasoning totals plus the aggregation counts.
+
+    Only counts, episode indices and failures are kept (no per-episode documents), so the summary of a
+    10,000-episode run stays small.
 
     Attributes:
         source: the dataset's name.
@@ -205,7 +215,8 @@ class LabelSummary:
         rows: rows written per stream.
         rules: aggregation rule -> number of applications.
         unknown_verbs: verb -> number of arm answers whose verb the lexicon does not know.
-        reasoning: the reasoning stage's summary (``reason_summary.json``), when it ran.
+        reasoning: the reasoning stage's totals (calls, cache hits, tokens, cost), when it ran.
+        wall_s: wall time of the run, seconds.
     """
 
     source: str
@@ -218,6 +229,7 @@ class LabelSummary:
     rules: dict[str, int] = field(default_factory=dict)
     unknown_verbs: dict[str, int] = field(default_factory=dict)
     reasoning: dict[str, object] | None = None
+    wall_s: float = 0.0
 
     def to_dict(self) -> dict[str, object]:
         """JSON-ready summary (``run_summary.json``)."""
@@ -233,8 +245,9 @@ class LabelSummary:
             "repairs": {k: v for k, v in sorted(self.rules.items()) if k.startswith("R")},
             "rules": dict(sorted(self.rules.items())),
             "unknown_verbs": dict(sorted(self.unknown_verbs.items())),
-            "failures": [{"episode_index": i, "error": e} for i, e in self.failed],
+            "failures": [{"episode_index": i, "error": e} for i, e in sorted(self.failed)],
             "reasoning": self.reasoning,
+            "wall_s": round(self.wall_s, 3),
         }
 
 
@@ -246,6 +259,84 @@ def _streams_done(folder: Path) -> bool:
     except PhaselabelError:
         return False
     return True
+
+
+@dataclass(frozen=True)
+class EpisodeLabels:
+    """What :func:`label_one` wrote for one episode.
+
+    Attributes:
+        files: the files written.
+        phases: phases referenced by the streams.
+        events: gripper events of the segmentation.
+        rows: rows per stream.
+        report: the aggregation's rule and unknown-verb counts.
+        reasoning: the reasoning stage's counts (calls, cache hits, tokens) of this episode.
+    """
+
+    files: list[Path]
+    phases: int
+    events: int
+    rows: dict[str, int]
+    report: AggregationReport
+    reasoning: ReasonTotals
+
+
+def _aggregate_and_write(
+    episode: Episode, seg: Segmentation, folder: Path, *, figures: bool
+) -> tuple[list[Path], AggregationReport, dict[str, int], int]:
+    """Aggregate ``folder/reasoning.json`` with the phases; write ``streams.json``, ``labels.eaf``, figures."""
+    from phaselabel.aggregate.streams import aggregate
+    from phaselabel.export.eaf import write_eaf
+    from phaselabel.export.reasoning import read_reasoning
+    from phaselabel.export.streams import write_streams
+
+    reasoning = read_reasoning(folder / "reasoning.json")
+    if len(reasoning.phases) != len(seg.phases):
+        raise PhaselabelError(
+            f"{folder / 'reasoning.json'} has {len(reasoning.phases)} phases but the segmentation has "
+            f"{len(seg.phases)}; rerun with --force"
+        )
+    result = aggregate(
+        seg.phases,
+        [p.answer for p in reasoning.phases],
+        [p.provenance for p in reasoning.phases],
+        seg.events,
+        timestamps=episode.timestamps,
+        fps=episode.fps,
+    )
+    extra = {"backend": reasoning.backend, "model": reasoning.model, "visual": reasoning.visual}
+    written = [
+        write_streams(
+            folder / "streams.json",
+            episode.episode_index,
+            episode.episode_id,
+            episode.fps,
+            episode.n_frames,
+            result.streams,
+            extra=extra,
+        ),
+        write_eaf(folder / "labels.eaf", result.streams, phases=seg.phases, references=episode.reference),
+    ]
+    if figures:
+        from phaselabel import plots
+
+        written += plots.write_figures(seg, folder, reference=episode.reference)
+        plot_streams = getattr(plots, "plot_streams", None)
+        if plot_streams is not None:
+            written.append(
+                plot_streams(
+                    seg.phases,
+                    [p.answer for p in reasoning.phases],
+                    result.streams,
+                    folder / "streams.png",
+                    reference=episode.reference,
+                    title=f"Episode {episode.episode_id}: phases and label streams",
+                )
+            )
+    rows = {stream: len(r) for stream, r in result.streams.items()}
+    n_phases = len({pid for r in result.streams.values() for row in r for pid in row.phase_ids})
+    return written, result.report, rows, n_phases
 
 
 def label_episode(
@@ -262,145 +353,164 @@ def label_episode(
     Raises:
         PhaselabelError: ``reasoning.json`` is missing or does not match the phases.
     """
-    from phaselabel.aggregate.streams import aggregate
-    from phaselabel.export.eaf import write_eaf
-    from phaselabel.export.reasoning import read_reasoning
-    from phaselabel.export.streams import write_streams
-
-    folder = episode_dir(out_dir, index)
     episode = source.load(index)
     try:
         seg = segment_episode(episode, config)
-        reasoning = read_reasoning(folder / "reasoning.json")
-        if len(reasoning.phases) != len(seg.phases):
-            raise PhaselabelError(
-                f"{folder / 'reasoning.json'} has {len(reasoning.phases)} phases but the segmentation has "
-                f"{len(seg.phases)}; rerun with --force"
-            )
-        result = aggregate(
-            seg.phases,
-            [p.answer for p in reasoning.phases],
-            [p.provenance for p in reasoning.phases],
-            seg.events,
-            timestamps=episode.timestamps,
-            fps=episode.fps,
-        )
-        extra = {"backend": reasoning.backend, "model": reasoning.model, "visual": reasoning.visual}
-        written = [
-            write_streams(
-                folder / "streams.json",
-                index,
-                episode.episode_id,
-                episode.fps,
-                episode.n_frames,
-                result.streams,
-                extra=extra,
-            ),
-            write_eaf(folder / "labels.eaf", result.streams, phases=seg.phases, references=episode.reference),
-        ]
-        if figures:
-            from phaselabel import plots
+        written, report, _, _ = _aggregate_and_write(episode, seg, episode_dir(out_dir, index), figures=figures)
+        return written, report
+    finally:
+        episode.close()
 
-            written += plots.write_figures(seg, folder, reference=episode.reference)
-            plot_streams = getattr(plots, "plot_streams", None)
-            if plot_streams is not None:
-                written.append(
-                    plot_streams(
-                        seg.phases,
-                        [p.answer for p in reasoning.phases],
-                        result.streams,
-                        folder / "streams.png",
-                        reference=episode.reference,
-                        title=f"Episode {episode.episode_id}: phases and label streams",
-                    )
-                )
-        return written, result.report
+
+def label_one(
+    source: EpisodeSource,
+    index: int,
+    out_dir: str | Path,
+    *,
+    backend: Backend,
+    limiter: RequestLimiter,
+    reason_config: ReasonConfig | None = None,
+    frames: FramesConfig | None = None,
+    config: SegmentConfig | None = None,
+    cache: ResponseCache | None = None,
+    figures: bool = True,
+) -> EpisodeLabels:
+    """One episode's whole ``label`` job: load → segment → reason → aggregate → write (SPEC §7).
+
+    Runs in whichever process calls it (a batch worker, or the caller itself); it holds one episode's
+    signals and the frames of the phase being reasoned, and releases them when it returns. Every file is
+    written atomically; ``streams.json`` is written after ``phases.json`` and ``reasoning.json``, so its
+    presence marks the episode done.
+
+    Args:
+        source: the dataset.
+        index: the episode index.
+        out_dir: the output folder (``DIR/episode_{index:06d}/`` is written).
+        backend: who answers.
+        limiter: in-flight and rate limits of VL requests (shared across workers by the batch executors).
+        reason_config: generation, reliability and limit settings.
+        frames: time points and image size.
+        config: segmentation settings.
+        cache: the response cache, or None.
+        figures: also write ``phases.png`` and ``streams.png``.
+
+    Returns:
+        The files written and the episode's counts.
+
+    Raises:
+        PhaselabelError: bad episode data, or a request cannot be built.
+    """
+    from phaselabel.export.reasoning import write_reasoning
+    from phaselabel.reason.run import ReasonTotals, reason_episode
+
+    cfg = config or SegmentConfig()
+    folder = episode_dir(out_dir, index)
+    episode = source.load(index)
+    try:
+        seg = segment_episode(episode, cfg)
+        extra: dict[str, object] = {
+            "source": source.name,
+            "episode_source": episode.source,
+            "repairs": list(episode.repairs),
+        }
+        written = [write_phases(folder / "phases.json", seg, extra=extra)]
+        result = reason_episode(
+            episode,
+            seg,
+            backend,
+            config=reason_config or ReasonConfig(),
+            frames=frames or FramesConfig(),
+            cache=cache,
+            limiter=limiter,
+        )
+        written.append(write_reasoning(folder / "reasoning.json", result, extra={"source": source.name}))
+        files, report, rows, n_phases = _aggregate_and_write(episode, seg, folder, figures=figures)
+        return EpisodeLabels(
+            files=written + files,
+            phases=n_phases,
+            events=len(seg.events),
+            rows=rows,
+            report=report,
+            reasoning=ReasonTotals.of(result.phases),
+        )
     finally:
         episode.close()
 
 
 def label_dataset(
-    source: EpisodeSource,
+    source: EpisodeSource | SourceSpec,
     out_dir: str | Path,
     *,
     indices: Sequence[int],
-    backend: Backend,
+    backend: Backend | BackendSpec,
     reason_config: ReasonConfig | None = None,
     frames: FramesConfig | None = None,
     config: SegmentConfig | None = None,
-    cache: ResponseCache | None = None,
+    cache: ResponseCache | str | Path | None = None,
     force: bool = False,
     figures: bool = True,
     progress: ReasonProgress | None = None,
     on_episode: Callable[[int, bool], None] | None = None,
+    executor: Executor | None = None,
 ) -> LabelSummary:
     """segment → reason → aggregate → write, for the selected episodes (SPEC §7 ``label``).
 
-    Episodes whose ``streams.json`` exists are skipped unless ``force``; paid reasoning calls are
-    never repeated either way when a cache is given. One bad episode is recorded and the run goes
-    on. Writes per episode ``phases.json``, ``reasoning.json``, ``streams.json``, ``labels.eaf`` (and
-    ``streams.png``), and for the dataset ``labels.jsonl``, ``labels.csv`` and ``run_summary.json``.
-    """
-    from phaselabel.export.streams import read_streams
-    from phaselabel.export.tables import table_rows, write_csv, write_jsonl
-    from phaselabel.reason.run import reason_dataset
+    Each episode is one task (:func:`label_one`) run by ``executor``; episodes whose ``streams.json``
+    exists are skipped unless ``force`` (so a crashed run resumes), and paid reasoning calls are never
+    repeated either way when a cache is given. One bad episode is recorded and the run goes on. Writes per
+    episode ``phases.json``, ``reasoning.json``, ``streams.json``, ``labels.eaf`` (and figures), and for the
+    dataset ``labels.jsonl``, ``labels.csv``, ``manifest.json`` and ``run_summary.json``.
 
-    cfg = config or SegmentConfig()
-    out = Path(out_dir)
-    summary = LabelSummary(source=source.name, out_dir=str(out))
-    todo = [i for i in indices if force or not _streams_done(episode_dir(out, i))]
-    summary.skipped = [i for i in indices if i not in set(todo)]
-    ok: list[int] = []
-    if todo:
-        rs = reason_dataset(
-            source,
-            out,
-            indices=todo,
-            backend=backend,
-            config=reason_config,
-            frames=frames,
-            seg_config=cfg,
-            cache=cache,
-            progress=progress,
-        )
-        summary.reasoning = rs.to_dict()
-        summary.failed += [(o.index, o.error or "failed") for o in rs.failed]
-        ok = [o.index for o in rs.done]
-    for index in ok:
-        try:
-            _, report = label_episode(source, index, out, cfg, figures=figures)
-        except PhaselabelError as exc:
-            log.error("episode %d failed: %s", index, exc)
-            summary.failed.append((index, str(exc)))
-            if on_episode is not None:
-                on_episode(index, False)
-            continue
-        except Exception as exc:
-            log.error("episode %d failed unexpectedly:\n%s", index, traceback.format_exc())
-            summary.failed.append((index, f"{type(exc).__name__}: {exc}"))
-            if on_episode is not None:
-                on_episode(index, False)
-            continue
-        summary.done.append(index)
-        for rule, n in report.rules.items():
-            summary.rules[rule] = summary.rules.get(rule, 0) + n
-        for verb, n in report.unknown_verbs.items():
-            summary.unknown_verbs[verb] = summary.unknown_verbs.get(verb, 0) + n
+    Args:
+        source: the dataset, or a :class:`~phaselabel.batch.tasks.SourceSpec` naming it (worker processes
+            reopen it; a source object is pickled to them).
+        out_dir: the output folder; a local path, or an fsspec URL (``file://``, ``s3://``, …).
+        indices: the selected episodes.
+        backend: who answers; a :class:`~phaselabel.batch.tasks.BackendSpec` is built in each worker, a
+            backend object must be picklable (the offline reasoner is).
+        reason_config: generation, reliability, limits (global over all workers) and prices.
+        frames: time points and image size.
+        config: segmentation settings.
+        cache: the response cache (or its path): every worker opens the same SQLite file.
+        force: redo finished episodes.
+        figures: write figures.
+        progress: told ``episode_started``/``episode_done`` as each episode finishes (no per-phase reports).
+        on_episode: told ``(index, ok)`` as each episode finishes.
+        executor: who runs the tasks; default :class:`~phaselabel.batch.executors.LocalExecutor` (a process
+            pool sized to the machine).
+
+    Returns:
+        The run's summary (also written as ``run_summary.json``).
+    """
+    from phaselabel.batch.runner import DatasetJob, run_batch
+    from phaselabel.batch.tasks import BatchTaskConfig, EpisodeResult, SourceSpec
+
+    spec = source if isinstance(source, SourceSpec) else SourceSpec(source=source)
+    job = DatasetJob(name=spec.name, source=spec, out_dir=str(out_dir), indices=tuple(indices))
+
+    def told(result: EpisodeResult) -> None:
         if on_episode is not None:
-            on_episode(index, True)
-    docs = []
-    for index in sorted(set(summary.done) | set(summary.skipped)):
-        doc = read_streams(episode_dir(out, index) / "streams.json")
-        docs.append(doc)
-        if index in summary.done:
-            summary.phases += len({pid for rows in doc.streams.values() for r in rows for pid in r.phase_ids})
-            for stream, rows in doc.streams.items():
-                summary.rows[stream] = summary.rows.get(stream, 0) + len(rows)
-    if docs:
-        write_jsonl(out / "labels.jsonl", docs)
-        write_csv(out / "labels.csv", table_rows(docs))
-    atomic_write_json(out / "run_summary.json", summary.to_dict())
-    return summary
+            on_episode(result.index, result.ok)
+        if progress is not None:
+            from phaselabel.reason.run import ReasonOutcome, ReasonTotals
+
+            progress.episode_started(result.index, result.phases)
+            progress.episode_done(
+                ReasonOutcome(
+                    index=result.index, ok=result.ok, totals=result.reasoning or ReasonTotals(), error=result.error
+                )
+            )
+
+    task_config = BatchTaskConfig(
+        backend=backend,
+        reason=reason_config,
+        frames=frames,
+        segment=config,
+        cache_path=None if cache is None else str(getattr(cache, "path", cache)),
+        figures=figures,
+    )
+    batch = run_batch([job], executor=executor, config=task_config, force=force, on_result=told)
+    return batch.datasets[0]
 
 
 def write_back_labels(

@@ -1,0 +1,306 @@
+"""A batch run: plan (what is done, what is left), a manifest, the executor's results, summaries and tables.
+
+The parent process keeps only counts, episode indices and failures; every per-episode document
+stays on disk, and the dataset tables (``labels.jsonl``, ``labels.csv``) are written episode by
+episode from the ``streams.json`` files, so the run's memory does not grow with the number of episodes.
+"""
+
+from __future__ import annotations
+
+import logging
+import tempfile
+import time
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import ExitStack
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from phaselabel import __version__
+from phaselabel.batch.executors import Executor, LocalExecutor
+from phaselabel.batch.store import OutputStore
+from phaselabel.batch.tables import TableSpool, write_tables
+from phaselabel.batch.tasks import BatchTaskConfig, DatasetTarget, EpisodeResult, EpisodeTask, RunContext, SourceSpec
+from phaselabel.reason.run import ReasonTotals
+from phaselabel.run import LabelSummary
+
+__all__ = ["BatchSummary", "DatasetJob", "DatasetPlan", "plan_run", "run_batch"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, kw_only=True)
+class DatasetJob:
+    """One dataset of a run.
+
+    Attributes:
+        name: its name in the manifest and summaries (e.g. its folder relative to a datasets root).
+        source: how workers open it.
+        out_dir: its output folder (a path or an fsspec URL).
+        indices: the selected episodes.
+    """
+
+    name: str
+    source: SourceSpec
+    out_dir: str
+    indices: tuple[int, ...]
+
+
+@dataclass(frozen=True, kw_only=True)
+class DatasetPlan:
+    """What a run will do for one dataset.
+
+    Attributes:
+        job: the dataset.
+        done: selected episodes already finished (skipped).
+        todo: selected episodes to run, in index order.
+    """
+
+    job: DatasetJob
+    done: tuple[int, ...]
+    todo: tuple[int, ...]
+
+    def to_dict(self) -> dict[str, object]:
+        """A manifest entry."""
+        return {
+            "name": self.job.name,
+            "source": self.job.source.name,
+            "out_dir": self.job.out_dir,
+            "episodes_selected": len(self.job.indices),
+            "episodes_done": len(self.done),
+            "episodes_to_do": len(self.todo),
+        }
+
+
+def plan_run(jobs: Sequence[DatasetJob], *, force: bool = False, stage: str = "label") -> list[DatasetPlan]:
+    """Read each dataset's finished episodes from its output folder and list what is left.
+
+    An episode is finished when its ``streams.json`` is valid (``label``) — with ``force`` nothing is.
+    The ``segment`` stage always redoes every episode.
+    """
+    plans = []
+    for job in jobs:
+        done = set() if force or stage != "label" else OutputStore(job.out_dir).done(job.indices)
+        plans.append(
+            DatasetPlan(
+                job=job,
+                done=tuple(i for i in job.indices if i in done),
+                todo=tuple(i for i in job.indices if i not in done),
+            )
+        )
+    return plans
+
+
+@dataclass
+class BatchSummary:
+    """A whole run over one or more datasets.
+
+    Attributes:
+        out_dir: the run's root output folder.
+        datasets: one summary per dataset, in the order given.
+        names: the datasets' names.
+        wall_s: wall time, seconds.
+        retried: episodes that were started more than once (a worker died under them).
+    """
+
+    out_dir: str
+    datasets: list[LabelSummary] = field(default_factory=list)
+    names: list[str] = field(default_factory=list)
+    wall_s: float = 0.0
+    retried: int = 0
+
+    @property
+    def failed(self) -> list[tuple[str, int, str]]:
+        """``(dataset, episode index, error)`` of every failed episode."""
+        return [(n, i, e) for n, s in zip(self.names, self.datasets, strict=True) for i, e in sorted(s.failed)]
+
+    def to_dict(self) -> dict[str, object]:
+        """JSON-ready summary of the run (the root ``run_summary.json`` of a several-dataset run)."""
+        done = sum(len(s.done) for s in self.datasets)
+        wall = max(self.wall_s, 1e-9)
+        return {
+            "schema_version": 1,
+            "generator": f"phaselabel {__version__}",
+            "datasets": [
+                {
+                    "name": n,
+                    "out_dir": s.out_dir,
+                    "episodes_done": len(s.done),
+                    "episodes_skipped": len(s.skipped),
+                    "episodes_failed": len(s.failed),
+                    "phases": s.phases,
+                    "rows": s.rows,
+                }
+                for n, s in zip(self.names, self.datasets, strict=True)
+            ],
+            "episodes_done": done,
+            "episodes_skipped": sum(len(s.skipped) for s in self.datasets),
+            "episodes_failed": sum(len(s.failed) for s in self.datasets),
+            "episodes_retried": self.retried,
+            "episodes_per_s": round(done / wall, 4),
+            "wall_s": round(self.wall_s, 3),
+            "failures": [{"dataset": n, "episode_index": i, "error": e} for n, i, e in self.failed],
+        }
+
+
+class _Tally:
+    """Per-dataset counts folded from results as they arrive."""
+
+    def __init__(self, summary: LabelSummary) -> None:
+        self.summary = summary
+        self.totals = ReasonTotals()
+        self.answered_by: tuple[str, str, bool] | None = None
+        self.reasoned = False
+
+    def add(self, result: EpisodeResult) -> None:
+        s = self.summary
+        if not result.ok:
+            s.failed.append((result.index, result.error or "failed"))
+            return
+        s.done.append(result.index)
+        s.phases += result.phases
+        for stream, n in result.rows.items():
+            s.rows[stream] = s.rows.get(stream, 0) + n
+        for rule, n in result.rules.items():
+            s.rules[rule] = s.rules.get(rule, 0) + n
+        for verb, n in result.unknown_verbs.items():
+            s.unknown_verbs[verb] = s.unknown_verbs.get(verb, 0) + n
+        if result.reasoning is not None:
+            self.reasoned = True
+            self.totals = self.totals + result.reasoning
+        if result.answered_by is not None:
+            self.answered_by = result.answered_by
+
+    def reasoning(self, config: BatchTaskConfig) -> dict[str, object] | None:
+        if not self.reasoned:
+            return None
+        rc = config.reason_config
+        name, model, visual = self.answered_by or ("", "", False)
+        return {
+            "backend": name,
+            "model": model,
+            "visual": visual,
+            **self.totals.to_dict(),
+            "vl_calls": self.totals.requests if visual else 0,
+            "price_in_per_mtok": rc.price_in_per_mtok,
+            "price_out_per_mtok": rc.price_out_per_mtok,
+            "estimated_cost": round(self.totals.cost(rc), 6),
+            "max_in_flight": rc.max_in_flight,
+            "requests_per_minute": rc.requests_per_minute,
+        }
+
+
+def _tasks(plans: Sequence[DatasetPlan]) -> Iterator[EpisodeTask]:
+    for d, plan in enumerate(plans):
+        for index in plan.todo:
+            yield EpisodeTask(d, index)
+
+
+def run_batch(
+    jobs: Sequence[DatasetJob],
+    *,
+    config: BatchTaskConfig,
+    executor: Executor | None = None,
+    force: bool = False,
+    out_dir: str | None = None,
+    on_plan: Callable[[Sequence[DatasetPlan]], None] | None = None,
+    on_result: Callable[[EpisodeResult], None] | None = None,
+) -> BatchSummary:
+    """Run every selected episode of ``jobs`` that is not done yet; one bad episode never stops the run.
+
+    Writes ``manifest.json`` (what will be processed) before the first task, then per dataset
+    ``run_summary.json`` (and for ``label`` the tables) when the tasks are done; with several datasets
+    also a root ``run_summary.json`` with the per-dataset summary.
+
+    Args:
+        jobs: the datasets.
+        config: what each task does.
+        executor: who runs the tasks (default :class:`~phaselabel.batch.executors.LocalExecutor`).
+        force: redo finished episodes.
+        out_dir: the run's root folder (manifest, root summary); default the only job's output folder.
+        on_plan: told the plans once, before any task runs.
+        on_result: told each episode's result as it arrives (in completion order).
+
+    Returns:
+        The run's summary.
+
+    Raises:
+        ConfigError: no jobs, or several without ``out_dir``.
+    """
+    from phaselabel.errors import ConfigError
+
+    if not jobs:
+        raise ConfigError("run_batch needs at least one dataset")
+    if out_dir is None:
+        if len(jobs) > 1:
+            raise ConfigError("run_batch over several datasets needs out_dir (the run's root folder)")
+        out_dir = jobs[0].out_dir
+    started = time.perf_counter()
+    plans = plan_run(jobs, force=force, stage=config.stage)
+    root = OutputStore(out_dir)
+    root.write_json(
+        "manifest.json",
+        {
+            "schema_version": 1,
+            "generator": f"phaselabel {__version__}",
+            "stage": config.stage,
+            "force": force,
+            "episodes_to_do": sum(len(p.todo) for p in plans),
+            "datasets": [p.to_dict() for p in plans],
+        },
+    )
+    if on_plan is not None:
+        on_plan(plans)
+    tallies = [
+        _Tally(LabelSummary(source=p.job.source.name, out_dir=p.job.out_dir, skipped=list(p.done))) for p in plans
+    ]
+    context = RunContext(
+        datasets=tuple(DatasetTarget(source=p.job.source, out_dir=p.job.out_dir) for p in plans), config=config
+    )
+    summary = BatchSummary(out_dir=out_dir, names=[p.job.name for p in plans])
+    n_tasks = sum(len(p.todo) for p in plans)
+    remaining = [len(p.todo) for p in plans]
+    finished: list[LabelSummary | None] = [None] * len(plans)
+    spools: dict[int, TableSpool] = {}
+    run_started = time.perf_counter()
+
+    def spool(d: int) -> TableSpool:
+        if d not in spools:
+            local = OutputStore(plans[d].job.out_dir).local_path
+            folder = local if local is not None else Path(stack.enter_context(tempfile.TemporaryDirectory()))
+            spools[d] = stack.enter_context(TableSpool(folder))
+        return spools[d]
+
+    def finish(d: int) -> None:
+        """A dataset's last episode is in: its tables and summary now (tasks run dataset by dataset)."""
+        s = tallies[d].summary
+        s.done.sort()
+        s.reasoning = tallies[d].reasoning(config)
+        s.wall_s = time.perf_counter() - run_started
+        if config.stage == "label":
+            write_tables(plans[d].job.out_dir, sorted(set(s.done) | set(s.skipped)), spools.get(d))
+        if d in spools:
+            spools.pop(d).close()  # a run over 227 datasets keeps only a few spools open at once
+        OutputStore(plans[d].job.out_dir).write_json("run_summary.json", s.to_dict())
+        finished[d] = s
+
+    with ExitStack() as stack:
+        for d, left in enumerate(remaining):
+            if left == 0:
+                finish(d)
+        if n_tasks:
+            for result in (executor or LocalExecutor()).run(context, _tasks(plans), n_tasks=n_tasks):
+                d = result.dataset
+                tallies[d].add(result)
+                summary.retried += result.attempts > 1
+                if result.ok and result.table is not None:
+                    spool(d).add(result.index, *result.table)
+                if on_result is not None:
+                    on_result(result)
+                remaining[d] -= 1
+                if remaining[d] == 0:
+                    finish(d)
+    summary.datasets = [s for s in finished if s is not None]
+    summary.wall_s = time.perf_counter() - started
+    if len(jobs) > 1 or jobs[0].out_dir != out_dir:
+        root.write_json("run_summary.json", summary.to_dict())
+    return summary

@@ -1,0 +1,463 @@
+"""One episode as one picklable task, and the code a worker process runs for it.
+
+A run sends every worker one :class:`RunContext` (datasets, stage, backend, configs) and then small
+:class:`EpisodeTask` records ``(dataset, index)``. The worker reopens each dataset from its
+:class:`SourceSpec` (once per process, a few kept open), builds the backend from its
+:class:`BackendSpec` and opens the response cache (once per process), runs the episode
+(:func:`phaselabel.run.label_one` or :func:`phaselabel.run.segment_one`) and returns a small
+:class:`EpisodeResult` of counts: the signals and frames never leave the worker.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import tempfile
+import time
+import traceback
+import uuid
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Literal
+
+from phaselabel.config import FramesConfig, ReasonConfig, SegmentConfig
+from phaselabel.errors import ConfigError, PhaselabelError
+
+if TYPE_CHECKING:
+    from phaselabel.datasets.source import EpisodeSource
+    from phaselabel.reason.backends.base import Backend
+    from phaselabel.reason.cache import ResponseCache
+    from phaselabel.reason.limits import RequestLimiter
+    from phaselabel.reason.run import ReasonTotals
+
+__all__ = [
+    "BackendSpec",
+    "BatchTaskConfig",
+    "DatasetTarget",
+    "EpisodeResult",
+    "EpisodeTask",
+    "FaultInjection",
+    "RunContext",
+    "SourceSpec",
+    "close_worker_state",
+    "run_episode_task",
+]
+
+log = logging.getLogger(__name__)
+
+Stage = Literal["label", "segment"]
+
+#: Datasets a worker process keeps open at once (least recently used ones are closed first).
+SOURCES_PER_WORKER = 4
+
+
+@dataclass(frozen=True, kw_only=True)
+class SourceSpec:
+    """How a worker process opens a dataset: a name for :func:`~phaselabel.datasets.source.open_source`, or an object.
+
+    Attributes:
+        dataset: a dataset folder, ``sample`` or a ``synthetic:`` name (as on the command line).
+        profile: built-in field mapping for LeRobot folders.
+        mapping: field-mapping TOML file for LeRobot folders.
+        source: an already opened source instead of ``dataset``; it is pickled to the workers (so it
+            must be picklable, and cheap to pickle: prefer ``dataset`` for real datasets).
+
+    Raises:
+        ConfigError: neither or both of ``dataset`` and ``source`` are given.
+    """
+
+    dataset: str | None = None
+    profile: str | None = None
+    mapping: str | None = None
+    source: EpisodeSource | None = field(default=None, compare=False)
+
+    def __post_init__(self) -> None:
+        if (self.dataset is None) == (self.source is None):
+            raise ConfigError(
+                f"SourceSpec needs exactly one of dataset or source, got dataset={self.dataset!r}, "
+                f"source={self.source!r}"
+            )
+
+    @property
+    def name(self) -> str:
+        """The dataset's name (the spec string, or the source object's name)."""
+        if self.source is not None:
+            return self.source.name
+        assert self.dataset is not None
+        return self.dataset
+
+    def open(self) -> EpisodeSource:
+        """Open the dataset (in the calling process)."""
+        if self.source is not None:
+            return self.source
+        from phaselabel.datasets.source import open_source
+
+        assert self.dataset is not None
+        return open_source(self.dataset, profile=self.profile, mapping=self.mapping)
+
+
+@dataclass(frozen=True, kw_only=True)
+class BackendSpec:
+    """How a worker process builds its reasoning backend.
+
+    Attributes:
+        kind: ``kinematic`` (the offline reasoner) or ``openai`` (an OpenAI-compatible endpoint).
+        model: the model name (``openai``).
+        base_url: the endpoint (``openai``); None: the SDK's default.
+        api_key: the API key (``openai``); it travels to the workers with the task context (on Ray: the
+            cluster's object store), never to any file.
+        structured: how the answer schema is requested (see :mod:`phaselabel.reason.backends.openai_compat`).
+
+    Raises:
+        ConfigError: an unknown kind, or ``openai`` without a model.
+    """
+
+    kind: Literal["kinematic", "openai"] = "kinematic"
+    model: str | None = None
+    base_url: str | None = None
+    api_key: str | None = field(default=None, repr=False)
+    structured: str = "auto"
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("kinematic", "openai"):
+            raise ConfigError(f"BackendSpec kind must be 'kinematic' or 'openai', got {self.kind!r}")
+        if self.kind == "openai" and not self.model:
+            raise ConfigError("BackendSpec kind 'openai' needs a model name")
+
+    @property
+    def visual(self) -> bool:
+        """Whether the backend looks at images (and so uses the cache and the request limits)."""
+        return self.kind == "openai"
+
+    def build(self, config: ReasonConfig) -> Backend:
+        """Build the backend (in the calling process)."""
+        if self.kind == "kinematic":
+            from phaselabel.reason.backends.kinematic import KinematicBackend
+
+            return KinematicBackend()
+        from phaselabel.reason.backends.openai_compat import OpenAICompatBackend
+
+        assert self.model is not None
+        return OpenAICompatBackend(
+            model=self.model,
+            base_url=self.base_url,
+            api_key=self.api_key,
+            config=config,
+            structured=self.structured,  # type: ignore[arg-type]
+        )
+
+
+@dataclass(frozen=True, kw_only=True)
+class FaultInjection:
+    """Test hook: the process running episode ``episode_index`` dies the first time it starts it.
+
+    The first attempt creates ``marker`` (exclusively) and calls ``os._exit(exit_code)``, as a killed
+    or pre-empted worker would; later attempts find the marker and run normally.
+
+    Attributes:
+        episode_index: the episode that kills its worker.
+        marker: a file path; its existence means the fault already happened.
+        dataset: the dataset's position in the run.
+        exit_code: the dying process's exit status.
+    """
+
+    episode_index: int
+    marker: str
+    dataset: int = 0
+    exit_code: int = 86
+
+
+@dataclass(frozen=True, kw_only=True)
+class BatchTaskConfig:
+    """What every episode task of a run does.
+
+    Attributes:
+        stage: ``label`` (segment → reason → aggregate → write) or ``segment`` (``phases.json`` only).
+        backend: who answers: a spec built in each worker, or a picklable backend object.
+        reason: generation, reliability, limits and prices; the limits hold over all workers together.
+        frames: time points and image size.
+        segment: segmentation settings.
+        cache_path: the SQLite response cache every worker opens (a local or shared-disk path), or None.
+        figures: write figures.
+        fault: fault injection for tests, or None.
+    """
+
+    stage: Stage = "label"
+    backend: Backend | BackendSpec = field(default_factory=BackendSpec)
+    reason: ReasonConfig | None = None
+    frames: FramesConfig | None = None
+    segment: SegmentConfig | None = None
+    cache_path: str | None = None
+    figures: bool = True
+    fault: FaultInjection | None = None
+
+    def __post_init__(self) -> None:
+        if self.stage not in ("label", "segment"):
+            raise ConfigError(f"BatchTaskConfig stage must be 'label' or 'segment', got {self.stage!r}")
+
+    @property
+    def reason_config(self) -> ReasonConfig:
+        """The reasoning settings (defaults when none were given)."""
+        return self.reason or ReasonConfig()
+
+    @property
+    def visual(self) -> bool:
+        """Whether tasks make VL requests (and so need the shared request limiter)."""
+        return self.stage == "label" and bool(self.backend.visual)
+
+
+@dataclass(frozen=True, kw_only=True)
+class DatasetTarget:
+    """One dataset of a run and where its outputs go.
+
+    Attributes:
+        source: how to open it.
+        out_dir: its output folder: a local path or an fsspec URL.
+    """
+
+    source: SourceSpec
+    out_dir: str
+
+
+@dataclass(frozen=True, kw_only=True)
+class RunContext:
+    """Everything a worker needs besides the episode: sent once per worker (or once to the object store).
+
+    Attributes:
+        datasets: the run's datasets, by position.
+        config: what each task does.
+        run_id: distinguishes runs in long-lived workers (a Ray worker serves several runs).
+    """
+
+    datasets: tuple[DatasetTarget, ...]
+    config: BatchTaskConfig
+    run_id: str = field(default_factory=lambda: uuid.uuid4().hex)
+
+
+@dataclass(frozen=True)
+class EpisodeTask:
+    """One episode of one dataset of the run.
+
+    Attributes:
+        dataset: the dataset's position in :attr:`RunContext.datasets`.
+        index: the episode index.
+    """
+
+    dataset: int
+    index: int
+
+
+@dataclass(frozen=True, kw_only=True)
+class EpisodeResult:
+    """What a worker reports about one episode (counts only; the outputs are on disk).
+
+    Attributes:
+        dataset: the dataset's position in the run.
+        index: the episode index.
+        ok: whether every output was written.
+        error: the error message on failure.
+        phases: phases written.
+        events: gripper events found.
+        rows: rows per stream (``label``).
+        rules: aggregation rule -> applications (``label``).
+        unknown_verbs: verb -> arm answers with that unknown verb (``label``).
+        reasoning: the reasoning counts (``label``; on failure None).
+        answered_by: ``(backend name, model, visual)`` (``label``).
+        table: the episode's ``labels.jsonl`` and ``labels.csv`` text (``label``), made by the worker.
+        attempts: how many times the episode was started (> 1 after a worker died and it was retried).
+        wall_s: wall time of the episode in the worker, seconds.
+    """
+
+    dataset: int
+    index: int
+    ok: bool
+    error: str | None = None
+    phases: int = 0
+    events: int = 0
+    rows: dict[str, int] = field(default_factory=dict)
+    rules: dict[str, int] = field(default_factory=dict)
+    unknown_verbs: dict[str, int] = field(default_factory=dict)
+    reasoning: ReasonTotals | None = None
+    answered_by: tuple[str, str, bool] | None = None
+    table: tuple[str, str] | None = None
+    attempts: int = 1
+    wall_s: float = 0.0
+
+
+# ---------------------------------------------------------------------------------------------- worker side
+class _WorkerState:
+    """What one process keeps between tasks of one run: open sources, the backend, the cache."""
+
+    def __init__(self, run_id: str) -> None:
+        self.run_id = run_id
+        self.sources: OrderedDict[int, EpisodeSource] = OrderedDict()
+        self.backend: Backend | None = None
+        self.cache: ResponseCache | None = None
+
+    def source(self, context: RunContext, dataset: int) -> EpisodeSource:
+        if dataset in self.sources:
+            self.sources.move_to_end(dataset)
+            return self.sources[dataset]
+        opened = context.datasets[dataset].source.open()
+        self.sources[dataset] = opened
+        while len(self.sources) > SOURCES_PER_WORKER:
+            _, old = self.sources.popitem(last=False)
+            _close(old)
+        return opened
+
+    def backend_for(self, config: BatchTaskConfig) -> Backend:
+        if self.backend is None:
+            spec = config.backend
+            self.backend = spec.build(config.reason_config) if isinstance(spec, BackendSpec) else spec
+        return self.backend
+
+    def cache_for(self, config: BatchTaskConfig) -> ResponseCache | None:
+        if config.cache_path is None or not config.visual:
+            return None
+        if self.cache is None:
+            from phaselabel.reason.cache import ResponseCache
+
+            self.cache = ResponseCache(config.cache_path)
+        return self.cache
+
+    def close(self) -> None:
+        for opened in self.sources.values():
+            _close(opened)
+        self.sources.clear()
+        if self.cache is not None:
+            self.cache.close()
+            self.cache = None
+        if self.backend is not None:
+            _close(self.backend)
+            self.backend = None
+
+
+def _close(obj: object) -> None:
+    close = getattr(obj, "close", None)
+    if callable(close):
+        try:
+            close()
+        except Exception:  # closing is best effort; the task's result is already known
+            log.warning("closing %r failed", obj, exc_info=True)
+
+
+_STATE: _WorkerState | None = None
+
+
+def _state(context: RunContext) -> _WorkerState:
+    global _STATE
+    if _STATE is None or _STATE.run_id != context.run_id:
+        if _STATE is not None:
+            _STATE.close()
+        _STATE = _WorkerState(context.run_id)
+    return _STATE
+
+
+def close_worker_state() -> None:
+    """Close what this process keeps open for tasks (sources, backend, cache); the next task reopens them."""
+    global _STATE
+    if _STATE is not None:
+        _STATE.close()
+        _STATE = None
+
+
+def _maybe_die(fault: FaultInjection | None, task: EpisodeTask) -> None:
+    if fault is None or (fault.dataset, fault.episode_index) != (task.dataset, task.index):
+        return
+    try:
+        fd = os.open(fault.marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+    except FileExistsError:
+        return
+    os.close(fd)
+    log.warning("fault injection: the worker running episode %d dies now", task.index)
+    os._exit(fault.exit_code)
+
+
+def _run(context: RunContext, task: EpisodeTask, limiter: RequestLimiter, out_dir: Path) -> EpisodeResult:
+    """Run the task's stage with outputs under the local folder ``out_dir``."""
+    from phaselabel.batch.tables import episode_table_text
+    from phaselabel.export.streams import read_streams
+    from phaselabel.run import label_one, segment_one
+
+    cfg = context.config
+    state = _state(context)
+    source = state.source(context, task.dataset)
+    seg_cfg = cfg.segment or SegmentConfig()
+    if cfg.stage == "segment":
+        episode, seg, _ = segment_one(source, task.index, out_dir, seg_cfg, figures=cfg.figures)
+        episode.close()
+        return EpisodeResult(
+            dataset=task.dataset, index=task.index, ok=True, phases=len(seg.phases), events=len(seg.events)
+        )
+    backend = state.backend_for(cfg)
+    labels = label_one(
+        source,
+        task.index,
+        out_dir,
+        backend=backend,
+        limiter=limiter,
+        reason_config=cfg.reason_config,
+        frames=cfg.frames,
+        config=seg_cfg,
+        cache=state.cache_for(cfg),
+        figures=cfg.figures,
+    )
+    return EpisodeResult(
+        dataset=task.dataset,
+        index=task.index,
+        ok=True,
+        phases=labels.phases,
+        events=labels.events,
+        rows=dict(labels.rows),
+        rules=dict(labels.report.rules),
+        unknown_verbs=dict(labels.report.unknown_verbs),
+        reasoning=labels.reasoning,
+        answered_by=(backend.name, backend.model, bool(backend.visual)),
+        table=episode_table_text(read_streams(out_dir / f"episode_{task.index:06d}" / "streams.json")),
+    )
+
+
+def _remove_partial_files(folder: Path) -> None:
+    """Delete temporary files an earlier, killed attempt left mid-write (the episode's folder is this task's alone)."""
+    if folder.is_dir():
+        for tmp in folder.glob(".*.tmp"):
+            tmp.unlink(missing_ok=True)
+
+
+def run_episode_task(context: RunContext, task: EpisodeTask, limiter: RequestLimiter) -> EpisodeResult:
+    """Run one episode task in this process; an error becomes a failed :class:`EpisodeResult`, never an exception.
+
+    Outputs go straight to a local output folder; for an fsspec URL they are written to a local
+    staging folder first and uploaded with ``streams.json`` (the done marker) last.
+
+    Args:
+        context: the run's datasets and configs.
+        task: the episode.
+        limiter: the VL request limiter shared by every worker of the run.
+
+    Returns:
+        The episode's counts, or its error.
+    """
+    from phaselabel.batch.store import OutputStore
+
+    _maybe_die(context.config.fault, task)
+    started = time.perf_counter()
+    store = OutputStore(context.datasets[task.dataset].out_dir)
+    try:
+        if store.local_path is not None:
+            _remove_partial_files(store.local_path / store.episode_name(task.index))
+            result = _run(context, task, limiter, store.local_path)
+        else:
+            with tempfile.TemporaryDirectory(prefix="phaselabel-") as staging:
+                result = _run(context, task, limiter, Path(staging))
+                store.upload_episode(Path(staging), task.index)
+    except PhaselabelError as exc:
+        log.error("episode %d failed: %s", task.index, exc)
+        result = EpisodeResult(dataset=task.dataset, index=task.index, ok=False, error=str(exc))
+    except Exception as exc:
+        log.error("episode %d failed unexpectedly:\n%s", task.index, traceback.format_exc())
+        result = EpisodeResult(dataset=task.dataset, index=task.index, ok=False, error=f"{type(exc).__name__}: {exc}")
+    from dataclasses import replace
+
+    return replace(result, wall_s=time.perf_counter() - started)
