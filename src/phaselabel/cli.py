@@ -255,7 +255,7 @@ def _cmd_label(args: argparse.Namespace) -> int:
     from phaselabel.batch import BackendSpec, BatchTaskConfig, DatasetJob, SourceSpec, make_executor, plan_run
     from phaselabel.batch.runner import DatasetPlan, run_batch
     from phaselabel.batch.store import is_url
-    from phaselabel.batch.tasks import EpisodeResult
+    from phaselabel.batch.tasks import EpisodeResult, StageEvent
     from phaselabel.datasets.selection import select
     from phaselabel.datasets.source import EpisodeSource, open_source
 
@@ -321,13 +321,34 @@ def _cmd_label(args: argparse.Namespace) -> int:
     if args.dry_run:
         show_plan(plan_run(jobs, force=args.force))
         return 0
-    bar = tqdm(total=0, desc="label", unit="episode", disable=args.quiet or None)
+    quiet = args.quiet or None
+    bar = tqdm(total=0, desc="episodes", unit="episode", position=0, disable=quiet)
+    # stages inside the episodes: episodes segmented, phases reasoned (of the phases found so far), aggregated
+    stage_bars = {
+        "segment": tqdm(total=0, desc="segmented", unit="episode", position=1, disable=quiet),
+        "phase": tqdm(total=0, desc="phases reasoned", unit="phase", position=2, disable=quiet),
+        "aggregate": tqdm(total=0, desc="aggregated", unit="episode", position=3, disable=quiet),
+    }
     n_failed = 0
 
     def planned(plans: Sequence[DatasetPlan]) -> None:
         show_plan(plans)
         bar.total = sum(len(p.todo) for p in plans)
-        bar.refresh()
+        for key in ("segment", "aggregate"):
+            stage_bars[key].total = bar.total
+        for b in (bar, *stage_bars.values()):
+            b.refresh()
+
+    def staged(event: StageEvent) -> None:
+        if event.stage == "segment":
+            phases = stage_bars["phase"]
+            phases.total = (phases.total or 0) + event.count
+            phases.refresh()
+            stage_bars["segment"].update(1)
+        elif event.stage == "phase":
+            stage_bars["phase"].update(event.count)
+        elif event.stage == "aggregate":
+            stage_bars["aggregate"].update(1)
 
     def finished(result: EpisodeResult) -> None:
         nonlocal n_failed
@@ -345,9 +366,11 @@ def _cmd_label(args: argparse.Namespace) -> int:
             out_dir=out,
             on_plan=planned,
             on_result=finished,
+            on_stage=staged,
         )
     finally:
-        bar.close()
+        for b in (*stage_bars.values(), bar):
+            b.close()
     for name, summary in zip(batch.names, batch.datasets, strict=True):
         d = summary.to_dict()
         rows = d["rows"]

@@ -374,6 +374,7 @@ def label_one(
     config: SegmentConfig | None = None,
     cache: ResponseCache | None = None,
     figures: bool = True,
+    on_stage: Callable[[str, int], None] | None = None,
 ) -> EpisodeLabels:
     """One episode's whole ``label`` job: load → segment → reason → aggregate → write (SPEC §7).
 
@@ -393,6 +394,8 @@ def label_one(
         config: segmentation settings.
         cache: the response cache, or None.
         figures: also write ``phases.png`` and ``streams.png``.
+        on_stage: told ``("segment", phases)`` once segmented, ``("phase", 1)`` as each phase is
+            reasoned and ``("aggregate", rows)`` once the streams are written (progress display).
 
     Returns:
         The files written and the episode's counts.
@@ -414,6 +417,8 @@ def label_one(
             "repairs": list(episode.repairs),
         }
         written = [write_phases(folder / "phases.json", seg, extra=extra)]
+        if on_stage is not None:
+            on_stage("segment", len(seg.phases))
         result = reason_episode(
             episode,
             seg,
@@ -422,9 +427,12 @@ def label_one(
             frames=frames or FramesConfig(),
             cache=cache,
             limiter=limiter,
+            on_phase=None if on_stage is None else (lambda _record: on_stage("phase", 1)),
         )
         written.append(write_reasoning(folder / "reasoning.json", result, extra={"source": source.name}))
         files, report, rows, n_phases = _aggregate_and_write(episode, seg, folder, figures=figures)
+        if on_stage is not None:
+            on_stage("aggregate", sum(rows.values()))
         return EpisodeLabels(
             files=written + files,
             phases=n_phases,

@@ -266,3 +266,29 @@ def test_a_source_that_cannot_reach_worker_processes_is_refused_before_the_run(t
     )
     with pytest.raises(ConfigError, match="cannot be sent to worker processes"):
         run_batch([job], config=BatchTaskConfig(figures=False), executor=LocalExecutor(workers=2))
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_stage_progress_reaches_the_parent_from_every_worker(tmp_path: Path, workers: int) -> None:
+    from phaselabel.batch.tasks import StageEvent
+
+    events: list[StageEvent] = []
+    indices = INDICES[:6]
+    batch = run_batch(
+        [suite_job(tmp_path, indices)],
+        config=BatchTaskConfig(figures=False),
+        executor=LocalExecutor(workers=workers),
+        on_stage=events.append,
+    )
+    summary = batch.datasets[0]
+    assert summary.done == list(indices)
+    by_stage: dict[str, list[StageEvent]] = {}
+    for e in events:
+        by_stage.setdefault(e.stage, []).append(e)
+    # each episode: segmented once (with its phase count), one event per reasoned phase, aggregated once
+    assert sorted(e.index for e in by_stage["segment"]) == list(indices)
+    assert sorted(e.index for e in by_stage["aggregate"]) == list(indices)
+    assert sum(e.count for e in by_stage["segment"]) == sum(e.count for e in by_stage["phase"]) == summary.phases
+    for index in indices:
+        mine = [e.stage for e in events if e.index == index]
+        assert mine[0] == "segment" and mine[-1] == "aggregate" and set(mine[1:-1]) == {"phase"}

@@ -33,7 +33,14 @@ from concurrent.futures.process import BrokenProcessPool
 from multiprocessing.managers import BaseManager
 from typing import Any, Protocol
 
-from phaselabel.batch.tasks import EpisodeResult, EpisodeTask, RunContext, close_worker_state, run_episode_task
+from phaselabel.batch.tasks import (
+    EpisodeResult,
+    EpisodeTask,
+    RunContext,
+    StageSink,
+    close_worker_state,
+    run_episode_task,
+)
 from phaselabel.errors import ConfigError, MissingExtraError, PhaselabelError
 from phaselabel.reason.limits import LimiterStats, RequestLimiter
 
@@ -46,7 +53,12 @@ class Executor(Protocol):
     """Runs episode tasks and yields their results as they finish."""
 
     def run(
-        self, context: RunContext, tasks: Iterable[EpisodeTask], *, n_tasks: int | None = None
+        self,
+        context: RunContext,
+        tasks: Iterable[EpisodeTask],
+        *,
+        n_tasks: int | None = None,
+        on_stage: StageSink | None = None,
     ) -> Iterator[EpisodeResult]:
         """Run every task; one result per task, in completion order.
 
@@ -54,6 +66,8 @@ class Executor(Protocol):
             context: the run's datasets and configs (sent to each worker once).
             tasks: the episodes, pulled lazily.
             n_tasks: how many tasks there are, when known (to size the pool).
+            on_stage: told the tasks' :class:`~phaselabel.batch.tasks.StageEvent` progress, in this
+                process (inline and local executors; Ray reports whole episodes only).
         """
         ...
 
@@ -83,13 +97,18 @@ class InlineExecutor:
         return "InlineExecutor()"
 
     def run(
-        self, context: RunContext, tasks: Iterable[EpisodeTask], *, n_tasks: int | None = None
+        self,
+        context: RunContext,
+        tasks: Iterable[EpisodeTask],
+        *,
+        n_tasks: int | None = None,
+        on_stage: StageSink | None = None,
     ) -> Iterator[EpisodeResult]:
         """See :meth:`Executor.run`."""
         limiter = _limiter(context)
         try:
             for task in tasks:
-                yield run_episode_task(context, task, limiter)
+                yield run_episode_task(context, task, limiter, on_stage)
         finally:
             close_worker_state()
 
@@ -157,11 +176,13 @@ _WORKER_MODULES = (
 
 _POOL_CONTEXT: RunContext | None = None
 _POOL_LIMITER: RequestLimiter | None = None
+_POOL_REPORT: StageSink | None = None
 
 
-def _init_pool_worker(context: RunContext, proxy: Any) -> None:
-    global _POOL_CONTEXT, _POOL_LIMITER
+def _init_pool_worker(context: RunContext, proxy: Any, events: Any = None) -> None:
+    global _POOL_CONTEXT, _POOL_LIMITER, _POOL_REPORT
     _POOL_CONTEXT = context
+    _POOL_REPORT = None if events is None else events.put
     if proxy is None:
         _POOL_LIMITER = _limiter(context)
     else:
@@ -177,7 +198,43 @@ def _init_pool_worker(context: RunContext, proxy: Any) -> None:
 
 def _pool_task(task: EpisodeTask) -> EpisodeResult:
     assert _POOL_CONTEXT is not None and _POOL_LIMITER is not None, "worker not initialised"
-    return run_episode_task(_POOL_CONTEXT, task, _POOL_LIMITER)
+    return run_episode_task(_POOL_CONTEXT, task, _POOL_LIMITER, _POOL_REPORT)
+
+
+class _EventPump:
+    """Hands the workers' stage events (a multiprocessing queue) to ``on_stage`` from a thread of this process."""
+
+    def __init__(self, mp: Any, on_stage: StageSink) -> None:
+        import threading
+
+        self.queue = mp.Queue()
+        self.on_stage = on_stage
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._pump, name="phaselabel-stage-events", daemon=True)
+        self._thread.start()
+
+    def _pump(self) -> None:
+        import queue as queue_module
+
+        while True:
+            try:
+                event = self.queue.get(timeout=0.1)
+            except queue_module.Empty:
+                if self._stop.is_set():
+                    return
+                continue
+            except (EOFError, OSError):
+                return
+            try:
+                self.on_stage(event)
+            except Exception:
+                log.debug("on_stage failed", exc_info=True)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5.0)
+        self.queue.close()
+        self.queue.join_thread()
 
 
 def _check_picklable(context: RunContext) -> None:
@@ -255,14 +312,19 @@ class LocalExecutor:
         return f"LocalExecutor(workers={self.workers}, max_tasks_per_child={self.max_tasks_per_child})"
 
     def run(
-        self, context: RunContext, tasks: Iterable[EpisodeTask], *, n_tasks: int | None = None
+        self,
+        context: RunContext,
+        tasks: Iterable[EpisodeTask],
+        *,
+        n_tasks: int | None = None,
+        on_stage: StageSink | None = None,
     ) -> Iterator[EpisodeResult]:
         """See :meth:`Executor.run`."""
         workers = self.workers or default_workers(context)
         if n_tasks is not None:
             workers = max(1, min(workers, n_tasks))
         if workers == 1 and self.inline_when_single:
-            yield from InlineExecutor().run(context, tasks, n_tasks=n_tasks)
+            yield from InlineExecutor().run(context, tasks, n_tasks=n_tasks, on_stage=on_stage)
             return
         _check_picklable(context)
         mp = multiprocessing.get_context(self.start_method)
@@ -275,13 +337,14 @@ class LocalExecutor:
             manager = _LimiterManager(ctx=mp)
             manager.start()
             proxy = manager.RequestLimiter(rc.max_in_flight, rc.requests_per_minute)  # type: ignore[attr-defined]
+        pump = _EventPump(mp, on_stage) if on_stage is not None else None
 
         def new_pool() -> ProcessPoolExecutor:
             return ProcessPoolExecutor(
                 max_workers=workers,
                 mp_context=mp,
                 initializer=_init_pool_worker,
-                initargs=(context, proxy),
+                initargs=(context, proxy, None if pump is None else pump.queue),
                 max_tasks_per_child=self.max_tasks_per_child,
             )
 
@@ -338,6 +401,8 @@ class LocalExecutor:
                 pool = new_pool()
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
+            if pump is not None:
+                pump.close()
             if manager is not None:
                 manager.shutdown()
 
@@ -450,9 +515,14 @@ class RayExecutor:
         return f"RayExecutor(address={self.address!r}, num_cpus_per_task={self.num_cpus_per_task:g})"
 
     def run(
-        self, context: RunContext, tasks: Iterable[EpisodeTask], *, n_tasks: int | None = None
+        self,
+        context: RunContext,
+        tasks: Iterable[EpisodeTask],
+        *,
+        n_tasks: int | None = None,
+        on_stage: StageSink | None = None,
     ) -> Iterator[EpisodeResult]:
-        """See :meth:`Executor.run`."""
+        """See :meth:`Executor.run` (``on_stage`` is not called: Ray tasks report whole episodes)."""
         ray = _import_ray()
         started = False
         if not ray.is_initialized():

@@ -19,7 +19,15 @@ from phaselabel import __version__
 from phaselabel.batch.executors import Executor, LocalExecutor
 from phaselabel.batch.store import OutputStore
 from phaselabel.batch.tables import TableSpool, write_tables
-from phaselabel.batch.tasks import BatchTaskConfig, DatasetTarget, EpisodeResult, EpisodeTask, RunContext, SourceSpec
+from phaselabel.batch.tasks import (
+    BatchTaskConfig,
+    DatasetTarget,
+    EpisodeResult,
+    EpisodeTask,
+    RunContext,
+    SourceSpec,
+    StageSink,
+)
 from phaselabel.reason.run import ReasonTotals
 from phaselabel.run import LabelSummary
 
@@ -204,6 +212,7 @@ def run_batch(
     out_dir: str | None = None,
     on_plan: Callable[[Sequence[DatasetPlan]], None] | None = None,
     on_result: Callable[[EpisodeResult], None] | None = None,
+    on_stage: StageSink | None = None,
 ) -> BatchSummary:
     """Run every selected episode of ``jobs`` that is not done yet; one bad episode never stops the run.
 
@@ -219,6 +228,8 @@ def run_batch(
         out_dir: the run's root folder (manifest, root summary); default the only job's output folder.
         on_plan: told the plans once, before any task runs.
         on_result: told each episode's result as it arrives (in completion order).
+        on_stage: told the stage progress inside episodes as it happens (segmented, each phase
+            reasoned, aggregated; not with Ray).
 
     Returns:
         The run's summary.
@@ -288,7 +299,7 @@ def run_batch(
             if left == 0:
                 finish(d)
         if n_tasks:
-            for result in (executor or LocalExecutor()).run(context, _tasks(plans), n_tasks=n_tasks):
+            for result in (executor or LocalExecutor()).run(context, _tasks(plans), n_tasks=n_tasks, on_stage=on_stage):
                 d = result.dataset
                 tallies[d].add(result)
                 summary.retried += result.attempts > 1

@@ -17,6 +17,7 @@ import time
 import traceback
 import uuid
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
@@ -40,6 +41,8 @@ __all__ = [
     "FaultInjection",
     "RunContext",
     "SourceSpec",
+    "StageEvent",
+    "StageSink",
     "close_worker_state",
     "run_episode_task",
 ]
@@ -236,6 +239,28 @@ class RunContext:
 
 
 @dataclass(frozen=True)
+class StageEvent:
+    """Progress inside one episode task, for display: a stage finished or one more phase reasoned.
+
+    Attributes:
+        dataset: the dataset's position in :attr:`RunContext.datasets`.
+        index: the episode index.
+        stage: ``segment`` (``count`` = phases), ``phase`` (one phase reasoned, ``count`` = 1) or
+            ``aggregate`` (``count`` = rows written).
+        count: see ``stage``.
+    """
+
+    dataset: int
+    index: int
+    stage: str
+    count: int
+
+
+#: Receives :class:`StageEvent` objects (a callback, or a queue's ``put`` in worker processes).
+StageSink = Callable[[StageEvent], None]
+
+
+@dataclass(frozen=True)
 class EpisodeTask:
     """One episode of one dataset of the run.
 
@@ -374,7 +399,9 @@ def _maybe_die(fault: FaultInjection | None, task: EpisodeTask) -> None:
     os._exit(fault.exit_code)
 
 
-def _run(context: RunContext, task: EpisodeTask, limiter: RequestLimiter, out_dir: Path) -> EpisodeResult:
+def _run(
+    context: RunContext, task: EpisodeTask, limiter: RequestLimiter, out_dir: Path, report: StageSink | None = None
+) -> EpisodeResult:
     """Run the task's stage with outputs under the local folder ``out_dir``."""
     from phaselabel.batch.tables import episode_table_text
     from phaselabel.export.streams import read_streams
@@ -402,6 +429,7 @@ def _run(context: RunContext, task: EpisodeTask, limiter: RequestLimiter, out_di
         config=seg_cfg,
         cache=state.cache_for(cfg),
         figures=cfg.figures,
+        on_stage=None if report is None else (lambda stage, n: report(StageEvent(task.dataset, task.index, stage, n))),
     )
     return EpisodeResult(
         dataset=task.dataset,
@@ -418,6 +446,20 @@ def _run(context: RunContext, task: EpisodeTask, limiter: RequestLimiter, out_di
     )
 
 
+def _safe(report: StageSink | None) -> StageSink | None:
+    """``report`` with its errors logged, not raised: progress display must never fail an episode."""
+    if report is None:
+        return None
+
+    def send(event: StageEvent) -> None:
+        try:
+            report(event)
+        except Exception:
+            log.debug("progress report failed", exc_info=True)
+
+    return send
+
+
 def _remove_partial_files(folder: Path) -> None:
     """Delete temporary files an earlier, killed attempt left mid-write (the episode's folder is this task's alone)."""
     if folder.is_dir():
@@ -425,7 +467,9 @@ def _remove_partial_files(folder: Path) -> None:
             tmp.unlink(missing_ok=True)
 
 
-def run_episode_task(context: RunContext, task: EpisodeTask, limiter: RequestLimiter) -> EpisodeResult:
+def run_episode_task(
+    context: RunContext, task: EpisodeTask, limiter: RequestLimiter, report: StageSink | None = None
+) -> EpisodeResult:
     """Run one episode task in this process; an error becomes a failed :class:`EpisodeResult`, never an exception.
 
     Outputs go straight to a local output folder; for an fsspec URL they are written to a local
@@ -435,6 +479,7 @@ def run_episode_task(context: RunContext, task: EpisodeTask, limiter: RequestLim
         context: the run's datasets and configs.
         task: the episode.
         limiter: the VL request limiter shared by every worker of the run.
+        report: told the episode's :class:`StageEvent` progress (display only; never raises into the task).
 
     Returns:
         The episode's counts, or its error.
@@ -447,10 +492,10 @@ def run_episode_task(context: RunContext, task: EpisodeTask, limiter: RequestLim
     try:
         if store.local_path is not None:
             _remove_partial_files(store.local_path / store.episode_name(task.index))
-            result = _run(context, task, limiter, store.local_path)
+            result = _run(context, task, limiter, store.local_path, _safe(report))
         else:
             with tempfile.TemporaryDirectory(prefix="phaselabel-") as staging:
-                result = _run(context, task, limiter, Path(staging))
+                result = _run(context, task, limiter, Path(staging), _safe(report))
                 store.upload_episode(Path(staging), task.index)
     except PhaselabelError as exc:
         log.error("episode %d failed: %s", task.index, exc)
