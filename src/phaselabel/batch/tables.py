@@ -35,11 +35,11 @@ def _csv_line(values: Sequence[str]) -> str:
 
 def episode_table_text(doc: StreamsFile) -> tuple[str, str]:
     """The JSON Lines text and the CSV lines (no header) of one episode's rows."""
-    from phaselabel.export.tables import CSV_COLUMNS, _cell, table_rows
+    from phaselabel.export.tables import CSV_COLUMNS, csv_cell, table_rows
 
     rows = table_rows([doc])
     jsonl = "".join(json.dumps(row, ensure_ascii=False) + "\n" for row in rows)
-    text = "".join(_csv_line([_cell(c, row.get(c)) for c in CSV_COLUMNS]) for row in rows)
+    text = "".join(_csv_line([csv_cell(c, row.get(c)) for c in CSV_COLUMNS]) for row in rows)
     return jsonl, text
 
 

@@ -13,7 +13,7 @@ from typing import Any, TypeAlias
 from phaselabel.export.atomic import atomic_write_text
 from phaselabel.export.streams import StreamsFile
 
-__all__ = ["CSV_COLUMNS", "append_jsonl", "table_rows", "write_csv", "write_jsonl"]
+__all__ = ["CSV_COLUMNS", "append_jsonl", "csv_cell", "table_rows", "write_csv", "write_jsonl"]
 
 #: Column order of :func:`write_csv`; new columns go at the end.
 CSV_COLUMNS: tuple[str, ...] = (
@@ -103,7 +103,8 @@ def append_jsonl(path: str | os.PathLike[str], episodes: Iterable[Episode]) -> P
     return atomic_write_text(p, old + _jsonl(episodes))
 
 
-def _cell(column: str, value: Any) -> str:
+def csv_cell(column: str, value: Any) -> str:
+    """One CSV cell: empty for None, gripper events as ``arm:kind@frame;…``, lists joined, the rest as text."""
     if value is None:
         return ""
     if column == "gripper_events":
@@ -130,5 +131,5 @@ def write_csv(path: str | os.PathLike[str], rows: Iterable[Mapping[str, Any]]) -
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(CSV_COLUMNS)
     for row in rows:
-        writer.writerow([_cell(column, row.get(column)) for column in CSV_COLUMNS])
+        writer.writerow([csv_cell(column, row.get(column)) for column in CSV_COLUMNS])
     return atomic_write_text(path, buf.getvalue())
