@@ -133,3 +133,19 @@ def test_label_writes_back_a_labelled_copy_of_a_lerobot_dataset(tmp_path: Path) 
     ]
     assert len(left) == ep.n_frames
     assert left[first.start_frame].startswith(first.kind)
+
+
+def test_no_event_cut_aggregates_by_the_spec_rules_alone(tmp_path: Path) -> None:
+    from phaselabel.config import AggregateConfig
+
+    rows = {}
+    for flag in ([], ["--no-event-cut"]):
+        out = tmp_path / ("spec" if flag else "default")
+        assert main(["label", "synthetic:pick_place:0@15", "--out", str(out), "--no-figures", "-q", *flag]) == 0
+        doc = json.loads((out / "episode_000000" / "streams.json").read_text())
+        assert doc["aggregate_config"] == AggregateConfig(split_at_events=not flag).to_dict()
+        rows[bool(flag)] = [(r["kind"], "split:gripper-event" in r["provenance"]) for r in doc["streams"]["left"]]
+    # one LEFT phase spans the whole pick and place: cut into grasp, hold, release by default ...
+    assert rows[False] == [("idle", False), ("grasp", True), ("hold", True), ("release", True), ("idle", False)]
+    # ... and one row for it by the SPEC rules alone
+    assert rows[True] == [("idle", False), ("release", False), ("idle", False)]

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from phaselabel import __version__
-from phaselabel.config import FramesConfig, ReasonConfig, SegmentConfig
+from phaselabel.config import AggregateConfig, FramesConfig, ReasonConfig, SegmentConfig
 from phaselabel.errors import ConfigError, PhaselabelError
 
 if TYPE_CHECKING:
@@ -308,6 +308,7 @@ def _cmd_label(args: argparse.Namespace) -> int:
         segment=_segment_config(args),
         cache_path=cache_path,
         figures=not args.no_figures,
+        aggregate=AggregateConfig(split_at_events=not args.no_event_cut),
     )
 
     def show_plan(plans: Sequence[DatasetPlan]) -> None:
@@ -550,6 +551,11 @@ def build_parser() -> argparse.ArgumentParser:
     lab.add_argument("--dry-run", action="store_true", help="print the manifest (what would be labelled) and stop")
     lab.add_argument("--force", action="store_true", help="redo episodes whose streams.json exists")
     lab.add_argument("--no-figures", action="store_true", help="write no streams.png")
+    lab.add_argument(
+        "--no-event-cut",
+        action="store_true",
+        help="aggregate by the SPEC §4 rules alone: do not cut a moving arm's rows at its gripper events",
+    )
     lab.add_argument(
         "--write-back",
         default=None,

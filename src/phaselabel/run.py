@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from phaselabel import __version__
-from phaselabel.config import FramesConfig, ReasonConfig, SegmentConfig
+from phaselabel.config import AggregateConfig, FramesConfig, ReasonConfig, SegmentConfig
 from phaselabel.datasets.source import EpisodeSource
 from phaselabel.episode import Episode
 from phaselabel.errors import PhaselabelError
@@ -283,7 +283,7 @@ class EpisodeLabels:
 
 
 def _aggregate_and_write(
-    episode: Episode, seg: Segmentation, folder: Path, *, figures: bool
+    episode: Episode, seg: Segmentation, folder: Path, *, figures: bool, aggregate_config: AggregateConfig | None = None
 ) -> tuple[list[Path], AggregationReport, dict[str, int], int]:
     """Aggregate ``folder/reasoning.json`` with the phases; write ``streams.json``, ``labels.eaf``, figures."""
     from phaselabel.aggregate.streams import aggregate
@@ -304,8 +304,14 @@ def _aggregate_and_write(
         seg.events,
         timestamps=episode.timestamps,
         fps=episode.fps,
+        config=aggregate_config,
     )
-    extra = {"backend": reasoning.backend, "model": reasoning.model, "visual": reasoning.visual}
+    extra = {
+        "backend": reasoning.backend,
+        "model": reasoning.model,
+        "visual": reasoning.visual,
+        "aggregate_config": (aggregate_config or AggregateConfig()).to_dict(),
+    }
     written = [
         write_streams(
             folder / "streams.json",
@@ -340,7 +346,13 @@ def _aggregate_and_write(
 
 
 def label_episode(
-    source: EpisodeSource, index: int, out_dir: str | Path, config: SegmentConfig, *, figures: bool = True
+    source: EpisodeSource,
+    index: int,
+    out_dir: str | Path,
+    config: SegmentConfig,
+    *,
+    figures: bool = True,
+    aggregate_config: AggregateConfig | None = None,
 ) -> tuple[list[Path], AggregationReport]:
     """Aggregate one reasoned episode: ``streams.json``, ``labels.eaf`` and the streams figure.
 
@@ -356,7 +368,9 @@ def label_episode(
     episode = source.load(index)
     try:
         seg = segment_episode(episode, config)
-        written, report, _, _ = _aggregate_and_write(episode, seg, episode_dir(out_dir, index), figures=figures)
+        written, report, _, _ = _aggregate_and_write(
+            episode, seg, episode_dir(out_dir, index), figures=figures, aggregate_config=aggregate_config
+        )
         return written, report
     finally:
         episode.close()
@@ -374,6 +388,7 @@ def label_one(
     config: SegmentConfig | None = None,
     cache: ResponseCache | None = None,
     figures: bool = True,
+    aggregate_config: AggregateConfig | None = None,
     on_stage: Callable[[str, int], None] | None = None,
 ) -> EpisodeLabels:
     """One episode's whole ``label`` job: load → segment → reason → aggregate → write (SPEC §7).
@@ -394,6 +409,7 @@ def label_one(
         config: segmentation settings.
         cache: the response cache, or None.
         figures: also write ``phases.png`` and ``streams.png``.
+        aggregate_config: aggregation settings (the gripper-event cut); defaults when None.
         on_stage: told ``("segment", phases)`` once segmented, ``("phase", 1)`` as each phase is
             reasoned and ``("aggregate", rows)`` once the streams are written (progress display).
 
@@ -430,7 +446,9 @@ def label_one(
             on_phase=None if on_stage is None else (lambda _record: on_stage("phase", 1)),
         )
         written.append(write_reasoning(folder / "reasoning.json", result, extra={"source": source.name}))
-        files, report, rows, n_phases = _aggregate_and_write(episode, seg, folder, figures=figures)
+        files, report, rows, n_phases = _aggregate_and_write(
+            episode, seg, folder, figures=figures, aggregate_config=aggregate_config
+        )
         if on_stage is not None:
             on_stage("aggregate", sum(rows.values()))
         return EpisodeLabels(
@@ -460,6 +478,7 @@ def label_dataset(
     progress: ReasonProgress | None = None,
     on_episode: Callable[[int, bool], None] | None = None,
     executor: Executor | None = None,
+    aggregate_config: AggregateConfig | None = None,
 ) -> LabelSummary:
     """segment → reason → aggregate → write, for the selected episodes (SPEC §7 ``label``).
 
@@ -486,6 +505,7 @@ def label_dataset(
         on_episode: told ``(index, ok)`` as each episode finishes.
         executor: who runs the tasks; default :class:`~phaselabel.batch.executors.LocalExecutor` (a process
             pool sized to the machine).
+        aggregate_config: aggregation settings (the gripper-event cut); defaults when None.
 
     Returns:
         The run's summary (also written as ``run_summary.json``).
@@ -516,6 +536,7 @@ def label_dataset(
         segment=config,
         cache_path=None if cache is None else str(getattr(cache, "path", cache)),
         figures=figures,
+        aggregate=aggregate_config,
     )
     batch = run_batch([job], executor=executor, config=task_config, force=force, on_result=told)
     return batch.datasets[0]

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
-from phaselabel.config import FramesConfig, ReasonConfig, SegmentConfig
+from phaselabel.config import AggregateConfig, FramesConfig, ReasonConfig, SegmentConfig
 from phaselabel.errors import ConfigError, PhaselabelError
 
 if TYPE_CHECKING:
@@ -183,6 +183,7 @@ class BatchTaskConfig:
         segment: segmentation settings.
         cache_path: the SQLite response cache every worker opens (a local or shared-disk path), or None.
         figures: write figures.
+        aggregate: aggregation settings (the gripper-event cut), or None for the defaults.
         fault: fault injection for tests, or None.
     """
 
@@ -193,6 +194,7 @@ class BatchTaskConfig:
     segment: SegmentConfig | None = None
     cache_path: str | None = None
     figures: bool = True
+    aggregate: AggregateConfig | None = None
     fault: FaultInjection | None = None
 
     def __post_init__(self) -> None:
@@ -429,6 +431,7 @@ def _run(
         config=seg_cfg,
         cache=state.cache_for(cfg),
         figures=cfg.figures,
+        aggregate_config=cfg.aggregate,
         on_stage=None if report is None else (lambda stage, n: report(StageEvent(task.dataset, task.index, stage, n))),
     )
     return EpisodeResult(
