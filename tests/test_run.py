@@ -4,6 +4,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from phaselabel.datasets.source import SyntheticSource
 from phaselabel.episode import Episode
@@ -41,3 +42,29 @@ def test_one_bad_episode_never_stops_the_batch(tmp_path: Path) -> None:
     doc = json.loads((tmp_path / "segment_summary.json").read_text())
     assert doc["episodes_done"] == 2 and doc["episodes_failed"] == 1
     assert doc["failures"][0]["episode_index"] == 1
+
+
+def test_label_one_writes_streams_json_last_and_clears_a_stale_one(tmp_path: Path) -> None:
+    from phaselabel.datasets.source import open_source
+    from phaselabel.errors import DatasetError
+    from phaselabel.reason.backends.kinematic import KinematicBackend
+    from phaselabel.reason.limits import RequestLimiter
+    from phaselabel.run import episode_dir, label_one
+
+    source = open_source("synthetic:pick_place:0@15")
+    stale = episode_dir(tmp_path, 0) / "streams.json"
+    stale.parent.mkdir(parents=True)
+    stale.write_text("{}")
+
+    class Unreadable(SyntheticSource):
+        def load(self, index: int) -> Episode:
+            raise DatasetError("cannot read", episode=index, field="observation.state")
+
+    # a run that dies before the end leaves no streams.json, so the episode counts as not done
+    broken = Unreadable("bad", [])
+    with pytest.raises(DatasetError):
+        label_one(broken, 0, tmp_path, backend=KinematicBackend(), limiter=RequestLimiter(1, 0.0), figures=False)
+    assert not stale.exists()
+    labels = label_one(source, 0, tmp_path, backend=KinematicBackend(), limiter=RequestLimiter(1, 0.0), figures=True)
+    names = [p.name for p in labels.files]
+    assert names[-1] == "streams.json" and {"labels.eaf", "streams.png", "phases.json", "reasoning.json"} <= set(names)

@@ -312,7 +312,23 @@ def _aggregate_and_write(
         "visual": reasoning.visual,
         "aggregate_config": (aggregate_config or AggregateConfig()).to_dict(),
     }
-    written = [
+    # streams.json marks the episode done, so it is written last: a run killed before it redoes the episode
+    written = [write_eaf(folder / "labels.eaf", result.streams, phases=seg.phases, references=episode.reference)]
+    if figures:
+        from phaselabel import plots
+
+        written += plots.write_figures(seg, folder, reference=episode.reference)
+        written.append(
+            plots.plot_streams(
+                seg.phases,
+                [p.answer for p in reasoning.phases],
+                result.streams,
+                folder / "streams.png",
+                reference=episode.reference,
+                title=f"Episode {episode.episode_id}: phases and label streams",
+            )
+        )
+    written.append(
         write_streams(
             folder / "streams.json",
             episode.episode_index,
@@ -321,25 +337,8 @@ def _aggregate_and_write(
             episode.n_frames,
             result.streams,
             extra=extra,
-        ),
-        write_eaf(folder / "labels.eaf", result.streams, phases=seg.phases, references=episode.reference),
-    ]
-    if figures:
-        from phaselabel import plots
-
-        written += plots.write_figures(seg, folder, reference=episode.reference)
-        plot_streams = getattr(plots, "plot_streams", None)
-        if plot_streams is not None:
-            written.append(
-                plot_streams(
-                    seg.phases,
-                    [p.answer for p in reasoning.phases],
-                    result.streams,
-                    folder / "streams.png",
-                    reference=episode.reference,
-                    title=f"Episode {episode.episode_id}: phases and label streams",
-                )
-            )
+        )
+    )
     rows = {stream: len(r) for stream, r in result.streams.items()}
     n_phases = len({pid for r in result.streams.values() for row in r for pid in row.phase_ids})
     return written, result.report, rows, n_phases
@@ -424,6 +423,8 @@ def label_one(
 
     cfg = config or SegmentConfig()
     folder = episode_dir(out_dir, index)
+    # a redone episode is not done until its new streams.json is written (the last file)
+    (folder / "streams.json").unlink(missing_ok=True)
     episode = source.load(index)
     try:
         seg = segment_episode(episode, cfg)
