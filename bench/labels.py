@@ -20,40 +20,23 @@ import argparse
 import dataclasses
 from collections import defaultdict
 from collections.abc import Sequence
+from types import SimpleNamespace
+from typing import Any
 
-import numpy as np
-from numpy.typing import NDArray
-
-from phaselabel.aggregate.lexicon import base_class, canonical_class
-from phaselabel.aggregate.streams import aggregate
+from phaselabel.aggregate.streams import aggregate, raw_class
 from phaselabel.config import AggregateConfig
 from phaselabel.datasets.synthetic import benchmark_suite, generate
 from phaselabel.evaluate.boundaries import BoundaryScore, boundary_score
+from phaselabel.evaluate.compare import class_accuracy
 from phaselabel.evaluate.truth import truth_stream_labels
 from phaselabel.reason.backends.kinematic import kinematic_answer
 from phaselabel.reason.evidence import build_evidence
 from phaselabel.reason.schema import PhaseAnswer
-from phaselabel.segment import Phase, segment_episode
+from phaselabel.segment import segment_episode
 
 MARGIN_S = 1.0
 STREAMS = ("left", "right", "base")
 MODES = ("raw", "SPEC rules", "aggregated")
-
-
-def _per_frame(starts: Sequence[int], ends: Sequence[int], kinds: Sequence[str], n: int) -> NDArray[np.str_]:
-    out = np.full(n, "idle", dtype=object)
-    for s, e, k in zip(starts, ends, kinds, strict=True):
-        out[s:e] = k
-    return out.astype(str)
-
-
-def _raw_kind(stream: str, phase: Phase, answer: PhaseAnswer) -> str:
-    if stream == "base":
-        direction = phase.motion.get("base", {}).get("direction")
-        moving = phase.base_label == "NAV"
-        return base_class(answer.nav_target, moving, direction if isinstance(direction, str) else None)[0]
-    a = answer.left if stream == "left" else answer.right
-    return canonical_class(a.verb, a.event, contact=a.contact)[0]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -88,29 +71,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         truth_rows = truth_stream_labels(truth)
         for stream in STREAMS:
             gt = truth_rows[stream]
-            gt_frames = np.searchsorted(t, [iv.start_s for iv in gt]).tolist()
-            gt_kinds = _per_frame(gt_frames, [*gt_frames[1:], n], [iv.label for iv in gt], n)
-            gt_bounds = [iv.start_s for iv in gt][1:]
-            predicted: dict[str, tuple[list[float], NDArray[np.str_]]] = {
-                "raw": (
-                    [p.start_s for p in seg.phases][1:],
-                    _per_frame(
-                        [p.start_frame for p in seg.phases],
-                        [p.end_frame for p in seg.phases],
-                        [_raw_kind(stream, p, a) for p, a in zip(seg.phases, answers, strict=True)],
-                        n,
-                    ),
-                )
+            raw = [
+                SimpleNamespace(start_s=p.start_s, end_s=p.end_s, kind=raw_class(stream, p, a)[0])
+                for p, a in zip(seg.phases, answers, strict=True)
+            ]
+            predicted: dict[str, Sequence[Any]] = {
+                "raw": raw,
+                **{mode: streams[stream] for mode, streams in rows_by_mode.items()},
             }
-            for mode, streams in rows_by_mode.items():
-                rows = streams[stream]
-                predicted[mode] = (
-                    [r.start_s for r in rows][1:],
-                    _per_frame([r.start_frame for r in rows], [r.end_frame for r in rows], [r.kind for r in rows], n),
-                )
-            for mode, (bounds, kinds) in predicted.items():
-                scores[(mode, stream)] += boundary_score(bounds, gt_bounds, MARGIN_S)
-                agree = int((kinds == gt_kinds).sum())
+            for mode, rows in predicted.items():
+                bounds = [r.start_s for r in rows][1:]
+                scores[(mode, stream)] += boundary_score(bounds, [iv.start_s for iv in gt][1:], MARGIN_S)
+                # every frame of a synthetic episode lasts 1/fps: accuracy × frames counts the right ones
+                acc = class_accuracy(rows, gt, t)
+                agree = round((acc or 0.0) * n)
                 hits[(mode, stream)] += agree
                 cell = per_scenario[(scenario, mode, stream)]
                 cell[0] += agree

@@ -10,28 +10,15 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from phaselabel.cli import main
 from phaselabel.datasets.synthetic import generate
+from phaselabel.evaluate.compare import class_accuracy
 from phaselabel.evaluate.truth import truth_stream_labels
-from phaselabel.export.streams import RowRecord, read_streams
+from phaselabel.export.streams import read_streams
 from support.oai_server import OpenAITestServer
 from support.scripted_model import ScriptedModel
-
-
-def _accuracy(rows: list[RowRecord], truth_rows: list, timestamps: np.ndarray) -> float:
-    """Share of frames whose row class equals the ground-truth class."""
-    n = timestamps.size
-    pred = np.empty(n, dtype=object)
-    for r in rows:
-        pred[r.start_frame : r.end_frame] = r.kind
-    gt = np.empty(n, dtype=object)
-    starts = np.searchsorted(timestamps, [iv.start_s for iv in truth_rows]).tolist()
-    for s, e, iv in zip(starts, [*starts[1:], n], truth_rows, strict=True):
-        gt[s:e] = iv.label
-    return float((pred == gt).mean())
 
 
 def _label(tmp_path: Path, spec: str, model: ScriptedModel) -> tuple[Path, OpenAITestServer]:
@@ -70,8 +57,8 @@ def test_synonyms_inconsistent_verbs_and_a_spurious_release_still_give_the_true_
     assert hold.start_s < 15.0 < hold.end_s
     truth_rows = truth_stream_labels(item.truth)
     ts = item.episode.timestamps
-    assert _accuracy(left, truth_rows["left"], ts) >= 0.95
-    assert _accuracy(doc.streams["right"], truth_rows["right"], ts) >= 0.95
+    assert class_accuracy(left, truth_rows["left"], ts) >= 0.95
+    assert class_accuracy(doc.streams["right"], truth_rows["right"], ts) >= 0.95
     summary = json.loads((out / "run_summary.json").read_text())
     assert summary["repairs"]["R4:hold"] == 1
     assert summary["unknown_verbs"] == {}
@@ -93,4 +80,4 @@ def test_scripted_model_rows_match_ground_truth(tmp_path: Path, monkeypatch: pyt
         assert [(r.kind, r.object) for r in doc.streams[arm]] == expected, arm
         # ... and their boundaries close enough that most of the time is labelled right (phases are
         # shared by both arms, so one arm's row can end where the other arm stops moving)
-        assert _accuracy(doc.streams[arm], truth_rows[arm], ts) >= 0.85, arm
+        assert class_accuracy(doc.streams[arm], truth_rows[arm], ts) >= 0.85, arm

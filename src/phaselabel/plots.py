@@ -38,7 +38,7 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
     from matplotlib.text import Text
 
-    from phaselabel.aggregate.rows import StreamRow
+    from phaselabel.aggregate.rows import Stream, StreamRow
     from phaselabel.reason.schema import PhaseAnswer
     from phaselabel.segment.pipeline import Phase
 
@@ -1051,7 +1051,7 @@ _CLASS_SHORT = {
     "turn": "turn",
 }
 _REPAIR_RE = re.compile(r"^R[1-4]\b")
-_STREAM_ORDER = ("left", "right", "base")
+_STREAM_ORDER: tuple[Stream, Stream, Stream] = ("left", "right", "base")
 _NOT_VISUAL_RE = re.compile(r"\s*\(kinematic evidence only, not visual\)\s*$")
 
 
@@ -1135,22 +1135,18 @@ def _verb_object(verb: str, obj: str | None) -> str:
     return f"{verb} ({obj})" if obj else verb
 
 
-def _raw_stream(phases: Sequence[Phase], answers: Sequence[PhaseAnswer], stream: str) -> list[tuple[str, str]]:
+def _raw_stream(phases: Sequence[Phase], answers: Sequence[PhaseAnswer], stream: Stream) -> list[tuple[str, str]]:
     """Per phase, the canonical class of the raw answer for ``stream`` and its text (verb + object / nav target)."""
-    from phaselabel.aggregate.lexicon import base_class, canonical_class
+    from phaselabel.aggregate.streams import raw_class
 
     out: list[tuple[str, str]] = []
     for phase, answer in zip(phases, answers, strict=True):
+        kind, direction = raw_class(stream, phase, answer)
         if stream == "base":
-            motion_dir = phase.motion.get("base", {}).get("direction")
-            bkind, direction = base_class(
-                answer.nav_target, phase.base_label == "NAV", motion_dir if isinstance(motion_dir, str) else None
-            )
             target = answer.nav_target or (_NAV_SHORT.get(direction, direction) if direction else "")
-            out.append((bkind, target or bkind))
+            out.append((kind, target or kind))
         else:
             arm = answer.left if stream == "left" else answer.right
-            kind, _ = canonical_class(arm.verb, arm.event, contact=arm.contact)
             out.append((kind, _verb_object(arm.verb, arm.object)))
     return out
 
@@ -1209,15 +1205,12 @@ STREAM_WRAP_S = 150.0
 _WRAPPED_WIDTH_IN = 18.0
 
 
-def _clip(x0: float, x1: float, lo: float, hi: float) -> tuple[float, float]:
-    return max(x0, lo), min(x1, hi)
-
-
 def _stream_block(
     axes: Sequence[Axes],
     window: tuple[float, float],
     phases: Sequence[Phase],
     answers: Sequence[PhaseAnswer],
+    raw: Mapping[Stream, Sequence[tuple[str, str]]],
     streams: Mapping[str, Sequence[StreamRow]],
     reference: Sequence[ReferenceAnnotation],
     levels: Sequence[str],
@@ -1225,25 +1218,43 @@ def _stream_block(
     sep: float,
     *,
     legend: bool = True,
-) -> tuple[set[str], bool]:
-    """Draw the rails of :func:`plot_streams` for the time ``window`` (s); returns classes used, any repair."""
+) -> bool:
+    """Draw the rails of :func:`plot_streams` for the time ``window`` (s); returns whether a repair mark shows.
+
+    ``raw`` holds, per stream, each phase's raw class and text (:func:`_raw_stream`, computed once).
+    """
     lo, hi = window
 
-    def visible(x0: float, x1: float) -> bool:
-        return x1 > lo and x0 < hi
-
-    def text(ax: Axes, x0: float, x1: float, y: float, candidates: Sequence[str], **kw: Any) -> None:
-        if visible(x0, x1):
-            a, b = _clip(x0, x1, lo, hi)
-            fitter.add(ax, a, b, y, candidates, **kw)
+    def rail(
+        ax: Axes,
+        spans: Sequence[tuple[float, float]],
+        y: tuple[float, float],
+        colors: Sequence[str],
+        texts: Sequence[Sequence[str]],
+        text_y: float,
+        *,
+        text_color: bool = True,
+        **bar_kw: Any,
+    ) -> None:
+        """Bars over ``spans`` (s) and the texts that fit them, clipped to the window (empty texts skipped)."""
+        _bars(ax, [a for a, _ in spans], [b for _, b in spans], y, colors, **bar_kw)
+        for (x0, x1), c, cands in zip(spans, colors, texts, strict=True):
+            if cands and x1 > lo and x0 < hi:
+                color = _text_color(c) if text_color else "black"
+                fitter.add(ax, max(x0, lo), min(x1, hi), text_y, cands, color=color)
 
     rows = iter(axes)
+    phase_spans = [(p.start_s, p.end_s) for p in phases]
     ax = next(rows)
-    shown = [(p, a) for p, a in zip(phases, answers, strict=True) if visible(p.start_s, p.end_s)]
-    label_colors = [LABEL_COLORS.get(p.label, _UNKNOWN_COLOR) for p, _ in shown]
-    _bars(ax, [p.start_s for p, _ in shown], [p.end_s for p, _ in shown], (0.1, 0.8), label_colors, edgecolor="white")
-    for (p, a), c in zip(shown, label_colors, strict=True):
-        text(ax, p.start_s, p.end_s, 0.5, _summary_texts(a.summary, p.label), color=_text_color(c))
+    rail(
+        ax,
+        phase_spans,
+        (0.1, 0.8),
+        [LABEL_COLORS.get(p.label, _UNKNOWN_COLOR) for p in phases],
+        [_summary_texts(a.summary, p.label) for p, a in zip(phases, answers, strict=True)],
+        0.5,
+        edgecolor="white",
+    )
     _rail(ax, "phases")
     if not phases:
         _note_text(ax, "no phases")
@@ -1251,26 +1262,13 @@ def _stream_block(
     if legend:
         _legend(ax, [_patch(LABEL_COLORS[lab], lab) for lab in seen_labels], ncol=2)
 
-    used: set[str] = set()
     repaired = False
     for stream in _STREAM_ORDER:
         name = f"{stream} arm" if stream != "base" else "base"
         ax = next(rows)
-        raw = _raw_stream(phases, answers, stream)
-        colors = [_class_color(k) for k, _ in raw]
-        used.update(k for k, _ in raw)
-        _bars(
-            ax,
-            [p.start_s for p in phases],
-            [p.end_s for p in phases],
-            (0.12, 0.76),
-            colors,
-            edgecolor="white",
-            linewidth=sep,
-        )
-        for p, (kind, label), c in zip(phases, raw, colors, strict=True):
-            if kind != "idle":
-                text(ax, p.start_s, p.end_s, 0.5, _truncations(label), color=_text_color(c))
+        texts = [_truncations(label) if kind != "idle" else () for kind, label in raw[stream]]
+        colors = [_class_color(kind) for kind, _ in raw[stream]]
+        rail(ax, phase_spans, (0.12, 0.76), colors, texts, 0.5, edgecolor="white", linewidth=sep)
         _rail(ax, f"{name}\nraw per phase")
 
         ax = next(rows)
@@ -1278,21 +1276,17 @@ def _stream_block(
         if not srows:
             _note(ax, f"{name}\naggregated", f"no {name} rows")
             continue
-        colors = [_class_color(r.kind) for r in srows]
-        used.update(r.kind for r in srows)
-        _bars(
+        rail(
             ax,
-            [r.start_s for r in srows],
-            [r.end_s for r in srows],
+            [(r.start_s, r.end_s) for r in srows],
             (0.06, 0.7),
-            colors,
+            [_class_color(r.kind) for r in srows],
+            [_row_texts(r) for r in srows],
+            0.41,
             edgecolor="black",
             linewidth=0.5,
         )
-        for row, c in zip(srows, colors, strict=True):
-            text(ax, row.start_s, row.end_s, 0.41, _row_texts(row), color=_text_color(c))
-        marks = [(row.start_s + row.end_s) / 2.0 for row in srows if _repairs(row)]
-        marks = [m for m in marks if lo <= m <= hi]
+        marks = [m for m in ((r.start_s + r.end_s) / 2.0 for r in srows if _repairs(r)) if lo <= m <= hi]
         if marks:
             repaired = True
             ax.plot(
@@ -1310,20 +1304,19 @@ def _stream_block(
     for level in levels:
         ax = next(rows)
         items = sorted((r for r in reference if r.level == level), key=lambda r: r.start_s)
-        shades = [_REFERENCE_SHADES[i % 2] for i in range(len(items))]
-        _bars(
+        rail(
             ax,
-            [r.start_s for r in items],
-            [r.end_s for r in items],
+            [(r.start_s, r.end_s) for r in items],
             (0.12, 0.76),
-            shades,
+            [_REFERENCE_SHADES[i % 2] for i in range(len(items))],
+            [_truncations(r.text) for r in items],
+            0.5,
+            text_color=False,
             edgecolor="white",
             linewidth=0.8,
         )
-        for r in items:
-            text(ax, r.start_s, r.end_s, 0.5, _truncations(r.text))
         _rail(ax, f"reference\n{level}")
-    return used, repaired
+    return repaired
 
 
 def plot_streams(
@@ -1391,16 +1384,16 @@ def plot_streams(
     subfigures: Any = fig.subfigures(n_blocks, 1) if n_blocks > 1 else None
     containers: list[Any] = [fig] if subfigures is None else list(subfigures)
     fitter = _TextFitter()
-    used: set[str] = set()
+    raw = {stream: _raw_stream(phases, answers, stream) for stream in _STREAM_ORDER}
+    used = {kind for per_phase in raw.values() for kind, _ in per_phase}
+    used |= {r.kind for stream in _STREAM_ORDER for r in streams.get(stream, ())}
     repaired = False
     for i, container in enumerate(containers):
         window = (x0 + i * block_s, x0 + (i + 1) * block_s)
         axes = _rails(container, window[0], window[1], heights, width)
-        kinds, any_repair = _stream_block(
-            axes, window, phases, answers, streams, reference, levels, fitter, sep, legend=i == 0
+        repaired |= _stream_block(
+            axes, window, phases, answers, raw, streams, reference, levels, fitter, sep, legend=i == 0
         )
-        used |= kinds
-        repaired = repaired or any_repair
 
     handles: list[Artist] = [_patch(CLASS_COLORS[k], k, edgecolor="#999999", linewidth=0.4) for k in CLASS_COLORS]
     handles += [_patch(_UNKNOWN_COLOR, "other")] if used - set(CLASS_COLORS) else []

@@ -105,6 +105,16 @@ class RunSummary:
         }
 
 
+def _write_phases(source: EpisodeSource, episode: Episode, seg: Segmentation, folder: Path) -> Path:
+    """``folder/phases.json`` with where the episode came from and what its record repaired."""
+    extra: dict[str, object] = {
+        "source": source.name,
+        "episode_source": episode.source,
+        "repairs": list(episode.repairs),
+    }
+    return write_phases(folder / "phases.json", seg, extra=extra)
+
+
 def segment_one(
     source: EpisodeSource, index: int, out_dir: str | Path, config: SegmentConfig, *, figures: bool = True
 ) -> tuple[Episode, Segmentation, list[Path]]:
@@ -112,12 +122,7 @@ def segment_one(
     episode = source.load(index)
     seg = segment_episode(episode, config)
     folder = episode_dir(out_dir, index)
-    extra: dict[str, object] = {
-        "source": source.name,
-        "episode_source": episode.source,
-        "repairs": list(episode.repairs),
-    }
-    written = [write_phases(folder / "phases.json", seg, extra=extra)]
+    written = [_write_phases(source, episode, seg, folder)]
     truth = source.truth(index)
     truth_times = None
     if truth is not None:
@@ -428,12 +433,7 @@ def label_one(
     episode = source.load(index)
     try:
         seg = segment_episode(episode, cfg)
-        extra: dict[str, object] = {
-            "source": source.name,
-            "episode_source": episode.source,
-            "repairs": list(episode.repairs),
-        }
-        written = [write_phases(folder / "phases.json", seg, extra=extra)]
+        written = [_write_phases(source, episode, seg, folder)]
         if on_stage is not None:
             on_stage("segment", len(seg.phases))
         result = reason_episode(

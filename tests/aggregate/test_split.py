@@ -51,6 +51,25 @@ def _answer(verb: str, event: str = "OTHERS", obj: str | None = "cup") -> PhaseA
     )
 
 
+def _raw_row(n: int, kind: str, verb: str, events: Sequence[GripperEvent]) -> StreamRow:
+    """One raw left-arm row over frames ``[0, n)`` with ``events`` inside it."""
+    return StreamRow(
+        stream="left",
+        start_frame=0,
+        end_frame=n,
+        start_s=0.0,
+        end_s=n / FPS,
+        kind=kind,
+        verbs=(verb,),
+        object="cup",
+        event="OTHERS",
+        description="d",
+        phase_ids=(0,),
+        gripper_events=tuple(events),
+        provenance=("vl",),
+    )
+
+
 def _rows(
     spans: Sequence[tuple[int, int, str]],
     answers: Sequence[PhaseAnswer],
@@ -85,24 +104,7 @@ def test_no_cut_leaves_a_piece_shorter_than_the_minimum() -> None:
     # close 2 frames after the start: no cut there (min 4 frames), the settle cut at 8 stays
     events = [_ev(2, "close")]
     cfg = AggregateConfig()
-    phases = [_phase(0, 0, 30, events)]
-    raw = [
-        StreamRow(
-            stream="left",
-            start_frame=0,
-            end_frame=30,
-            start_s=0.0,
-            end_s=3.0,
-            kind="approach",
-            verbs=("reach",),
-            object="cup",
-            event="OTHERS",
-            description="d",
-            phase_ids=(0,),
-            gripper_events=tuple(events),
-            provenance=("vl",),
-        )
-    ]
+    raw = [_raw_row(30, "approach", "reach", events)]
     counts: Counter[str] = Counter()
     out = split_at_events(raw, np.arange(31) / FPS, FPS, active=[True], config=cfg, counts=counts)
     assert [(r.kind, r.start_frame, r.end_frame, r.event, len(r.gripper_events)) for r in out] == [
@@ -111,7 +113,6 @@ def test_no_cut_leaves_a_piece_shorter_than_the_minimum() -> None:
     ]
     assert out[0].verb == "grasp"  # the answer's verb names another class
     assert counts[SPLIT_RULE] == 1
-    assert phases[0].events == tuple(events)
 
 
 def test_answer_verb_kept_where_it_names_the_piece_class() -> None:
@@ -157,21 +158,7 @@ def test_pieces_tile_the_row_and_keep_every_event(
     n: int, marks: list[tuple[int, str]], settle: float, min_piece: float
 ) -> None:
     events = sorted({f: _ev(f, k) for f, k in marks if f < n}.values(), key=lambda e: e.frame)
-    row = StreamRow(
-        stream="left",
-        start_frame=0,
-        end_frame=n,
-        start_s=0.0,
-        end_s=n / FPS,
-        kind="contact",
-        verbs=("move",),
-        object="cup",
-        event="OTHERS",
-        description="d",
-        phase_ids=(0,),
-        gripper_events=tuple(events),
-        provenance=("vl",),
-    )
+    row = _raw_row(n, "contact", "move", events)
     cfg = AggregateConfig(grasp_settle_s=settle, min_piece_s=min_piece)
     out = split_at_events([row], np.arange(n + 1) / FPS, FPS, active=[True], config=cfg)
     assert out[0].start_frame == 0 and out[-1].end_frame == n

@@ -45,7 +45,7 @@ from dataclasses import dataclass, field
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any, Literal
 
-__all__ = ["Fault", "OpenAITestServer", "RecordedRequest", "default_answer", "schema_inventory"]
+__all__ = ["Fault", "OpenAITestServer", "RecordedRequest", "answer_dict", "default_answer", "schema_inventory"]
 
 Fault = Literal["ok", "429", "500", "hang", "malformed", "schema_break", "bad_object"] | tuple[Any, ...]
 
@@ -124,8 +124,16 @@ def default_answer(request: RecordedRequest) -> dict[str, Any]:
     left, right = arm(0), arm(1)
     held_left = left["object"] if left["verb"] in _HOLDING_VERBS else None
     held_right = right["object"] if right["verb"] in _HOLDING_VERBS else None
+    summary = f"The left arm does '{left['verb']}' and the right arm does '{right['verb']}'."
+    return answer_dict(summary, left, right, held_left, held_right)
+
+
+def answer_dict(
+    summary: str, left: dict[str, Any], right: dict[str, Any], held_left: str | None, held_right: str | None
+) -> dict[str, Any]:
+    """A PhaseAnswer as JSON: the summary, both arm answers and what each hand holds (no nav target)."""
     return {
-        "summary": f"The left arm does '{left['verb']}' and the right arm does '{right['verb']}'.",
+        "summary": summary,
         "nav_target": None,
         "left": left,
         "right": right,

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from phaselabel.datasets.synthetic import GroundTruth, LabelInterval
-from support.oai_server import RecordedRequest
+from support.oai_server import RecordedRequest, answer_dict
 
 __all__ = ["PHRASES", "ScriptedModel"]
 
@@ -95,14 +95,5 @@ class ScriptedModel:
         hallucinate = self.spurious_release_s is not None and lo <= self.spurious_release_s < hi
         left, held_left = self._arm("left", lo, hi, hallucinate)
         right, held_right = self._arm("right", lo, hi, False)
-        return {
-            "summary": f"The left arm does '{left['verb']}'; the right arm does '{right['verb']}'.",
-            "nav_target": None,
-            "left": left,
-            "right": right,
-            "holding": {
-                "left": held_left,
-                "right": held_right,
-                "same_object": held_left is not None and held_left == held_right,
-            },
-        }
+        summary = f"The left arm does '{left['verb']}'; the right arm does '{right['verb']}'."
+        return answer_dict(summary, left, right, held_left, held_right)

@@ -106,8 +106,7 @@ def split_at_events(
         holding = events[0].kind == "open"
         for s, e in itertools.pairwise(bounds):
             inside = [ev for ev in events if s <= ev.frame < e]
-            later = [ev for ev in events if ev.frame >= e]
-            kind = _piece_kind(inside, holding, later[0] if later else None)
+            kind = _piece_kind(inside, holding, next((ev for ev in events if ev.frame >= e), None))
             if inside:
                 holding = inside[-1].kind == "close"
             same = row.kind == kind

@@ -2,11 +2,11 @@
 
 Each stream is aggregated independently. Arm streams (``left``, ``right``):
 
-0. (beyond the paper, on by default) rows of phases in which the arm moves are cut at its gripper events
-   (:mod:`phaselabel.aggregate.split`, :class:`~phaselabel.config.AggregateConfig`);
 1. one raw row per phase: class from :func:`~phaselabel.aggregate.lexicon.canonical_class` (verb, event,
    contact), the normalised verb kept in ``extra["lemmas"]``, this arm's gripper events inside the phase,
-   the answer's provenance (``lexicon:unknown`` added for an unknown verb);
+   the answer's provenance (``lexicon:unknown`` added for an unknown verb); then (beyond the paper, on by
+   default) the rows of phases in which the arm moves are cut at its gripper events
+   (:mod:`phaselabel.aggregate.split`, :class:`~phaselabel.config.AggregateConfig`);
 2. repairs R1 (ambiguous press/touch/adjust) and R2 (place next to hold) on the raw rows;
 3. ``merge:compatible``; repairs R4 (hold–release–hold) then R3 (release–hold–release); ``merge:compatible``.
    R4 goes first because it checks a release against the gripper: a release the gripper never made
@@ -58,6 +58,7 @@ __all__ = [
     "aggregate_base",
     "aggregate_streams",
     "check_cover",
+    "raw_class",
 ]
 
 
@@ -203,6 +204,21 @@ def _yaw(phase: Phase) -> float:
     return float(value) if isinstance(value, (int, float)) else 0.0
 
 
+def raw_class(stream: Stream, phase: Phase, answer: PhaseAnswer) -> tuple[str, str | None]:
+    """The canonical class of one phase's answer for ``stream`` before any merge, and for the base its direction.
+
+    Arms: :func:`~phaselabel.aggregate.lexicon.canonical_class` of the arm's verb, event and contact
+    (direction None). Base: :func:`~phaselabel.aggregate.lexicon.base_class` of the nav target, whether
+    the base moves in the phase and its kinematic direction.
+    """
+    if stream == "base":
+        motion_dir = phase.motion.get("base", {}).get("direction")
+        moving = phase.base_label == "NAV"
+        return base_class(answer.nav_target, moving, motion_dir if isinstance(motion_dir, str) else None)
+    arm = answer.left if stream == "left" else answer.right
+    return canonical_class(arm.verb, arm.event, contact=arm.contact)[0], None
+
+
 def aggregate_base(
     phases: Sequence[Phase],
     answers: Sequence[PhaseAnswer],
@@ -214,9 +230,7 @@ def aggregate_base(
     rows: list[StreamRow] = []
     facing = 0.0
     for phase, answer, prov in zip(phases, answers, provenance, strict=True):
-        moving = phase.base_label == "NAV"
-        motion_dir = phase.motion.get("base", {}).get("direction")
-        kind, direction = base_class(answer.nav_target, moving, motion_dir if isinstance(motion_dir, str) else None)
+        kind, direction = raw_class("base", phase, answer)
         facing += math.degrees(_yaw(phase))
         rows.append(
             StreamRow(
