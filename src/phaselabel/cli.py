@@ -210,8 +210,9 @@ def _cmd_reason(args: argparse.Namespace) -> int:
     first = next((o for o in summary.outcomes if o.ok and o.files), None)
     if first is not None:
         print(f"outputs: {out}/episode_XXXXXX/ (first: {out / first.files[-1]})")
-    name = "reason_summary.json" if args.repeat == 0 else f"reason_summary_repeat{args.repeat}.json"
-    print(f"summary: {out / name}")
+    from phaselabel.export.reasoning import reason_summary_file_name
+
+    print(f"summary: {out / reason_summary_file_name(args.repeat)}")
     return 1 if summary.failed else 0
 
 

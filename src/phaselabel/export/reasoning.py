@@ -33,6 +33,7 @@ __all__ = [
     "PhaseReasoningRecord",
     "ReasoningFile",
     "read_reasoning",
+    "reason_summary_file_name",
     "reasoning_document",
     "reasoning_file_name",
     "write_reasoning",
@@ -42,11 +43,20 @@ __all__ = [
 REASONING_SCHEMA_VERSION = 1
 
 
-def reasoning_file_name(repeat: int = 0) -> str:
-    """``reasoning.json`` for the normal run (repeat 0), ``reasoning_repeat{K}.json`` for stability repeats."""
+def _repeat_name(stem: str, repeat: int) -> str:
     if isinstance(repeat, bool) or not isinstance(repeat, int) or repeat < 0:
         raise ValueError(f"repeat must be an integer >= 0, got {repeat!r}")
-    return "reasoning.json" if repeat == 0 else f"reasoning_repeat{repeat}.json"
+    return f"{stem}.json" if repeat == 0 else f"{stem}_repeat{repeat}.json"
+
+
+def reasoning_file_name(repeat: int = 0) -> str:
+    """``reasoning.json`` for the normal run (repeat 0), ``reasoning_repeat{K}.json`` for stability repeats."""
+    return _repeat_name("reasoning", repeat)
+
+
+def reason_summary_file_name(repeat: int = 0) -> str:
+    """``reason_summary.json`` for the normal run (repeat 0), ``reason_summary_repeat{K}.json`` for repeats."""
+    return _repeat_name("reason_summary", repeat)
 
 
 class CallRecordModel(BaseModel):

@@ -33,7 +33,7 @@ from phaselabel.episode import Episode
 from phaselabel.errors import PhaselabelError, VideoError
 from phaselabel.export.atomic import atomic_write_json
 from phaselabel.export.phases import read_phases, write_phases
-from phaselabel.export.reasoning import reasoning_file_name, write_reasoning
+from phaselabel.export.reasoning import reason_summary_file_name, reasoning_file_name, write_reasoning
 from phaselabel.reason.backends.base import Backend, BackendError, BackendReply, PhaseRequest
 from phaselabel.reason.backends.kinematic import kinematic_answer
 from phaselabel.reason.cache import CacheStats, ResponseCache
@@ -772,6 +772,5 @@ def reason_dataset(
     summary.wall_s = time.perf_counter() - started
     summary.peak_in_flight = lim.stats().peak_in_flight
     summary.cache = cache.stats() if cache is not None else None
-    name = "reason_summary.json" if repeat == 0 else f"reason_summary_repeat{repeat}.json"
-    atomic_write_json(out / name, summary.to_dict())
+    atomic_write_json(out / reason_summary_file_name(repeat), summary.to_dict())
     return summary
