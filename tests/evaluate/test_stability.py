@@ -179,10 +179,10 @@ _answers = st.builds(
 
 
 @settings(max_examples=50, deadline=None)
-@given(st.integers(2, 4).flatmap(lambda r: st.lists(st.lists(_answers, min_size=r, max_size=r), max_size=6)))
+@given(
+    st.integers(2, 4).flatmap(lambda r: st.lists(st.lists(_answers, min_size=r, max_size=r), min_size=1, max_size=6))
+)
 def test_counts_sum_to_phases(phases: list[list[PhaseAnswer]]) -> None:
-    if not phases:
-        return
     repeats = [[p[r] for p in phases] for r in range(len(phases[0]))]
     counts = stability_counts(repeats)
     for name in FIELDS:

@@ -8,12 +8,17 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
 from phaselabel.errors import ConfigError
 
 __all__ = ["register"]
+
+
+def _written(paths: Iterable[Path]) -> str:
+    return f"written: {', '.join(str(p) for p in paths)}"
 
 
 def _cmd_stability(args: argparse.Namespace) -> int:
@@ -59,7 +64,7 @@ def _cmd_stability(args: argparse.Namespace) -> int:
     print(report.format(per_episode=args.per_episode))
     report_dir = Path(args.report) if args.report else out
     written = write_stability(report, report_dir)
-    print(f"written: {', '.join(str(p) for p in written)}")
+    print(_written(written))
     return 1 if report.failed else 0
 
 
@@ -71,7 +76,7 @@ def _cmd_review_stats(args: argparse.Namespace) -> int:
     print(stats.format())
     out = Path(args.out) if args.out else Path(args.db).resolve().parent / "review_stats"
     written = write_review_stats(stats, out, figures=not args.no_figures)
-    print(f"\nwritten: {', '.join(str(p) for p in written)}")
+    print("\n" + _written(written))
     return 0
 
 
@@ -97,7 +102,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     )
     print(report.format())
     written = write_compare(report, Path(args.out) if args.out else Path(args.labels_dir))
-    print(f"written: {', '.join(str(p) for p in written)}")
+    print(_written(written))
     return 0
 
 

@@ -29,17 +29,21 @@ import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from phaselabel.errors import ConfigError, PhaselabelError
 from phaselabel.evaluate.boundaries import BoundaryScore, activity_iou, boundary_score, hausdorff_s
-from phaselabel.evaluate.review_stats import format_table
 from phaselabel.export.atomic import atomic_write_json, atomic_write_text
 from phaselabel.export.phases import PhasesFile, read_phases
 from phaselabel.export.streams import StreamsFile, read_streams
+from phaselabel.export.tables import format_table
+from phaselabel.segment.runs import mask_from_runs
+
+if TYPE_CHECKING:
+    from phaselabel.datasets.source import EpisodeSource
 
 __all__ = [
     "BASE_KIND_TO_TRUTH",
@@ -61,11 +65,6 @@ __all__ = [
 STREAMS: tuple[str, ...] = ("base", "left", "right")
 #: Base row kinds as the synthetic ground truth names them (it has ``NAV`` and ``idle``).
 BASE_KIND_TO_TRUTH: dict[str, str] = {"navigate": "NAV", "turn": "NAV", "idle": "idle"}
-
-
-def _primitive_base(labels: Sequence[Any]) -> bool:
-    """Whether base truth rows use the generator's ``NAV`` label (rather than navigate/turn)."""
-    return any((iv["label"] if isinstance(iv, Mapping) else iv.label) == "NAV" for iv in labels)
 
 
 _ARM_STATES = {"left": ("LEFT", "BOTH"), "right": ("RIGHT", "BOTH")}
@@ -92,6 +91,38 @@ class CompareConfig:
 # ---------------------------------------------------------------------------------------------- labels per frame
 def _field(item: Any, name: str) -> Any:
     return item[name] if isinstance(item, Mapping) else getattr(item, name)
+
+
+def _primitive_base(labels: Sequence[Any]) -> bool:
+    """Whether base truth rows use the generator's ``NAV`` label (rather than navigate/turn)."""
+    return any(_field(iv, "label") == "NAV" for iv in labels)
+
+
+def _pairs(runs: Any, dtype: type[np.generic]) -> NDArray[Any]:
+    """``[[start, end], ...]`` as a (k, 2) array."""
+    a = np.asarray(runs, dtype=dtype)
+    if a.size == 0:
+        return a.reshape(0, 2)
+    if a.ndim != 2 or a.shape[1] != 2:
+        raise ValueError(f"expected [start, end] pairs, got {runs!r}")
+    return a
+
+
+def _runs_mask(runs: NDArray[Any], n: int) -> NDArray[np.bool_]:
+    """(n,) mask ``True`` on every ``[start, end)`` frame range of the (k, 2) ``runs``, clipped to the n frames."""
+    starts = np.clip(runs[:, 0].astype(np.intp), 0, n)
+    return mask_from_runs(starts, np.clip(runs[:, 1].astype(np.intp), starts, n), n)
+
+
+def _covered(labels: NDArray[np.object_]) -> NDArray[np.bool_]:
+    """Frames with a label (:func:`frame_labels` gives ``None`` where no interval holds the frame)."""
+    return np.asarray(labels != None, dtype=bool)  # noqa: E711 (elementwise on the array)
+
+
+def _active(labels: NDArray[np.object_]) -> NDArray[np.bool_]:
+    """Frames whose label is neither ``None`` (no interval) nor ``idle``."""
+    not_idle: NDArray[np.bool_] = np.asarray(labels != "idle", dtype=bool)
+    return _covered(labels) & not_idle
 
 
 def frame_labels(
@@ -145,16 +176,19 @@ def class_accuracy(
     ts = np.asarray(timestamps, dtype=np.float64)
     pred = frame_labels(rows, ts, key=row_key)
     if mapping:
-        pred = np.array([mapping.get(p, p) if isinstance(p, str) else p for p in pred], dtype=object)
+        renamed = pred.copy()
+        for old, new in mapping.items():
+            renamed[pred == old] = new
+        pred = renamed
     true = frame_labels(truth, ts, key=truth_key)
-    scored = np.array([t is not None for t in true], dtype=bool)
+    scored = _covered(true)
     if not scored.any():
         return None
     if ts.size > 1:
         weight = np.diff(ts, append=ts[-1] + (ts[-1] - ts[-2]))
     else:
         weight = np.ones_like(ts)
-    hit = np.array([p == t for p, t in zip(pred, true, strict=True)], dtype=bool) & scored
+    hit = np.asarray(pred == true, dtype=bool) & scored
     return float(weight[hit].sum() / weight[scored].sum())
 
 
@@ -226,10 +260,8 @@ def reference_from_truth_json(path: str | os.PathLike[str], *, n_frames: int, fp
         ts = np.arange(n_frames, dtype=np.float64) / fps
         activity = {}
         for s in STREAMS:
-            mask = np.zeros(n_frames, dtype=bool)
-            for start, end in doc["activity"][s]:
-                mask |= (ts >= float(start)) & (ts < float(end))
-            activity[s] = mask
+            # frames with start <= t < end, by the sorted frame times
+            activity[s] = _runs_mask(np.searchsorted(ts, _pairs(doc["activity"][s], np.float64)), n_frames)
         from phaselabel.datasets.synthetic import LabelInterval
         from phaselabel.evaluate.truth import stream_label_rows
 
@@ -320,8 +352,7 @@ def _phase_masks(phases: PhasesFile, n_frames: int) -> dict[str, NDArray[np.bool
     runs = (phases.model_extra or {}).get("activity")
     if isinstance(runs, dict) and all(s in runs for s in ("left", "right")):
         for s in STREAMS:
-            for start, end in runs.get(s, []):
-                out[s][int(start) : min(int(end), n_frames)] = True
+            out[s] = _runs_mask(_pairs(runs.get(s, []), np.intp), n_frames)
         return out
     for p in phases.phases:
         extra = p.model_extra or {}
@@ -385,10 +416,8 @@ def compare_episode(
             acc: dict[str, float | None] = {}
             for s in STREAMS:
                 mapping = BASE_KIND_TO_TRUTH if s == "base" and _primitive_base(reference.labels[s]) else None
-                pred_lab = frame_labels(streams.streams[s], ts, key="kind")
-                true_lab = frame_labels(reference.labels[s], ts, key="label")
-                pred_on = np.array([p is not None and p != "idle" for p in pred_lab], dtype=bool)
-                true_on = np.array([t is not None and t != "idle" for t in true_lab], dtype=bool)
+                pred_on = _active(frame_labels(streams.streams[s], ts, key="kind"))
+                true_on = _active(frame_labels(reference.labels[s], ts, key="label"))
                 iou[s] = activity_iou(pred_on, true_on)
                 acc[s] = class_accuracy(streams.streams[s], reference.labels[s], ts, mapping=mapping)
             result["row_iou"], result["accuracy"] = iou, acc
@@ -418,20 +447,12 @@ class CompareReport:
 
     def phase_total(self, margin_s: float) -> BoundaryScore:
         """Phase-boundary counts of every episode added together at ``margin_s`` seconds."""
-        total = BoundaryScore(margin_s, 0, 0, 0)
-        for e in self.episodes:
-            total = total + e.phases[margin_s]
-        return total
+        return sum((e.phases[margin_s] for e in self.episodes), BoundaryScore(margin_s, 0, 0, 0))
 
     def row_total(self, stream: str, margin_s: float) -> BoundaryScore | None:
         """Row-boundary counts of ``stream`` added over the episodes that have rows (None if none has)."""
         scores = [e.rows[stream][margin_s] for e in self.episodes if stream in e.rows]
-        if not scores:
-            return None
-        total = BoundaryScore(margin_s, 0, 0, 0)
-        for sc in scores:
-            total = total + sc
-        return total
+        return sum(scores, BoundaryScore(margin_s, 0, 0, 0)) if scores else None
 
     def summary(self) -> dict[str, Any]:
         """Totals: micro-averaged boundary scores, mean Hausdorff distances, IoU and accuracy."""
@@ -570,6 +591,31 @@ def _episode_folders(labels_dir: Path) -> dict[int, Path]:
     return folders
 
 
+def _source_reference(
+    source: EpisodeSource, index: int, phases: PhasesFile, *, folder: Path, reference: str, level: str
+) -> Reference:
+    """The reference of episode ``index`` of an opened source: its ground truth, else its annotations.
+
+    Raises:
+        PhaselabelError: the episode's frame count differs from ``phases.json``'s.
+    """
+    episode = source.load(index)
+    try:
+        if episode.n_frames != phases.n_frames:
+            raise PhaselabelError(
+                f"{folder / 'phases.json'}: n_frames {phases.n_frames} but episode {index} of "
+                f"{reference!r} has {episode.n_frames} frames (a different dataset?)"
+            )
+        truth = source.truth(index)
+        if truth is not None:
+            return reference_from_truth(truth, episode)
+        return reference_from_annotations(
+            episode.reference, duration_s=episode.duration_s, level=level, timestamps=episode.timestamps
+        )
+    finally:
+        episode.close()
+
+
 def compare_labels(
     labels_dir: str | os.PathLike[str],
     reference: str,
@@ -600,7 +646,8 @@ def compare_labels(
     root = Path(labels_dir)
     folders = _episode_folders(root)
     if indices is not None:
-        folders = {i: d for i, d in folders.items() if i in set(indices)}
+        wanted = set(indices)
+        folders = {i: d for i, d in folders.items() if i in wanted}
     ref_path = Path(reference)
     truth_doc_index: int | None = None
     if ref_path.is_file():
@@ -616,6 +663,7 @@ def compare_labels(
         from phaselabel.datasets.source import open_source
 
         source = open_source(reference, profile=profile, mapping=None if mapping is None else Path(mapping))
+    available = None if source is None else set(source.indices())
     episodes = []
     for index, folder in sorted(folders.items()):
         phases = read_phases(folder / "phases.json")
@@ -626,27 +674,11 @@ def compare_labels(
                 raise PhaselabelError(f"{path}: no truth.json for episode {index} (only synthetic runs write one)")
             ref = reference_from_truth_json(path, n_frames=phases.n_frames, fps=phases.fps)
         else:
-            if index not in set(source.indices()):
+            if available is not None and index not in available:
                 raise PhaselabelError(f"{folder}: the reference {reference!r} has no episode {index}")
-            episode = source.load(index)
-            try:
-                if episode.n_frames != phases.n_frames:
-                    raise PhaselabelError(
-                        f"{folder / 'phases.json'}: n_frames {phases.n_frames} but episode {index} of "
-                        f"{reference!r} has {episode.n_frames} frames (a different dataset?)"
-                    )
-                truth = source.truth(index)
-                if truth is not None:
-                    ref = reference_from_truth(truth, episode)
-                else:
-                    ref = reference_from_annotations(
-                        episode.reference,
-                        duration_s=episode.duration_s,
-                        level=cfg.reference_level,
-                        timestamps=episode.timestamps,
-                    )
-            finally:
-                episode.close()
+            ref = _source_reference(
+                source, index, phases, folder=folder, reference=reference, level=cfg.reference_level
+            )
         episodes.append(compare_episode(phases, streams, ref, config=cfg))
     return CompareReport(
         labels_dir=str(root), reference=reference, episodes=tuple(episodes), margins_s=tuple(cfg.margins_s)

@@ -37,8 +37,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from phaselabel.errors import ConfigError, MissingExtraError, PhaselabelError
-from phaselabel.export.atomic import atomic_write_bytes, atomic_write_json, atomic_write_text
+from phaselabel.errors import ConfigError, PhaselabelError
+from phaselabel.export.atomic import atomic_write_json, atomic_write_text
+from phaselabel.export.tables import format_table
 from phaselabel.review.schema import QUESTIONS, connect
 
 __all__ = [
@@ -54,7 +55,6 @@ __all__ = [
     "ReviewStats",
     "Reviewer",
     "TaskRow",
-    "format_table",
     "is_excluded",
     "load_review",
     "review_stats",
@@ -83,6 +83,8 @@ QUESTION_NAMES: dict[str, str] = {
 #: Consensus components: the time question, the body question and both arm questions combined.
 CONSENSUS_COMPONENTS: dict[str, tuple[str, ...]] = {"time": ("time",), "base": ("base",), "arms": ("left", "right")}
 _RETAINED = ("fair", "not_fair", "cannot_judge")
+#: Kinds counted per answer, in the order of the first axis of :attr:`_Counts.table`.
+_KINDS = (*_RETAINED, "excluded")
 _YES_LEVELS = ("some", "regular")
 
 
@@ -251,6 +253,11 @@ class QuestionRow:
     ci_low: float | None = None
     ci_high: float | None = None
 
+    @property
+    def ci(self) -> tuple[float, float] | None:
+        """The bootstrap interval ``(ci_low, ci_high)``, or None without one."""
+        return None if self.ci_low is None or self.ci_high is None else (self.ci_low, self.ci_high)
+
 
 @dataclass(frozen=True, kw_only=True)
 class ConsensusRow:
@@ -324,18 +331,8 @@ def _ci_text(ci: tuple[float, float] | None) -> str:
     return "" if ci is None else f"[{100 * ci[0]:.1f}, {100 * ci[1]:.1f}]"
 
 
-def format_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
-    """An aligned plain-text table: first column left-aligned, the others right-aligned."""
-    widths = [max(len(str(r[i])) for r in [header, *rows]) for i in range(len(header))]
-
-    def line(cells: Sequence[str]) -> str:
-        parts = [
-            str(c).ljust(w) if i == 0 else str(c).rjust(w) for i, (c, w) in enumerate(zip(cells, widths, strict=True))
-        ]
-        return "  ".join(parts).rstrip()
-
-    rule = "  ".join("-" * w for w in widths)
-    return "\n".join([line(header), rule, *(line(r) for r in rows)])
+def _rate_ci(rate: float | None, ci: tuple[float, float] | None) -> str:
+    return f"{_pct(rate)} {_ci_text(ci)}".rstrip()
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -437,7 +434,7 @@ class ReviewStats:
                 r.group,
                 QUESTION_NAMES[r.question],
                 f"{_pct(r.fair_rate)} ({r.fair}/{r.not_fair}/{r.cannot_judge})",
-                _ci_text(None if r.ci_low is None or r.ci_high is None else (r.ci_low, r.ci_high)),
+                _ci_text(r.ci),
                 _pct(r.cannot_judge_rate),
                 str(r.excluded),
             ]
@@ -466,8 +463,8 @@ class ReviewStats:
                 r.profile,
                 r.group,
                 str(r.n),
-                f"{_pct(r.semantics_rate)} {_ci_text(r.semantics_ci)}".rstrip(),
-                f"{_pct(r.time_rate)} {_ci_text(r.time_ci)}".rstrip(),
+                _rate_ci(r.semantics_rate, r.semantics_ci),
+                _rate_ci(r.time_rate, r.time_ci),
             ]
             for r in self.profiles
         ]
@@ -479,8 +476,8 @@ class ReviewStats:
             [
                 r.task,
                 str(r.episodes),
-                f"{_pct(r.temporal_rate)} {_ci_text(r.temporal_ci)}".rstrip(),
-                f"{_pct(r.semantic_rate)} {_ci_text(r.semantic_ci)}".rstrip(),
+                _rate_ci(r.temporal_rate, r.temporal_ci),
+                _rate_ci(r.semantic_rate, r.semantic_ci),
             ]
             for r in self.tasks
         ]
@@ -509,33 +506,38 @@ def _flat(d: Mapping[str, Any]) -> dict[str, Any]:
 # ---------------------------------------------------------------------------------------------- computing
 @dataclass(frozen=True)
 class _Counts:
-    """Retained answer counts per question: arrays (n_clips, n_reviewers) of F, N, C and excluded answers."""
+    """Answer counts: ``table[kind, question, clip, reviewer]``, kinds :data:`_KINDS`, questions ``QUESTIONS``."""
 
-    fair: dict[str, NDArray[np.int64]]
-    not_fair: dict[str, NDArray[np.int64]]
-    cannot: dict[str, NDArray[np.int64]]
-    excluded: dict[str, NDArray[np.int64]]
+    table: NDArray[np.int64]
 
     def of(self, which: str, questions: Sequence[str]) -> NDArray[np.int64]:
-        table = {"fair": self.fair, "not_fair": self.not_fair, "cannot": self.cannot, "excluded": self.excluded}
-        total = np.zeros_like(table[which][questions[0]])
-        for q in questions:
-            total = total + table[which][q]
-        return total
+        """(n_clips, n_reviewers) counts of kind ``which`` (``fair``, ``not_fair``, ``cannot_judge``,
+        ``excluded``) summed over ``questions``."""
+        rows = [QUESTIONS.index(q) for q in questions]
+        return np.asarray(self.table[_KINDS.index(which), rows].sum(axis=0), dtype=np.int64)
 
 
 def _counts(data: ReviewData) -> _Counts:
-    clip_pos = {c.clip_id: i for i, c in enumerate(data.clips)}
-    rev_pos = {r.reviewer_id: j for j, r in enumerate(data.reviewers)}
-    shape = (len(data.clips), len(data.reviewers))
-    arrays = {k: {q: np.zeros(shape, dtype=np.int64) for q in QUESTIONS} for k in (*_RETAINED, "excluded")}
-    for reviewer_id, clip_id, question, answer in data.answers:
-        if answer == "not_applicable":
-            continue
-        i, j = clip_pos[clip_id], rev_pos[reviewer_id]
-        key = "excluded" if is_excluded(data.clips[i], question) else answer
-        arrays[key][question][i, j] += 1
-    return _Counts(arrays["fair"], arrays["not_fair"], arrays["cannot_judge"], arrays["excluded"])
+    table = np.zeros((len(_KINDS), len(QUESTIONS), len(data.clips), len(data.reviewers)), dtype=np.int64)
+    kept = [a for a in data.answers if a[3] != "not_applicable"]
+    if kept:
+        clip_pos = {c.clip_id: i for i, c in enumerate(data.clips)}
+        rev_pos = {r.reviewer_id: j for j, r in enumerate(data.reviewers)}
+        excluded = np.array([[is_excluded(c, q) for q in QUESTIONS] for c in data.clips], dtype=bool)
+        clip = np.array([clip_pos[a[1]] for a in kept])
+        rev = np.array([rev_pos[a[0]] for a in kept])
+        question = np.array([QUESTIONS.index(a[2]) for a in kept])
+        kind = np.array([_KINDS.index(a[3]) for a in kept])
+        kind[excluded[clip, question]] = _KINDS.index("excluded")
+        np.add.at(table, (kind, question, clip, rev), 1)
+    return _Counts(table)
+
+
+def _episode_groups(data: ReviewData) -> list[tuple[str, NDArray[np.bool_]]]:
+    """Clip masks of each episode group, in episode order, then ``all``."""
+    episode = np.array([c.episode_index for c in data.clips], dtype=np.int64)
+    groups = [(str(e), episode == e) for e in np.unique(episode).tolist()]
+    return [*groups, ("all", np.ones(len(data.clips), dtype=bool))]
 
 
 def _mean_rate(fair: NDArray[np.int64], not_fair: NDArray[np.int64]) -> float | None:
@@ -556,11 +558,9 @@ def _bootstrap(
     idx = rng.integers(0, n, size=(config.n_boot, n))
     f = fair[idx].sum(axis=1).astype(np.float64)  # (n_boot, units)
     d = f + not_fair[idx].sum(axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        rates = np.where(d > 0, f / np.where(d > 0, d, 1.0), np.nan)
-    valid = ~np.isnan(rates)
+    valid = d > 0
     counts = valid.sum(axis=1)
-    sums = np.where(valid, rates, 0.0).sum(axis=1)
+    sums = np.where(valid, f / np.where(valid, d, 1.0), 0.0).sum(axis=1)
     means = sums[counts > 0] / counts[counts > 0]
     if means.size == 0:
         return None
@@ -572,17 +572,12 @@ def _bootstrap(
 def _question_rows(
     data: ReviewData, counts: _Counts, config: BootstrapConfig, rng: np.random.Generator
 ) -> list[QuestionRow]:
-    groups: list[tuple[str, NDArray[np.bool_]]] = [
-        (str(e), np.array([c.episode_index == e for c in data.clips], dtype=bool))
-        for e in sorted({c.episode_index for c in data.clips})
-    ]
-    groups.append(("all", np.ones(len(data.clips), dtype=bool)))
     rows = []
-    for name, mask in groups:
+    for name, mask in _episode_groups(data):
         for qset, questions in QUESTION_SETS.items():
             f = counts.of("fair", questions)[mask].sum(axis=1, keepdims=True)
             nf = counts.of("not_fair", questions)[mask].sum(axis=1, keepdims=True)
-            c = int(counts.of("cannot", questions)[mask].sum())
+            c = int(counts.of("cannot_judge", questions)[mask].sum())
             F, N = int(f.sum()), int(nf.sum())
             ci = _bootstrap(f, nf, config, rng)
             rows.append(
@@ -603,28 +598,28 @@ def _question_rows(
 
 
 def _consensus_rows(data: ReviewData, counts: _Counts) -> list[ConsensusRow]:
-    episodes = sorted({c.episode_index for c in data.clips})
-    tallies: dict[tuple[str, str], list[int]] = {}
+    groups = _episode_groups(data)
+    tallies = {
+        (group, component): np.zeros(3, dtype=np.int64) for group, _ in groups for component in CONSENSUS_COMPONENTS
+    }
     for component, questions in CONSENSUS_COMPONENTS.items():
         for q in questions:
-            f, nf, c = counts.fair[q], counts.not_fair[q], counts.cannot[q]
-            for i, clip in enumerate(data.clips):
-                total = int(f[i].sum() + nf[i].sum() + c[i].sum())
-                if total == 0:
-                    continue
-                cls = 0 if f[i].sum() == total else 2 if nf[i].sum() == total else 1
-                for group in (str(clip.episode_index), "all"):
-                    tallies.setdefault((group, component), [0, 0, 0])[cls] += 1
-    rows = []
-    for group in [*map(str, episodes), "all"]:
-        for component in CONSENSUS_COMPONENTS:
-            t = tallies.get((group, component), [0, 0, 0])
-            rows.append(
-                ConsensusRow(
-                    group=group, component=component, items=sum(t), all_fair=t[0], split=t[1], all_not_fair=t[2]
-                )
-            )
-    return rows
+            f, nf, c = (counts.of(kind, (q,)).sum(axis=1) for kind in _RETAINED)
+            total = f + nf + c
+            cls = np.where(f == total, 0, np.where(nf == total, 2, 1))  # all fair, split, all not fair
+            for group, mask in groups:
+                tallies[group, component] += np.bincount(cls[mask & (total > 0)], minlength=3)
+    return [
+        ConsensusRow(
+            group=group,
+            component=component,
+            items=int(t.sum()),
+            all_fair=int(t[0]),
+            split=int(t[1]),
+            all_not_fair=int(t[2]),
+        )
+        for (group, component), t in tallies.items()
+    ]
 
 
 def _profile_group(reviewer: Reviewer, profile: str) -> str:
@@ -643,13 +638,13 @@ def _profile_rows(
     sem = QUESTION_SETS["semantics"]
     rows = []
     for profile in ("annotation", "familiarity", "robotics"):
-        labels = [_profile_group(r, profile) for r in data.reviewers]
+        labels = np.array([_profile_group(r, profile) for r in data.reviewers], dtype=object)
         for group in ("yes", "no", "unknown"):
-            cols = np.array([lab == group for lab in labels], dtype=bool)
+            cols = np.asarray(labels == group, dtype=bool)
             if not cols.any():
                 continue
             sf, sn = counts.of("fair", sem)[:, cols], counts.of("not_fair", sem)[:, cols]
-            tf, tn = counts.fair["time"][:, cols], counts.not_fair["time"][:, cols]
+            tf, tn = counts.of("fair", ("time",))[:, cols], counts.of("not_fair", ("time",))[:, cols]
             rows.append(
                 ProfileRow(
                     profile=profile,
@@ -669,17 +664,16 @@ def _task_rows(data: ReviewData, counts: _Counts, config: BootstrapConfig, rng: 
     per_clip = {
         "sf": counts.of("fair", sem).sum(axis=1),
         "sn": counts.of("not_fair", sem).sum(axis=1),
-        "tf": counts.fair["time"].sum(axis=1),
-        "tn": counts.not_fair["time"].sum(axis=1),
+        "tf": counts.of("fair", ("time",)).sum(axis=1),
+        "tn": counts.of("not_fair", ("time",)).sum(axis=1),
     }
     rows = []
     for task in sorted({c.task for c in data.clips}):
         members = [i for i, c in enumerate(data.clips) if c.task == task]
-        units = sorted({(data.clips[i].dataset, data.clips[i].episode_index) for i in members})
-        col = {u: k for k, u in enumerate(units)}
-        one_hot = np.zeros((len(members), len(units)), dtype=np.int64)
-        for r, i in enumerate(members):
-            one_hot[r, col[(data.clips[i].dataset, data.clips[i].episode_index)]] = 1
+        unit_of = [(data.clips[i].dataset, data.clips[i].episode_index) for i in members]
+        units = sorted(set(unit_of))
+        col = np.array([units.index(u) for u in unit_of])
+        one_hot = (col[:, None] == np.arange(len(units))).astype(np.int64)  # (members, units)
         m = {k: one_hot * v[members][:, None] for k, v in per_clip.items()}
         rows.append(
             TaskRow(
@@ -753,14 +747,9 @@ def _bar_chart(
     series: Sequence[tuple[str, Sequence[float | None], Sequence[tuple[float, float] | None]]],
 ) -> Path:
     """Grouped bars (percent) with bootstrap intervals as error bars, saved as PNG atomically."""
-    try:
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
-    except ImportError as exc:
-        raise MissingExtraError("matplotlib", "plots") from exc
-    width_in = min(16.0, 3.0 + 0.55 * len(categories) * max(1, len(series)))
-    fig = Figure(figsize=(width_in, 3.6), dpi=110, layout="constrained")
-    FigureCanvasAgg(fig)
+    from phaselabel.plots import _blank_figure, _save
+
+    fig = _blank_figure(min(16.0, 3.0 + 0.55 * len(categories) * max(1, len(series))), 3.6)
     ax = fig.add_subplot(1, 1, 1)
     x = np.arange(len(categories), dtype=np.float64)
     w = 0.8 / max(1, len(series))
@@ -768,10 +757,9 @@ def _bar_chart(
     for k, (name, rates, cis) in enumerate(series):
         heights = [0.0 if r is None else 100.0 * r for r in rates]
         errs = np.array([_err(r, c) for r, c in zip(rates, cis, strict=True)]).T.reshape(2, len(rates))
-        ax.bar(x + (k - (len(series) - 1) / 2) * w, heights, w, label=name, color=colors[k % len(colors)])
-        ax.errorbar(
-            x + (k - (len(series) - 1) / 2) * w, heights, yerr=errs, fmt="none", ecolor="#333333", capsize=2, lw=0.8
-        )
+        at = x + (k - (len(series) - 1) / 2) * w
+        ax.bar(at, heights, w, label=name, color=colors[k % len(colors)])
+        ax.errorbar(at, heights, yerr=errs, fmt="none", ecolor="#333333", capsize=2, lw=0.8)
     ax.set_xticks(x)
     ax.set_xticklabels(
         categories,
@@ -786,9 +774,7 @@ def _bar_chart(
     ax.set_axisbelow(True)
     if len(series) > 1:
         ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=min(len(series), 6), frameon=False)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    return atomic_write_bytes(path, buf.getvalue())
+    return _save(fig, path)
 
 
 def write_review_figures(stats: ReviewStats, out_dir: str | os.PathLike[str]) -> list[Path]:
@@ -807,7 +793,7 @@ def write_review_figures(stats: ReviewStats, out_dir: str | os.PathLike[str]) ->
             (
                 f"episode {g}" if g != "all" else "all",
                 [r.fair_rate for r in rows],
-                [None if r.ci_low is None or r.ci_high is None else (r.ci_low, r.ci_high) for r in rows],
+                [r.ci for r in rows],
             )
         )
     written = [

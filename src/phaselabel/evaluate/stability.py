@@ -25,17 +25,18 @@ import csv
 import io
 import os
 from collections.abc import Hashable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
 from phaselabel.aggregate.lexicon import canonical_class
 from phaselabel.errors import ConfigError, PhaselabelError
-from phaselabel.evaluate.review_stats import format_table
 from phaselabel.export.atomic import atomic_write_json, atomic_write_text
 from phaselabel.export.phases import read_phases
 from phaselabel.export.reasoning import read_reasoning, reasoning_file_name
+from phaselabel.export.tables import format_table
 from phaselabel.reason.schema import PhaseAnswer
+from phaselabel.run import episode_dir
 
 if TYPE_CHECKING:
     from phaselabel.config import FramesConfig, ReasonConfig, SegmentConfig
@@ -187,21 +188,18 @@ def stability_counts(
     n = len(repeats[0])
     if any(len(r) != n for r in repeats):
         raise ValueError(f"repeats have different phase counts: {[len(r) for r in repeats]}")
+    counted = counted or {}
     counts = {f: FieldCounts() for f in FIELDS}
     for p in range(n):
         values = [answer_fields(r[p]) for r in repeats]
         for f in FIELDS:
-            if counted is not None and f in counted and not counted[f][p]:
-                continue
-            counts[f] = counts[f].add(classify([v[f] for v in values]))
+            if f not in counted or counted[f][p]:
+                counts[f] = counts[f].add(classify([v[f] for v in values]))
     return counts
 
 
 def _pool(counts: Mapping[str, FieldCounts], fields: Sequence[str]) -> FieldCounts:
-    total = FieldCounts()
-    for f in fields:
-        total = total + counts[f]
-    return total
+    return sum((counts[f] for f in fields), FieldCounts())
 
 
 def _pct(x: float | None) -> str:
@@ -225,11 +223,7 @@ class StabilityReport:
     @property
     def totals(self) -> dict[str, FieldCounts]:
         """Counts per field over every episode."""
-        out = {f: FieldCounts() for f in FIELDS}
-        for counts in self.episodes.values():
-            for f in FIELDS:
-                out[f] = out[f] + counts[f]
-        return out
+        return {f: sum((counts[f] for counts in self.episodes.values()), FieldCounts()) for f in FIELDS}
 
     @property
     def aggregate(self) -> FieldCounts:
@@ -379,7 +373,7 @@ def stability_from_dir(
     episodes: dict[int, dict[str, FieldCounts]] = {}
     failed: dict[int, str] = {}
     for index in indices:
-        folder = root / f"episode_{index:06d}"
+        folder = episode_dir(root, index)
         paths = [folder / reasoning_file_name(k) for k in cfg.repeat_indices]
         missing = [p.name for p in paths if not p.is_file()]
         if missing:
@@ -440,27 +434,24 @@ def run_stability(
     from phaselabel.reason.run import reason_dataset
 
     cfg = config or StabilityConfig()
-    summaries = []
-    for k in cfg.repeat_indices:
-        summaries.append(
-            reason_dataset(
-                source,
-                Path(out_dir),
-                indices=indices,
-                backend=backend,
-                config=reason_config,
-                frames=frames,
-                seg_config=seg_config,
-                cache=cache,
-                repeat=k,
-                progress=progress,
-            )
+    summaries = [
+        reason_dataset(
+            source,
+            Path(out_dir),
+            indices=indices,
+            backend=backend,
+            config=reason_config,
+            frames=frames,
+            seg_config=seg_config,
+            cache=cache,
+            repeat=k,
+            progress=progress,
         )
+        for k in cfg.repeat_indices
+    ]
     failed_runs = {o.index: f"repeat {s.repeat}: {o.error}" for s in summaries for o in s.failed}
     report = stability_from_dir(out_dir, indices=[i for i in indices if i not in failed_runs], config=cfg)
-    return StabilityReport(
-        repeats=report.repeats, episodes=report.episodes, failed={**failed_runs, **report.failed}
-    ), summaries
+    return replace(report, failed={**failed_runs, **report.failed}), summaries
 
 
 def write_stability(report: StabilityReport, out_dir: str | os.PathLike[str]) -> list[Path]:

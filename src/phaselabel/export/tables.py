@@ -6,14 +6,14 @@ import csv
 import io
 import json
 import os
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, TypeAlias
 
 from phaselabel.export.atomic import atomic_write_text
 from phaselabel.export.streams import StreamsFile
 
-__all__ = ["CSV_COLUMNS", "append_jsonl", "csv_cell", "table_rows", "write_csv", "write_jsonl"]
+__all__ = ["CSV_COLUMNS", "append_jsonl", "csv_cell", "format_table", "table_rows", "write_csv", "write_jsonl"]
 
 #: Column order of :func:`write_csv`; new columns go at the end.
 CSV_COLUMNS: tuple[str, ...] = (
@@ -133,3 +133,25 @@ def write_csv(path: str | os.PathLike[str], rows: Iterable[Mapping[str, Any]]) -
     for row in rows:
         writer.writerow([csv_cell(column, row.get(column)) for column in CSV_COLUMNS])
     return atomic_write_text(path, buf.getvalue())
+
+
+def format_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    """An aligned plain-text table: first column left-aligned, the others right-aligned.
+
+    Args:
+        header: the column names.
+        rows: the cells of each row, as many as ``header`` has.
+
+    Returns:
+        The header line, a rule of dashes and one line per row (trailing spaces stripped), joined by newlines.
+    """
+    widths = [max(len(str(r[i])) for r in [header, *rows]) for i in range(len(header))]
+
+    def line(cells: Sequence[str]) -> str:
+        parts = [
+            str(c).ljust(w) if i == 0 else str(c).rjust(w) for i, (c, w) in enumerate(zip(cells, widths, strict=True))
+        ]
+        return "  ".join(parts).rstrip()
+
+    rule = "  ".join("-" * w for w in widths)
+    return "\n".join([line(header), rule, *(line(r) for r in rows)])
