@@ -30,8 +30,9 @@ from typing import Any
 
 import httpx
 
-QUESTIONS = ("time", "left", "right", "base")
-CHOICES = ("fair", "not_fair", "cannot_judge")
+from phaselabel.review.schema import ANSWERS, QUESTIONS
+
+CHOICES = tuple(a for a in ANSWERS if a != "not_applicable")
 
 
 def _percentile(values: list[float], q: float) -> float:

@@ -112,6 +112,7 @@ def _study(tmp_path: Path, labelled, **kwargs: object) -> Study:  # type: ignore
 def test_reviewers_balance_episodes_and_record_a_reproducible_shuffle(tmp_path: Path, labelled) -> None:  # type: ignore[no-untyped-def]
     with _study(tmp_path, labelled, episodes_per_reviewer=1, seed=5) as study:
         firsts = []
+        first_a = study.register("a")
         for rid in ("a", "b", "c", "d"):
             rec = study.register(rid)
             clips = study.assignments(rid)
@@ -120,18 +121,15 @@ def test_reviewers_balance_episodes_and_record_a_reproducible_shuffle(tmp_path: 
             firsts.append(clips[0]["episode_index"])
             assert rec["profile"] is None and rec["n_clips"] == len(clips)
         assert firsts == [0, 1, 0, 1]  # the least-covered episode first
-        assert study.register("a")["seed"] == rec_seed(study, "a")  # re-registering changes nothing
+        assert study.register("a") == first_a  # re-registering changes nothing
+        assert study.assignments("a")[0]["episode_index"] == firsts[0]
     with _study(tmp_path / "again", labelled, seed=5) as again:
         rec = again.register("a")
-        assert rec["seed"] == rec_seed(again, "a")
+        assert rec["seed"] == first_a["seed"]  # same study seed and id: same reviewer seed
         eps = list(dict.fromkeys(c["episode_index"] for c in again.assignments("a")))
         expected = [0, 1]
         random.Random(rec["seed"]).shuffle(expected)
         assert eps == expected
-
-
-def rec_seed(study: Study, rid: str) -> int:
-    return int(study.reviewer(rid)["seed"])
 
 
 def test_answers_upsert_record_hidden_questions_and_reject_bad_writes(tmp_path: Path, labelled) -> None:  # type: ignore[no-untyped-def]

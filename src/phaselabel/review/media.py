@@ -52,13 +52,14 @@ class VideoCache:
         self._locks: dict[tuple[int, str], threading.Lock] = {}
         self._guard = threading.Lock()
 
-    def _check_episode(self, index: int) -> None:
+    def check_episode(self, index: int) -> None:
+        """Raise ReviewError (404) unless episode ``index`` is part of the study."""
         if index not in self.episodes:
             raise ReviewError(f"episode {index} is not part of this study", status=404)
 
     def cameras(self, index: int) -> tuple[str, ...]:
         """Camera names of an episode (``head``, ``left_wrist``, ``right_wrist`` where present), possibly none."""
-        self._check_episode(index)
+        self.check_episode(index)
         with self._guard:
             known = self._cameras.get(index)
         if known is None:
@@ -98,7 +99,7 @@ class VideoCache:
         episode = self.source.load(index)
         try:
             frames = episode.cameras[camera]
-            times = [float(t) for t in episode.timestamps]
+            times = episode.timestamps.astype(float).tolist()
 
             def batches() -> Iterator[NDArray[np.uint8]]:
                 for i in range(0, len(times), _BATCH_FRAMES):

@@ -66,6 +66,7 @@ Message = MutableMapping[str, Any]
 Receive = Callable[[], Awaitable[Message]]
 Send = Callable[[Message], Awaitable[None]]
 ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
+RouteHandler = Callable[[Request], Awaitable[Response]]
 M = TypeVar("M", bound=BaseModel)
 
 
@@ -149,8 +150,7 @@ class ReviewApp:
         with self._lock:
             if index in self._episodes:
                 return self._episodes[index]
-        if index not in self.videos.episodes:
-            raise ReviewError(f"episode {index} is not part of this study", status=404)
+        self.videos.check_episode(index)
         folder = self.labels_dir / f"episode_{index:06d}"
         streams = read_streams(folder / "streams.json")
         phases = read_phases(folder / "phases.json") if (folder / "phases.json").is_file() else None
@@ -217,8 +217,10 @@ def open_review(
         tasks: dict[int, str] = {}
         for index in episodes:
             episode = source.load(index)
-            tasks[index] = episode.task
-            episode.close()
+            try:
+                tasks[index] = episode.task
+            finally:
+                episode.close()
         cfg = clip_config or ClipConfig()
         clips = build_clips(root, dataset=name, tasks=tasks, config=cfg)
         study.set_up(clips, meta_for(labels_dir=root, dataset=name, clip_config=cfg))
@@ -336,7 +338,7 @@ def create_app(
                 "experience_levels": list(EXPERIENCE_LEVELS),
                 "familiarity": list(FAMILIARITY),
                 "n_clips": len(study.clips),
-                "n_episodes": len({c.episode_index for c in study.clips.values()}),
+                "n_episodes": len(review.videos.episodes),
                 "max_body_bytes": max_body_bytes,
             }
         )
@@ -380,33 +382,26 @@ def create_app(
         path = await run_in_threadpool(review.videos.path, request.path_params["index"], request.path_params["camera"])
         return FileResponse(path, media_type="video/mp4", headers={"Cache-Control": "private, max-age=3600"})
 
-    async def export_json(request: Request) -> Response:
-        text = answers_json(await run_in_threadpool(study.all_answers))
-        return Response(
-            text, media_type="application/json", headers={"Content-Disposition": 'attachment; filename="answers.json"'}
-        )
+    def exporter(render: Callable[[list[dict[str, Any]]], str], media_type: str, filename: str) -> RouteHandler:
+        async def export(request: Request) -> Response:
+            text = render(await run_in_threadpool(study.all_answers))
+            return Response(
+                text, media_type=media_type, headers={"Content-Disposition": f'attachment; filename="{filename}"'}
+            )
 
-    async def export_csv(request: Request) -> Response:
-        text = answers_csv(await run_in_threadpool(study.all_answers))
-        return Response(
-            text, media_type="text/csv", headers={"Content-Disposition": 'attachment; filename="answers.csv"'}
-        )
+        return export
 
     async def health(request: Request) -> Response:
         return JSONResponse({"ok": True})
 
     async def on_http_error(request: Request, exc: Exception) -> Response:
         assert isinstance(exc, HTTPException)
-        message = (
-            exc.detail
-            if exc.status_code not in (404, 405) or exc.detail not in ("Not Found", "Method Not Allowed")
-            else (
-                f"no such resource: {request.url.path}"
-                if exc.status_code == 404
-                else f"{request.method} is not allowed on {request.url.path}"
-            )
-        )
-        return _error(exc.status_code, str(message))
+        message = str(exc.detail)
+        if exc.status_code in (404, 405) and exc.detail in ("Not Found", "Method Not Allowed"):  # Starlette's own
+            path = request.url.path
+            not_allowed = f"{request.method} is not allowed on {path}"
+            message = f"no such resource: {path}" if exc.status_code == 404 else not_allowed
+        return _error(exc.status_code, message)
 
     async def on_review_error(request: Request, exc: Exception) -> Response:
         assert isinstance(exc, ReviewError)
@@ -427,8 +422,8 @@ def create_app(
         Route("/api/answers", post_answers, methods=["POST"]),
         Route("/api/episodes/{index:int}", episode, methods=["GET"]),
         Route("/video/{index:int}/{camera}.mp4", video, methods=["GET", "HEAD"]),
-        Route("/api/export.json", export_json, methods=["GET"]),
-        Route("/api/export.csv", export_csv, methods=["GET"]),
+        Route("/api/export.json", exporter(answers_json, "application/json", "answers.json"), methods=["GET"]),
+        Route("/api/export.csv", exporter(answers_csv, "text/csv", "answers.csv"), methods=["GET"]),
         Mount("/static", StaticFiles(directory=STATIC_DIR), name="static"),
     ]
     app = Starlette(

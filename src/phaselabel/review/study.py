@@ -20,13 +20,16 @@ import sqlite3
 import threading
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import asdict, astuple, dataclass, fields
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from phaselabel.errors import ConfigError, PhaselabelError
 from phaselabel.review.schema import ANSWERS, EXPERIENCE_LEVELS, FAMILIARITY, QUESTIONS, connect
+
+if TYPE_CHECKING:
+    from phaselabel.export.streams import RowRecord
 
 __all__ = [
     "QUESTION_STREAM",
@@ -47,6 +50,7 @@ log = logging.getLogger(__name__)
 #: The stream each semantic question asks about (``time`` asks about all three).
 QUESTION_STREAM: Mapping[str, str] = {"left": "left", "right": "right", "base": "base"}
 
+_STREAMS = ("left", "right", "base")
 _REVIEWER_ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
 _EPISODE_DIR = re.compile(r"^episode_(\d{6,})$")
 
@@ -142,9 +146,13 @@ class ClipRecord:
             "episode_index": self.episode_index,
             "start_s": self.start_s,
             "end_s": self.end_s,
-            "idle": {s: self.idle(s) for s in ("left", "right", "base")},
+            "idle": {s: self.idle(s) for s in _STREAMS},
             "hidden": sorted(hidden_questions(self), key=QUESTIONS.index),
         }
+
+
+#: The ``clips`` columns, which are :class:`ClipRecord`'s fields in order.
+_CLIP_COLUMNS: tuple[str, ...] = tuple(f.name for f in fields(ClipRecord))
 
 
 def hidden_questions(clip: ClipRecord) -> set[str]:
@@ -200,9 +208,8 @@ def labelled_episodes(labels_dir: str | Path) -> list[int]:
     return sorted(found)
 
 
-def _idle_in(rows: Sequence[Mapping[str, Any]], start_s: float, end_s: float) -> bool:
-    inside = [r for r in rows if float(r["start_s"]) < end_s and float(r["end_s"]) > start_s]
-    return all(r["kind"] == "idle" for r in inside)
+def _idle_in(rows: Sequence[RowRecord], start_s: float, end_s: float) -> bool:
+    return all(r.kind == "idle" for r in rows if r.start_s < end_s and r.end_s > start_s)
 
 
 def build_clips(
@@ -233,11 +240,11 @@ def build_clips(
     for index in episodes if episodes is not None else labelled_episodes(root):
         folder = root / f"episode_{index:06d}"
         doc = read_streams(folder / "streams.json")
-        rows = {name: [r.model_dump() for r in doc.streams[name]] for name in ("base", "left", "right")}
-        cuts = [float(r["start_s"]) for rs in rows.values() for r in rs]
+        rows = {name: doc.streams[name] for name in ("base", "left", "right")}
+        cuts = [r.start_s for rs in rows.values() for r in rs]
         if (folder / "phases.json").is_file():
             cuts += [p.start_s for p in read_phases(folder / "phases.json").phases]
-        duration = max((float(r["end_s"]) for rs in rows.values() for r in rs), default=0.0)
+        duration = max((r.end_s for rs in rows.values() for r in rs), default=0.0)
         if duration <= 0:
             log.warning("episode %d: streams.json has no rows; no clips", index)
             continue
@@ -261,6 +268,10 @@ def build_clips(
 # ---------------------------------------------------------------------------------------------- storage
 def _now() -> str:
     return datetime.now(timezone.utc).isoformat(timespec="milliseconds")
+
+
+def _no_reviewer(reviewer_id: str) -> ReviewError:
+    return ReviewError(f"no reviewer {reviewer_id!r} in this study", status=404)
 
 
 def _check_reviewer_id(reviewer_id: str) -> None:
@@ -317,19 +328,9 @@ class Study:
             return [dict(zip(names, row, strict=True)) for row in cur.fetchall()]
 
     def _load_clips(self) -> None:
-        rows = self._read("SELECT * FROM clips ORDER BY episode_index, start_s")
+        rows = self._read(f"SELECT {', '.join(_CLIP_COLUMNS)} FROM clips ORDER BY episode_index, start_s")
         self._clips = {
-            str(r["clip_id"]): ClipRecord(
-                clip_id=str(r["clip_id"]),
-                dataset=str(r["dataset"]),
-                task=str(r["task"]),
-                episode_index=int(r["episode_index"]),
-                start_s=float(r["start_s"]),
-                end_s=float(r["end_s"]),
-                idle_left=bool(r["idle_left"]),
-                idle_right=bool(r["idle_right"]),
-                idle_base=bool(r["idle_base"]),
-            )
+            str(r["clip_id"]): ClipRecord(**{**r, **{f"idle_{s}": bool(r[f"idle_{s}"]) for s in _STREAMS}})
             for r in rows
         }
 
@@ -348,22 +349,8 @@ class Study:
             if con.execute("SELECT count(*) FROM clips").fetchone()[0]:
                 return False
             con.executemany(
-                "INSERT INTO clips (clip_id, dataset, task, episode_index, start_s, end_s, idle_left, idle_right, "
-                "idle_base) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                [
-                    (
-                        c.clip_id,
-                        c.dataset,
-                        c.task,
-                        c.episode_index,
-                        c.start_s,
-                        c.end_s,
-                        int(c.idle_left),
-                        int(c.idle_right),
-                        int(c.idle_base),
-                    )
-                    for c in clips
-                ],
+                f"INSERT INTO clips ({', '.join(_CLIP_COLUMNS)}) VALUES ({', '.join('?' * len(_CLIP_COLUMNS))})",
+                [astuple(c) for c in clips],  # sqlite3 stores the idle bools as 0/1
             )
             con.executemany(
                 "INSERT OR REPLACE INTO meta (key, value) VALUES (?, ?)",
@@ -409,43 +396,50 @@ class Study:
             raise ReviewError("reviewer name is longer than 200 characters")
         with self._write() as con:
             if con.execute("SELECT 1 FROM reviewers WHERE reviewer_id = ?", (reviewer_id,)).fetchone() is None:
-                if not self._clips:
-                    raise ReviewError("the study has no clips to review", status=409)
-                seed = self._seed_for(reviewer_id)
-                coverage = dict.fromkeys(sorted({c.episode_index for c in self._clips.values()}), 0)
-                for ep, n in con.execute(
-                    "SELECT c.episode_index, count(DISTINCT a.reviewer_id) FROM assignments a "
-                    "JOIN clips c USING (clip_id) GROUP BY c.episode_index"
-                ):
-                    coverage[int(ep)] = int(n)
-                take = self.config.episodes_per_reviewer or len(coverage)
-                chosen = sorted(coverage, key=lambda ep: (coverage[ep], ep))[:take]
-                full = [ep for ep in chosen if coverage[ep] >= self.config.reviewers_per_episode]
-                if full:
-                    log.warning(
-                        "reviewer %s gets episode(s) %s that already have %d reviewers: every episode is covered",
-                        reviewer_id,
-                        full,
-                        self.config.reviewers_per_episode,
-                    )
-                rng = random.Random(seed)
-                rng.shuffle(chosen)
-                order: list[str] = []
-                for ep in chosen:
-                    ids = [c.clip_id for c in self._clips.values() if c.episode_index == ep]
-                    if self.config.shuffle_clips:
-                        rng.shuffle(ids)
-                    order.extend(ids)
-                con.execute(
-                    "INSERT INTO reviewers (reviewer_id, name, seed, created_at) VALUES (?, ?, ?, ?)",
-                    (reviewer_id, name, seed, _now()),
-                )
-                con.executemany(
-                    "INSERT INTO assignments (reviewer_id, clip_id, position) VALUES (?, ?, ?)",
-                    [(reviewer_id, cid, pos) for pos, cid in enumerate(order)],
-                )
-                log.info("reviewer %s: %d clips of episodes %s (seed %d)", reviewer_id, len(order), chosen, seed)
+                self._assign(con, reviewer_id, name)
         return self.reviewer(reviewer_id)
+
+    def _assign(self, con: sqlite3.Connection, reviewer_id: str, name: str) -> None:
+        """Insert a new reviewer with its seed and clip order (inside :meth:`register`'s transaction)."""
+        if not self._clips:
+            raise ReviewError("the study has no clips to review", status=409)
+        seed = self._seed_for(reviewer_id)
+        by_episode: dict[int, list[str]] = {}
+        for c in self._clips.values():  # episode then time order
+            by_episode.setdefault(c.episode_index, []).append(c.clip_id)
+        coverage = dict.fromkeys(sorted(by_episode), 0)
+        for ep, n in con.execute(
+            "SELECT c.episode_index, count(DISTINCT a.reviewer_id) FROM assignments a "
+            "JOIN clips c USING (clip_id) GROUP BY c.episode_index"
+        ):
+            coverage[int(ep)] = int(n)
+        take = self.config.episodes_per_reviewer or len(coverage)
+        chosen = sorted(coverage, key=lambda ep: (coverage[ep], ep))[:take]
+        full = [ep for ep in chosen if coverage[ep] >= self.config.reviewers_per_episode]
+        if full:
+            log.warning(
+                "reviewer %s gets episode(s) %s that already have %d reviewers: every episode is covered",
+                reviewer_id,
+                full,
+                self.config.reviewers_per_episode,
+            )
+        rng = random.Random(seed)
+        rng.shuffle(chosen)
+        order: list[str] = []
+        for ep in chosen:
+            ids = list(by_episode[ep])
+            if self.config.shuffle_clips:
+                rng.shuffle(ids)
+            order.extend(ids)
+        con.execute(
+            "INSERT INTO reviewers (reviewer_id, name, seed, created_at) VALUES (?, ?, ?, ?)",
+            (reviewer_id, name, seed, _now()),
+        )
+        con.executemany(
+            "INSERT INTO assignments (reviewer_id, clip_id, position) VALUES (?, ?, ?)",
+            [(reviewer_id, cid, pos) for pos, cid in enumerate(order)],
+        )
+        log.info("reviewer %s: %d clips of episodes %s (seed %d)", reviewer_id, len(order), chosen, seed)
 
     def reviewer(self, reviewer_id: str) -> dict[str, Any]:
         """A reviewer's record: id, name, profile (``None`` until answered), seed and ``n_clips``.
@@ -455,7 +449,7 @@ class Study:
         """
         rows = self._read("SELECT * FROM reviewers WHERE reviewer_id = ?", (reviewer_id,))
         if not rows:
-            raise ReviewError(f"no reviewer {reviewer_id!r} in this study", status=404)
+            raise _no_reviewer(reviewer_id)
         r = rows[0]
         profile_keys = ("robotics_experience", "annotation_experience", "dataset_familiarity")
         n = self._read("SELECT count(*) AS n FROM assignments WHERE reviewer_id = ?", (reviewer_id,))[0]["n"]
@@ -490,7 +484,7 @@ class Study:
                 (robotics_experience, annotation_experience, dataset_familiarity, reviewer_id),
             )
             if cur.rowcount == 0:
-                raise ReviewError(f"no reviewer {reviewer_id!r} in this study", status=404)
+                raise _no_reviewer(reviewer_id)
         return self.reviewer(reviewer_id)
 
     def assignments(self, reviewer_id: str) -> list[dict[str, Any]]:
@@ -524,8 +518,7 @@ class Study:
     # ------------------------------------------------------------------ answers
     def _assigned(self, con: sqlite3.Connection, reviewer_id: str, clip_id: str) -> None:
         if con.execute("SELECT 1 FROM reviewers WHERE reviewer_id = ?", (reviewer_id,)).fetchone() is None:
-            raise ReviewError(f"no reviewer {reviewer_id!r} in this study", status=404)
-        self.clip(clip_id)
+            raise _no_reviewer(reviewer_id)
         if (
             con.execute(
                 "SELECT 1 FROM assignments WHERE reviewer_id = ? AND clip_id = ?", (reviewer_id, clip_id)
@@ -595,11 +588,11 @@ class Study:
             "r.seed, a.position, ans.clip_id, c.dataset, c.task, c.episode_index, c.start_s, c.end_s, "
             "ans.question, ans.answer, ans.answered_at, ans.client_id FROM answers ans "
             "JOIN assignments a USING (reviewer_id, clip_id) JOIN clips c USING (clip_id) "
-            "JOIN reviewers r USING (reviewer_id) ORDER BY ans.reviewer_id, a.position, ans.question"
+            "JOIN reviewers r USING (reviewer_id)"
         )
         order = {q: i for i, q in enumerate(QUESTIONS)}
         rows.sort(key=lambda r: (r["reviewer_id"], r["position"], order[r["question"]]))
-        return [dict(r) for r in rows]
+        return rows
 
     def check(self) -> list[str]:
         """Consistency problems of the database (empty when it is sound): SQLite's integrity and foreign keys."""
@@ -617,7 +610,5 @@ def meta_for(*, labels_dir: Path, dataset: str, clip_config: ClipConfig) -> dict
     return {
         "labels_dir": str(labels_dir.resolve()),
         "dataset": dataset,
-        "clip_config": json.dumps(
-            {"clip_s": clip_config.clip_s, "min_clip_s": clip_config.min_clip_s, "max_clip_s": clip_config.max_clip_s}
-        ),
+        "clip_config": json.dumps(asdict(clip_config)),
     }

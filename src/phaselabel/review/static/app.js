@@ -90,6 +90,11 @@
     try { return JSON.parse(localStorage.getItem(pendingKey()) || "{}"); } catch (_) { return {}; }
   }
   function savePending(p) { localStorage.setItem(pendingKey(), JSON.stringify(p)); }
+  function dropPending(clipId, clientId) {  // unless the clip was answered again since
+    const p = loadPending();
+    if (p[clipId] && p[clipId].client_id === clientId) delete p[clipId];
+    savePending(p);
+  }
   function newClientId() {
     if (window.crypto && crypto.randomUUID) return crypto.randomUUID();
     return `${Date.now()}-${Math.random().toString(16).slice(2)}`;
@@ -133,16 +138,12 @@
             reviewer_id: state.reviewer.reviewer_id, clip_id: clipId,
             answers: entry.answers, client_id: entry.client_id,
           });
-          const p = loadPending();
-          if (p[clipId] && p[clipId].client_id === entry.client_id) delete p[clipId];
-          savePending(p);
+          dropPending(clipId, entry.client_id);
           updateClipProgress(clipId, res.answers);
         } catch (err) {
           if (err.status && err.status >= 400 && err.status < 500) {
             // the server will never take this one: drop it and say why
-            const p = loadPending();
-            if (p[clipId] && p[clipId].client_id === entry.client_id) delete p[clipId];
-            savePending(p);
+            dropPending(clipId, entry.client_id);
             toast(`answer for ${clipId} not saved: ${err.message}`, "error");
           } else {
             failed = true;
@@ -208,11 +209,10 @@
   const frac = (t) => (t - state.clip.start_s) / (state.clip.end_s - state.clip.start_s);
   const pct = (t) => `${Math.max(0, Math.min(1, frac(t))) * 100}%`;
 
+  const inClip = (r) => r.start_s < state.clip.end_s && r.end_s > state.clip.start_s;
+
   function rowsInClip(stream) {
-    const c = state.clip;
-    return state.episode.streams[stream]
-      .map((r, i) => ({ ...r, i }))
-      .filter((r) => r.start_s < c.end_s && r.end_s > c.start_s);
+    return state.episode.streams[stream].map((r, i) => ({ ...r, i })).filter(inClip);
   }
 
   function rowLabel(r) {
@@ -221,12 +221,15 @@
     return words ? `${r.kind} · ${words}` : r.kind;
   }
 
-  function segment(lane, start, end, cls, label, title) {
+  // a span (row, phase or reference annotation) cut to the clip; data-row-start keeps its own start
+  function segment(lane, r, cls, label, title) {
+    const start = Math.max(r.start_s, state.clip.start_s), end = Math.min(r.end_s, state.clip.end_s);
     const s = el("div", `seg ${cls}`);
     s.style.left = pct(start);
     s.style.width = `calc(${(Math.min(1, frac(end)) - Math.max(0, frac(start))) * 100}% - 2px)`;
     s.dataset.start = start;
     s.dataset.end = end;
+    s.dataset.rowStart = r.start_s;
     s.title = title;
     s.appendChild(el("span", "seg-label", label));
     lane.appendChild(s);
@@ -246,11 +249,10 @@
       const lane = el("div", "lane");
       lane.id = `lane-${s.id}`;
       for (const r of rowsInClip(s.id)) {
-        const seg = segment(lane, Math.max(r.start_s, c.start_s), Math.min(r.end_s, c.end_s), `kind-${r.kind}`,
-          rowLabel(r), `${r.kind}: ${r.description}\n${fmt(r.start_s)}–${fmt(r.end_s)} s`);
+        const seg = segment(lane, r, `kind-${r.kind}`, rowLabel(r),
+          `${r.kind}: ${r.description}\n${fmt(r.start_s)}–${fmt(r.end_s)} s`);
         seg.dataset.row = r.i;
         seg.dataset.stream = s.id;
-        seg.dataset.rowStart = r.start_s;
         seg.dataset.rowEnd = r.end_s;
       }
       if (s.id !== "base") {
@@ -264,30 +266,24 @@
       row.appendChild(lane);
       tracks.appendChild(row);
     }
-    const phaseRow = el("div", "track track-small");
-    phaseRow.appendChild(el("div", "track-label", "Phases"));
-    const phaseLane = el("div", "lane");
-    phaseLane.id = "lane-phases";
-    for (const ph of state.episode.phases.filter((p) => p.start_s < c.end_s && p.end_s > c.start_s)) {
-      const seg = segment(phaseLane, Math.max(ph.start_s, c.start_s), Math.min(ph.end_s, c.end_s),
-        `phase-${ph.label}`, ph.label, `phase ${ph.index}: ${ph.label} ${(ph.context || []).join(", ")}`);
-      seg.dataset.rowStart = ph.start_s;
+    const smallLane = (title, id) => {
+      const row = el("div", "track track-small");
+      row.appendChild(el("div", "track-label", title));
+      const lane = el("div", "lane");
+      lane.id = id;
+      row.appendChild(lane);
+      tracks.appendChild(row);
+      return lane;
+    };
+    const phaseLane = smallLane("Phases", "lane-phases");
+    for (const ph of state.episode.phases.filter(inClip)) {
+      segment(phaseLane, ph, `phase-${ph.label}`, ph.label,
+        `phase ${ph.index}: ${ph.label} ${(ph.context || []).join(", ")}`);
     }
-    phaseRow.appendChild(phaseLane);
-    tracks.appendChild(phaseRow);
-    const refs = state.episode.reference.filter((r) => r.level !== "task" && r.start_s < c.end_s && r.end_s > c.start_s);
+    const refs = state.episode.reference.filter((r) => r.level !== "task" && inClip(r));
     if (refs.length) {
-      const refRow = el("div", "track track-small");
-      refRow.appendChild(el("div", "track-label", "Reference"));
-      const refLane = el("div", "lane");
-      refLane.id = "lane-reference";
-      for (const r of refs) {
-        const seg = segment(refLane, Math.max(r.start_s, c.start_s), Math.min(r.end_s, c.end_s), "ref", r.text,
-          `${r.level}: ${r.text}`);
-        seg.dataset.rowStart = r.start_s;
-      }
-      refRow.appendChild(refLane);
-      tracks.appendChild(refRow);
+      const refLane = smallLane("Reference", "lane-reference");
+      for (const r of refs) segment(refLane, r, "ref", r.text, `${r.level}: ${r.text}`);
     }
     const axis = $("axis");
     axis.textContent = "";
@@ -331,7 +327,7 @@
     const notAsked = QUESTIONS.filter((q) => hidden.has(q.id)).map((q) => q.title);
     $("not-asked").textContent = notAsked.length
       ? `Not asked here (stream idle in this clip): ${notAsked.join(", ")}` : "";
-    if (!QUESTIONS.some((q) => !hidden.has(q.id))) {
+    if (!visibleQuestions().length) {
       $("questions").appendChild(el("div", "q-none", "Nothing moves in this clip: no question. Go on to the next clip."));
     }
     showAnswers();
@@ -380,7 +376,9 @@
   }
 
   function renderProgress() {
-    const done = state.clips.filter((c) => localDone(c) >= c.n_questions).length;
+    const pending = loadPending();
+    const answered = state.clips.map((c) => localDone(c, pending));
+    const done = state.clips.filter((c, i) => answered[i] >= c.n_questions).length;
     $("progress-text").textContent = `Clip ${state.pos + 1} of ${state.clips.length} · ${done} done`;
     const strip = $("clip-strip");
     if (strip.children.length !== state.clips.length) {
@@ -395,17 +393,17 @@
     }
     state.clips.forEach((c, i) => {
       const d = strip.children[i];
-      d.classList.toggle("done", localDone(c) >= c.n_questions);
-      d.classList.toggle("partial", localDone(c) > 0 && localDone(c) < c.n_questions);
+      d.classList.toggle("done", answered[i] >= c.n_questions);
+      d.classList.toggle("partial", answered[i] > 0 && answered[i] < c.n_questions);
       d.classList.toggle("here", i === state.pos);
     });
   }
 
-  function localDone(c) {
+  function localDone(c, pending) {
     if (state.clip && c.clip_id === state.clip.clip_id) {
       return visibleQuestions().filter((q) => state.answers[q]).length;
     }
-    const pend = loadPending()[c.clip_id];
+    const pend = pending[c.clip_id];
     return pend ? Math.max(c.answered, Object.keys(pend.answers).length) : c.answered;
   }
 
@@ -484,6 +482,7 @@
     } else p.pause();
   }
   function step(dt) { state.player.pause(); seek(state.player.time + dt); }
+  const nudge = (dir, bySecond) => step(dir * (bySecond ? 1 : state.player.frame));  // a frame, or a second
   function jumpRow(dir) {
     const rows = rowsInClip(state.focusStream);
     const t = state.player.time;
@@ -524,14 +523,13 @@
       return;
     }
     const box = lane.getBoundingClientRect();
-    const f = (ev.clientX - box.left) / box.width;
-    seek(state.clip.start_s + f * (state.clip.end_s - state.clip.start_s));
+    seekFraction((ev.clientX - box.left) / box.width);
   }
   function axisSeek(ev) {
     const box = $("axis").getBoundingClientRect();
-    const f = Math.max(0, Math.min(1, (ev.clientX - box.left) / box.width));
-    seek(state.clip.start_s + f * (state.clip.end_s - state.clip.start_s));
+    seekFraction(Math.max(0, Math.min(1, (ev.clientX - box.left) / box.width)));
   }
+  const seekFraction = (f) => seek(state.clip.start_s + f * (state.clip.end_s - state.clip.start_s));
 
   function onKey(ev) {
     if (ev.target && ["INPUT", "SELECT", "TEXTAREA"].includes(ev.target.tagName)) return;
@@ -539,10 +537,11 @@
     if (!$("help").hidden) { if (ev.key === "Escape" || ev.key === "?") $("help").hidden = true; return; }
     if (!state.clip) return;
     const k = ev.key;
+    const choice = ev.ctrlKey || ev.metaKey ? undefined : CHOICES.find((c) => c.key === k.toLowerCase());
     let handled = true;
     if (k === " ") togglePlay();
-    else if (k === "ArrowLeft") step(ev.shiftKey ? -1 : -state.player.frame);
-    else if (k === "ArrowRight") step(ev.shiftKey ? 1 : state.player.frame);
+    else if (k === "ArrowLeft") nudge(-1, ev.shiftKey);
+    else if (k === "ArrowRight") nudge(1, ev.shiftKey);
     else if (k === "[") jumpRow(-1);
     else if (k === "]") jumpRow(1);
     else if (k === "l" || k === "L") toggleLoop();
@@ -550,9 +549,8 @@
     else if (["1", "2", "3", "4"].includes(k)) {
       const q = QUESTIONS[Number(k) - 1].id;
       if (visibleQuestions().includes(q)) setActive(q);
-    } else if (["f", "n", "c", "F", "N", "C"].includes(k) && !ev.ctrlKey && !ev.metaKey) {
-      const ch = CHOICES.find((c) => c.key === k.toLowerCase());
-      if (state.activeQ) answer(state.activeQ, ch.id);
+    } else if (choice) {
+      if (state.activeQ) answer(state.activeQ, choice.id);
     } else if (k === "Enter") openClip(state.pos + (ev.shiftKey ? -1 : 1));
     else if (k === "?") $("help").hidden = false;
     else handled = false;
@@ -720,7 +718,10 @@
     flush();
     const want = params.get("clip");
     let i = state.clips.findIndex((c) => c.clip_id === want);
-    if (i < 0) i = Math.max(0, state.clips.findIndex((c) => localDone(c) < c.n_questions));
+    if (i < 0) {
+      const pending = loadPending();
+      i = Math.max(0, state.clips.findIndex((c) => localDone(c, pending) < c.n_questions));
+    }
     await openClip(i);
     document.body.dataset.ready = "1";
   }
@@ -745,8 +746,8 @@
   // ------------------------------------------------------------------ wiring
   renderLegend();
   $("btn-play").addEventListener("click", togglePlay);
-  $("btn-back").addEventListener("click", (e) => step(e.shiftKey ? -1 : -state.player.frame));
-  $("btn-fwd").addEventListener("click", (e) => step(e.shiftKey ? 1 : state.player.frame));
+  $("btn-back").addEventListener("click", (e) => nudge(-1, e.shiftKey));
+  $("btn-fwd").addEventListener("click", (e) => nudge(1, e.shiftKey));
   $("btn-prev-row").addEventListener("click", () => jumpRow(-1));
   $("btn-next-row").addEventListener("click", () => jumpRow(1));
   $("btn-loop").addEventListener("click", toggleLoop);
