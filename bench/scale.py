@@ -37,6 +37,7 @@ from numpy.typing import NDArray
 from phaselabel.batch import (
     BatchTaskConfig,
     DatasetJob,
+    EpisodeResult,
     Executor,
     LocalExecutor,
     RayExecutor,
@@ -156,6 +157,7 @@ class Timing:
     episodes: int
     wall_s: float
     steady: float
+    task_ms: float
 
     @property
     def rate(self) -> float:
@@ -164,14 +166,21 @@ class Timing:
 
 def run_once(
     source: LongSyntheticSource, stage: Literal["label", "segment"], executor: Executor, n: int
-) -> tuple[float, float]:
+) -> tuple[float, float, float]:
     """One run over the first ``n`` episodes into a fresh folder.
 
     Returns:
-        The run's wall time (worker start, plan, tasks, tables, summaries), seconds, and the steady
-        rate, episodes/s, between the first and the last episode result (no worker start, no tables).
+        The run's wall time (worker start, plan, tasks, tables, summaries), seconds; the steady
+        rate, episodes/s, between the first and the last episode result (no worker start, no tables);
+        and the mean in-task time per episode (:attr:`EpisodeResult.wall_s`, in the worker), ms.
     """
     stamps: list[float] = []
+    in_task: list[float] = []
+
+    def on_result(result: EpisodeResult) -> None:
+        stamps.append(time.perf_counter())
+        in_task.append(result.wall_s)
+
     with tempfile.TemporaryDirectory(prefix="phaselabel-scale-") as out:
         job = DatasetJob(name="long", source=SourceSpec(source=source), out_dir=out, indices=tuple(range(n)))
         started = time.perf_counter()
@@ -179,13 +188,14 @@ def run_once(
             [job],
             config=BatchTaskConfig(stage=stage, figures=False),
             executor=executor,
-            on_result=lambda r: stamps.append(time.perf_counter()),
+            on_result=on_result,
         )
         wall = time.perf_counter() - started
     if batch.failed:
         raise SystemExit(f"{len(batch.failed)} episode(s) failed, first: {batch.failed[0]}")
     steady = (len(stamps) - 1) / (stamps[-1] - stamps[0]) if len(stamps) > 1 else float("nan")
-    return wall, steady
+    task_ms = 1000.0 * sum(in_task) / len(in_task) if in_task else float("nan")
+    return wall, steady, task_ms
 
 
 def main() -> None:
@@ -219,10 +229,9 @@ def main() -> None:
     peaks: list[tuple[int, float, float]] = []
     for n in memory_counts:
         with PeakRSS() as rss:
-            wall, _ = run_once(source_mem, "label", LocalExecutor(workers=2, start_method=args.start_method), n)
+            wall, _, _ = run_once(source_mem, "label", LocalExecutor(workers=2, start_method=args.start_method), n)
         peaks.append((n, rss.peak_bytes / 2**20, wall))
 
-    timings: list[Timing] = []
     runs: list[tuple[str, int, Callable[[], Executor]]] = [
         ("local", 1, lambda: LocalExecutor(workers=1, inline_when_single=False, start_method=args.start_method)),
         ("local", 2, lambda: LocalExecutor(workers=2, start_method=args.start_method)),
@@ -234,28 +243,28 @@ def main() -> None:
         run_once(source, "label", RayExecutor(), 4)  # start the Ray workers outside the timing
         runs.append(("ray", 2, lambda: RayExecutor()))
     stages: tuple[Literal["segment", "label"], ...] = ("segment", "label")
-    best: dict[tuple[str, str, int], tuple[float, float]] = {}
+    best: dict[tuple[str, str, int], tuple[float, float, float]] = {}
     for _ in range(args.repeat):  # interleaved, so that a noisy spell on a shared machine hits every row
         for stage in stages:
             for name, cpus, make in runs:
-                wall, steady = run_once(source, stage, make(), args.episodes)
+                wall, steady, task_ms = run_once(source, stage, make(), args.episodes)
                 key = (stage, name, cpus)
-                old = best.get(key, (wall, steady))
-                best[key] = (min(old[0], wall), max(old[1], steady))
-    timings = [Timing(stage, n, c, args.episodes, w, r) for (stage, n, c), (w, r) in best.items()]
+                old = best.get(key, (wall, steady, task_ms))
+                best[key] = (min(old[0], wall), max(old[1], steady), min(old[2], task_ms))
+    timings = [Timing(stage, n, c, args.episodes, w, r, ms) for (stage, n, c), (w, r, ms) in best.items()]
 
     print(
         "| stage | executor | CPUs | episodes | wall (s) | episodes/s | vs local×1 | vs local×2 "
-        "| steady episodes/s | steady vs local×1 | steady vs local×2 |"
+        "| steady episodes/s | steady vs local×1 | steady vs local×2 | in-task ms/episode |"
     )
-    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for t in timings:
         one = next(x for x in timings if x.stage == t.stage and x.executor == "local" and x.cpus == 1)
         two = next(x for x in timings if x.stage == t.stage and x.executor == "local" and x.cpus == 2)
         print(
             f"| {t.stage} | {t.executor} | {t.cpus} | {t.episodes} | {t.wall_s:.1f} | {t.rate:.2f} | "
             f"{t.rate / one.rate:.2f}× | {t.rate / two.rate:.2f}× | {t.steady:.2f} | "
-            f"{t.steady / one.steady:.2f}× | {t.steady / two.steady:.2f}× |"
+            f"{t.steady / one.steady:.2f}× | {t.steady / two.steady:.2f}× | {t.task_ms:.1f} |"
         )
     if not peaks:
         return

@@ -2,13 +2,21 @@ from __future__ import annotations
 
 import re
 import threading
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import pytest
 
-from phaselabel.batch import BatchTaskConfig, DatasetJob, InlineExecutor, SourceSpec, run_batch
+from phaselabel.batch import (
+    BatchSummary,
+    BatchTaskConfig,
+    DatasetJob,
+    Executor,
+    FaultInjection,
+    InlineExecutor,
+    SourceSpec,
+    run_batch,
+)
 from support.oai_server import OpenAITestServer
 
 #: 20 synthetic episodes (the suite at 15 Hz: scenarios × seeds), the batch tests' dataset.
@@ -32,8 +40,18 @@ def read_tree(out: Path) -> dict[str, bytes]:
     return tree
 
 
-def suite_job(out: Path, indices: tuple[int, ...] = INDICES) -> DatasetJob:
+def suite_job(out: Path | str, indices: tuple[int, ...] = INDICES) -> DatasetJob:
+    """The suite's episodes ``indices`` into ``out`` (a folder or an fsspec URL)."""
     return DatasetJob(name="suite", source=SourceSpec(dataset=SUITE), out_dir=str(out), indices=indices)
+
+
+def run_killing_episode_7(tmp_path: Path, executor: Executor) -> tuple[Path, BatchSummary]:
+    """Run the suite into ``tmp_path/out``; the first worker to start episode 7 dies. Returns the folder and summary."""
+    out, marker = tmp_path / "out", tmp_path / "killed"
+    fault = FaultInjection(episode_index=7, marker=str(marker))
+    batch = run_batch([suite_job(out)], config=BatchTaskConfig(figures=False, fault=fault), executor=executor)
+    assert marker.exists()  # the worker did die
+    return out, batch
 
 
 @pytest.fixture(scope="session")
@@ -45,11 +63,6 @@ def reference_tree(tmp_path_factory: pytest.TempPathFactory) -> dict[str, bytes]
     tree = read_tree(out)
     assert len([p for p in tree if p.endswith("/streams.json")]) == len(INDICES)
     return tree
-
-
-@pytest.fixture
-def tree() -> Callable[[Path], dict[str, bytes]]:
-    return read_tree
 
 
 class CountingServer(OpenAITestServer):

@@ -1,7 +1,6 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -10,7 +9,7 @@ import pytest
 from phaselabel.batch import (
     BackendSpec,
     BatchTaskConfig,
-    FaultInjection,
+    DatasetJob,
     InlineExecutor,
     LocalExecutor,
     OutputStore,
@@ -24,18 +23,16 @@ from phaselabel.config import ReasonConfig
 from phaselabel.errors import ConfigError, DatasetError, PhaselabelError
 from phaselabel.run import LabelSummary
 
-from .conftest import INDICES, SUITE, CountingServer, suite_job
-
-Tree = Callable[[Path], dict[str, bytes]]
+from .conftest import INDICES, SUITE, CountingServer, read_tree, run_killing_episode_7, suite_job
 
 
 def test_the_process_pool_writes_exactly_what_the_inline_run_writes(
-    tmp_path: Path, reference_tree: dict[str, bytes], tree: Tree
+    tmp_path: Path, reference_tree: dict[str, bytes]
 ) -> None:
     batch = run_batch([suite_job(tmp_path)], config=BatchTaskConfig(figures=False), executor=LocalExecutor(workers=2))
     s = batch.datasets[0]
     assert (s.done, s.skipped, s.failed, batch.retried) == (list(INDICES), [], [], 0)
-    assert tree(tmp_path) == reference_tree
+    assert read_tree(tmp_path) == reference_tree
     summary = json.loads((tmp_path / "run_summary.json").read_text())
     assert (summary["episodes_done"], summary["episodes_failed"], summary["failures"]) == (20, 0, [])
     manifest = json.loads((tmp_path / "manifest.json").read_text())
@@ -52,32 +49,17 @@ def test_the_process_pool_writes_exactly_what_the_inline_run_writes(
     ]
 
 
-def test_a_killed_worker_is_retried_on_a_fresh_pool(
-    tmp_path: Path, reference_tree: dict[str, bytes], tree: Tree
-) -> None:
-    out, marker = tmp_path / "out", tmp_path / "killed"
-    fault = FaultInjection(episode_index=7, marker=str(marker))
-    batch = run_batch(
-        [suite_job(out)],
-        config=BatchTaskConfig(figures=False, fault=fault),
-        executor=LocalExecutor(workers=2, max_attempts=2),
-    )
-    assert marker.exists()  # the worker did die
+def test_a_killed_worker_is_retried_on_a_fresh_pool(tmp_path: Path, reference_tree: dict[str, bytes]) -> None:
+    out, batch = run_killing_episode_7(tmp_path, LocalExecutor(workers=2, max_attempts=2))
     assert batch.datasets[0].done == list(INDICES) and batch.failed == []
     assert 1 <= batch.retried <= 4  # episode 7 and whatever else was in flight on the broken pool
-    assert tree(out) == reference_tree
+    assert read_tree(out) == reference_tree
 
 
 def test_a_killed_run_resumes_and_finishes_every_episode_exactly_once(
-    tmp_path: Path, reference_tree: dict[str, bytes], tree: Tree
+    tmp_path: Path, reference_tree: dict[str, bytes]
 ) -> None:
-    out, marker = tmp_path / "out", tmp_path / "killed"
-    fault = FaultInjection(episode_index=7, marker=str(marker))
-    first = run_batch(
-        [suite_job(out)],
-        config=BatchTaskConfig(figures=False, fault=fault),
-        executor=LocalExecutor(workers=2, max_attempts=1),
-    )
+    out, first = run_killing_episode_7(tmp_path, LocalExecutor(workers=2, max_attempts=1))
     lost = sorted(i for _, i, _ in first.failed)
     assert 7 in lost and len(lost) <= 4
     assert all("worker process died" in e for _, _, e in first.failed)
@@ -93,7 +75,7 @@ def test_a_killed_run_resumes_and_finishes_every_episode_exactly_once(
     redo = sorted(set(lost) - written)
     assert (s.done, s.skipped, s.failed) == (redo, sorted(set(INDICES) - set(redo)), [])
     assert not list(out.rglob("*.tmp"))
-    assert tree(out) == reference_tree
+    assert read_tree(out) == reference_tree
 
 
 def test_label_exits_1_and_lists_failures_when_an_episode_fails(
@@ -183,12 +165,12 @@ def test_several_positional_datasets_go_to_named_subfolders(tmp_path: Path) -> N
         assert json.loads((tmp_path / name / "run_summary.json").read_text())["episodes_done"] == 1
 
 
-def test_the_done_set_and_outputs_behind_an_fsspec_url(tmp_path: Path, tree: Tree) -> None:
+def test_the_done_set_and_outputs_behind_an_fsspec_url(tmp_path: Path) -> None:
     import fsspec
 
     url = f"memory://phaselabel-test-{tmp_path.name}/out"
     fs = fsspec.filesystem("memory")
-    job = suite_job(tmp_path).__class__(name="suite", source=SourceSpec(dataset=SUITE), out_dir=url, indices=(0, 1, 2))
+    job = suite_job(url, (0, 1, 2))
     batch = run_batch([job], config=BatchTaskConfig(figures=False), executor=InlineExecutor())
     assert batch.datasets[0].done == [0, 1, 2]
     root = url.removeprefix("memory://")
@@ -204,12 +186,12 @@ def test_the_done_set_and_outputs_behind_an_fsspec_url(tmp_path: Path, tree: Tre
     assert (again.datasets[0].done, again.datasets[0].skipped) == ([1], [0, 2])
     # a file:// URL is a local folder: the same files as a plain path
     local = tmp_path / "local"
-    file_job = job.__class__(
-        name="suite", source=SourceSpec(dataset=SUITE), out_dir=f"file://{local}", indices=(0, 1, 2)
-    )
+    file_job = suite_job(f"file://{local}", (0, 1, 2))
     run_batch([file_job], config=BatchTaskConfig(figures=False), executor=LocalExecutor(workers=2))
     assert OutputStore(f"file://{local}").done(range(5)) == {0, 1, 2}
-    assert {p for p in tree(local) if p.endswith("streams.json")} == {f"episode_{i:06d}/streams.json" for i in range(3)}
+    assert {p for p in read_tree(local) if p.endswith("streams.json")} == {
+        f"episode_{i:06d}/streams.json" for i in range(3)
+    }
 
 
 def test_vl_request_limits_hold_across_worker_processes(tmp_path: Path) -> None:
@@ -261,9 +243,7 @@ def test_a_source_that_cannot_reach_worker_processes_is_refused_before_the_run(t
 
     source = open_source(SUITE)
     source.lock = threading.Lock()  # type: ignore[attr-defined]  # not picklable
-    job = suite_job(tmp_path).__class__(
-        name="suite", source=SourceSpec(source=source), out_dir=str(tmp_path), indices=(0, 1)
-    )
+    job = DatasetJob(name="suite", source=SourceSpec(source=source), out_dir=str(tmp_path), indices=(0, 1))
     with pytest.raises(ConfigError, match="cannot be sent to worker processes"):
         run_batch([job], config=BatchTaskConfig(figures=False), executor=LocalExecutor(workers=2))
 

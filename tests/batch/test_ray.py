@@ -1,7 +1,7 @@
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -9,7 +9,6 @@ import pytest
 from phaselabel.batch import (
     BackendSpec,
     BatchTaskConfig,
-    FaultInjection,
     LocalExecutor,
     RayExecutor,
     SourceSpec,
@@ -17,13 +16,11 @@ from phaselabel.batch import (
 )
 from phaselabel.config import ReasonConfig
 
-from .conftest import INDICES, SUITE, CountingServer, suite_job
+from .conftest import INDICES, SUITE, CountingServer, read_tree, run_killing_episode_7, suite_job
 
 ray = pytest.importorskip("ray")
 
 pytestmark = [pytest.mark.ray]
-
-Tree = Callable[[Path], dict[str, bytes]]
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -34,9 +31,7 @@ def cluster() -> Iterator[None]:
     ray.shutdown()
 
 
-def test_ray_writes_exactly_what_the_local_executor_writes(
-    tmp_path: Path, reference_tree: dict[str, bytes], tree: Tree
-) -> None:
+def test_ray_writes_exactly_what_the_local_executor_writes(tmp_path: Path, reference_tree: dict[str, bytes]) -> None:
     ray_out, local_out = tmp_path / "ray", tmp_path / "local"
     on_ray = run_batch([suite_job(ray_out)], config=BatchTaskConfig(figures=False), executor=RayExecutor())
     locally = run_batch(
@@ -44,35 +39,26 @@ def test_ray_writes_exactly_what_the_local_executor_writes(
     )
     assert on_ray.datasets[0].done == locally.datasets[0].done == list(INDICES)
     assert on_ray.datasets[0].to_dict() | {"wall_s": 0} == locally.datasets[0].to_dict() | {"wall_s": 0}
-    assert tree(ray_out) == tree(local_out) == reference_tree
+    assert read_tree(ray_out) == read_tree(local_out) == reference_tree
 
 
-def test_ray_retries_the_task_of_a_killed_worker(tmp_path: Path, reference_tree: dict[str, bytes], tree: Tree) -> None:
-    out, marker = tmp_path / "out", tmp_path / "killed"
-    fault = FaultInjection(episode_index=7, marker=str(marker))
-    batch = run_batch(
-        [suite_job(out)], config=BatchTaskConfig(figures=False, fault=fault), executor=RayExecutor(max_retries=1)
-    )
-    assert marker.exists()
+def test_ray_retries_the_task_of_a_killed_worker(tmp_path: Path, reference_tree: dict[str, bytes]) -> None:
+    out, batch = run_killing_episode_7(tmp_path, RayExecutor(max_retries=1))
     assert batch.datasets[0].done == list(INDICES) and batch.failed == []
-    assert tree(out) == reference_tree
+    assert read_tree(out) == reference_tree
 
 
 def test_a_killed_ray_run_resumes_and_finishes_every_episode_exactly_once(
-    tmp_path: Path, reference_tree: dict[str, bytes], tree: Tree
+    tmp_path: Path, reference_tree: dict[str, bytes]
 ) -> None:
-    out, marker = tmp_path / "out", tmp_path / "killed"
-    fault = FaultInjection(episode_index=7, marker=str(marker))
-    first = run_batch(
-        [suite_job(out)], config=BatchTaskConfig(figures=False, fault=fault), executor=RayExecutor(max_retries=0)
-    )
+    out, first = run_killing_episode_7(tmp_path, RayExecutor(max_retries=0))
     assert [(i, e.split(" (")[0]) for _, i, e in first.failed] == [(7, "worker process died")]
     assert first.datasets[0].done == [i for i in INDICES if i != 7]
     second = run_batch([suite_job(out)], config=BatchTaskConfig(figures=False), executor=RayExecutor())
     s = second.datasets[0]
     assert (s.done, s.skipped, s.failed) == ([7], [i for i in INDICES if i != 7], [])
     assert not list(out.rglob("*.tmp"))
-    assert tree(out) == reference_tree
+    assert read_tree(out) == reference_tree
 
 
 def test_one_limiter_actor_bounds_vl_requests_over_every_ray_task(tmp_path: Path) -> None:

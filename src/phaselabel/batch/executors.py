@@ -26,10 +26,14 @@ import logging
 import multiprocessing
 import os
 import pickle
+import queue
+import threading
 from collections import deque
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
+from dataclasses import replace
+from itertools import islice
 from multiprocessing.managers import BaseManager
 from typing import Any, Protocol
 
@@ -72,14 +76,43 @@ class Executor(Protocol):
         ...
 
 
-def _positive_int(name: str, value: object) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise ConfigError(f"{name} must be an integer >= 1, got {value!r}")
+def _check_int(name: str, value: object, minimum: int = 1) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ConfigError(f"{name} must be an integer >= {minimum}, got {value!r}")
+
+
+def _limits(context: RunContext) -> tuple[int, float]:
+    """The run's request limits: ``(max_in_flight, requests_per_minute)``."""
+    rc = context.config.reason_config
+    return rc.max_in_flight, rc.requests_per_minute
 
 
 def _limiter(context: RunContext) -> RequestLimiter:
-    rc = context.config.reason_config
-    return RequestLimiter(rc.max_in_flight, rc.requests_per_minute)
+    return RequestLimiter(*_limits(context))
+
+
+def _shared_limiter(context: RunContext, acquire: Any, release: Any, stats: Any) -> RequestLimiter:
+    """A worker's handle on the run's one limiter in another process (manager proxy or Ray actor)."""
+    max_in_flight, requests_per_minute = _limits(context)
+    return ProxyLimiter(acquire, release, stats, max_in_flight=max_in_flight, requests_per_minute=requests_per_minute)
+
+
+def _refill(
+    pending: dict[Any, tuple[EpisodeTask, int]],
+    cap: int,
+    todo: Iterator[EpisodeTask],
+    submit: Callable[[EpisodeTask], Any],
+    retry: deque[tuple[EpisodeTask, int]] | None = None,
+) -> None:
+    """Submit tasks until ``cap`` are pending: queued retries ``(task, attempt)`` first, then new tasks from ``todo``.
+
+    ``pending`` maps each submission to its ``(task, attempt)``; ``todo`` is pulled lazily, only as far as needed.
+    """
+    free = cap - len(pending)
+    queued = [retry.popleft() for _ in range(min(free, len(retry)))] if retry else []
+    queued += [(task, 1) for task in islice(todo, free - len(queued))]
+    for task, attempt in queued:
+        pending[submit(task)] = (task, attempt)
 
 
 def default_workers(context: RunContext) -> int:
@@ -183,17 +216,9 @@ def _init_pool_worker(context: RunContext, proxy: Any, events: Any = None) -> No
     global _POOL_CONTEXT, _POOL_LIMITER, _POOL_REPORT
     _POOL_CONTEXT = context
     _POOL_REPORT = None if events is None else events.put
-    if proxy is None:
-        _POOL_LIMITER = _limiter(context)
-    else:
-        rc = context.config.reason_config
-        _POOL_LIMITER = ProxyLimiter(
-            proxy.acquire,
-            proxy.release,
-            proxy.stats,
-            max_in_flight=rc.max_in_flight,
-            requests_per_minute=rc.requests_per_minute,
-        )
+    _POOL_LIMITER = (
+        _limiter(context) if proxy is None else _shared_limiter(context, proxy.acquire, proxy.release, proxy.stats)
+    )
 
 
 def _pool_task(task: EpisodeTask) -> EpisodeResult:
@@ -205,8 +230,6 @@ class _EventPump:
     """Hands the workers' stage events (a multiprocessing queue) to ``on_stage`` from a thread of this process."""
 
     def __init__(self, mp: Any, on_stage: StageSink) -> None:
-        import threading
-
         self.queue = mp.Queue()
         self.on_stage = on_stage
         self._stop = threading.Event()
@@ -214,12 +237,10 @@ class _EventPump:
         self._thread.start()
 
     def _pump(self) -> None:
-        import queue as queue_module
-
         while True:
             try:
                 event = self.queue.get(timeout=0.1)
-            except queue_module.Empty:
+            except queue.Empty:
                 if self._stop.is_set():
                     return
                 continue
@@ -250,12 +271,8 @@ def _check_picklable(context: RunContext) -> None:
 
 
 def _died(task: EpisodeTask, attempts: int, why: str) -> EpisodeResult:
-    return EpisodeResult(
-        dataset=task.dataset,
-        index=task.index,
-        ok=False,
-        error=f"worker process died ({why}) after {attempts} attempt(s); rerun to resume",
-        attempts=attempts,
+    return EpisodeResult.failure(
+        task, f"worker process died ({why}) after {attempts} attempt(s); rerun to resume", attempts=attempts
     )
 
 
@@ -293,10 +310,10 @@ class LocalExecutor:
         inline_when_single: bool = True,
     ) -> None:
         if workers is not None:
-            _positive_int("LocalExecutor workers", workers)
-        _positive_int("LocalExecutor max_tasks_per_child", max_tasks_per_child)
-        _positive_int("LocalExecutor max_attempts", max_attempts)
-        _positive_int("LocalExecutor tasks_per_worker", tasks_per_worker)
+            _check_int("LocalExecutor workers", workers)
+        _check_int("LocalExecutor max_tasks_per_child", max_tasks_per_child)
+        _check_int("LocalExecutor max_attempts", max_attempts)
+        _check_int("LocalExecutor tasks_per_worker", tasks_per_worker)
         if start_method is None:
             start_method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
         if start_method not in ("spawn", "forkserver"):
@@ -333,10 +350,9 @@ class LocalExecutor:
         manager: _LimiterManager | None = None
         proxy: Any = None
         if context.config.visual:
-            rc = context.config.reason_config
             manager = _LimiterManager(ctx=mp)
             manager.start()
-            proxy = manager.RequestLimiter(rc.max_in_flight, rc.requests_per_minute)  # type: ignore[attr-defined]
+            proxy = manager.RequestLimiter(*_limits(context))  # type: ignore[attr-defined]
         pump = _EventPump(mp, on_stage) if on_stage is not None else None
 
         def new_pool() -> ProcessPoolExecutor:
@@ -352,21 +368,13 @@ class LocalExecutor:
         retry: deque[tuple[EpisodeTask, int]] = deque()
         pending: dict[Future[EpisodeResult], tuple[EpisodeTask, int]] = {}
         pool = new_pool()
-        exhausted = False
+
+        def submit(task: EpisodeTask) -> Future[EpisodeResult]:
+            return pool.submit(_pool_task, task)  # the current pool: a broken one is replaced below
+
         try:
             while True:
-                while len(pending) < workers * self.tasks_per_worker:
-                    if retry:
-                        task, attempt = retry.popleft()
-                    elif not exhausted:
-                        nxt = next(todo, None)
-                        if nxt is None:
-                            exhausted = True
-                            continue
-                        task, attempt = nxt, 1
-                    else:
-                        break
-                    pending[pool.submit(_pool_task, task)] = (task, attempt)
+                _refill(pending, workers * self.tasks_per_worker, todo, submit, retry)
                 if not pending:
                     return
                 finished, _ = wait(pending, return_when=FIRST_COMPLETED)
@@ -380,10 +388,8 @@ class LocalExecutor:
                         retry.append((task, attempt))
                         continue
                     except Exception as exc:  # the task could not be sent or its result not returned
-                        result = EpisodeResult(
-                            dataset=task.dataset, index=task.index, ok=False, error=f"{type(exc).__name__}: {exc}"
-                        )
-                    yield result if attempt == 1 else _with_attempts(result, attempt)
+                        result = EpisodeResult.failure(task, f"{type(exc).__name__}: {exc}")
+                    yield result if attempt == 1 else replace(result, attempts=attempt)
                 if broken is None:
                     continue
                 # every future of a broken pool fails: the episodes in flight each count one attempt
@@ -407,12 +413,6 @@ class LocalExecutor:
                 manager.shutdown()
 
 
-def _with_attempts(result: EpisodeResult, attempts: int) -> EpisodeResult:
-    from dataclasses import replace
-
-    return replace(result, attempts=attempts)
-
-
 # ---------------------------------------------------------------------------------------------- ray
 def _import_ray() -> Any:
     try:
@@ -422,33 +422,15 @@ def _import_ray() -> Any:
     return ray
 
 
-class _LimiterActor:
-    """The run's one request limiter, as a threaded Ray actor (acquire blocks one actor thread)."""
-
-    def __init__(self, max_in_flight: int, requests_per_minute: float) -> None:
-        self.limiter = RequestLimiter(max_in_flight, requests_per_minute)
-
-    def acquire(self) -> None:
-        self.limiter.acquire()
-
-    def release(self) -> None:
-        self.limiter.release()
-
-    def stats(self) -> LimiterStats:
-        return self.limiter.stats()
-
-
 def _ray_limiter(context: RunContext, actor: Any) -> RequestLimiter:
     if actor is None:
         return _limiter(context)
     ray = _import_ray()
-    rc = context.config.reason_config
-    return ProxyLimiter(
+    return _shared_limiter(
+        context,
         lambda: ray.get(actor.acquire.remote()),
         lambda: ray.get(actor.release.remote()),
         lambda: ray.get(actor.stats.remote()),
-        max_in_flight=rc.max_in_flight,
-        requests_per_minute=rc.requests_per_minute,
     )
 
 
@@ -499,11 +481,9 @@ class RayExecutor:
     ) -> None:
         if not num_cpus_per_task > 0:
             raise ConfigError(f"RayExecutor num_cpus_per_task must be > 0, got {num_cpus_per_task!r}")
-        if isinstance(max_retries, bool) or not isinstance(max_retries, int) or max_retries < 0:
-            raise ConfigError(f"RayExecutor max_retries must be an integer >= 0, got {max_retries!r}")
-        _positive_int("RayExecutor tasks_per_cpu", tasks_per_cpu)
-        if isinstance(max_calls, bool) or not isinstance(max_calls, int) or max_calls < 0:
-            raise ConfigError(f"RayExecutor max_calls must be an integer >= 0, got {max_calls!r}")
+        _check_int("RayExecutor max_retries", max_retries, minimum=0)
+        _check_int("RayExecutor tasks_per_cpu", tasks_per_cpu)
+        _check_int("RayExecutor max_calls", max_calls, minimum=0)
         self.address = address
         self.num_cpus_per_task = num_cpus_per_task
         self.max_retries = max_retries
@@ -535,14 +515,15 @@ class RayExecutor:
                 ) from exc
             started = True
         actor: Any = None
-        pending: dict[Any, EpisodeTask] = {}
+        pending: dict[Any, tuple[EpisodeTask, int]] = {}
         try:
             if context.config.visual:
-                rc = context.config.reason_config
+                # a threaded actor: each waiting acquire blocks one of its threads
+                max_in_flight, requests_per_minute = _limits(context)
                 actor = (
-                    ray.remote(num_cpus=0)(_LimiterActor)
-                    .options(max_concurrency=max(64, 4 * rc.max_in_flight))
-                    .remote(rc.max_in_flight, rc.requests_per_minute)
+                    ray.remote(num_cpus=0)(RequestLimiter)
+                    .options(max_concurrency=max(64, 4 * max_in_flight))
+                    .remote(max_in_flight, requests_per_minute)
                 )
             remote = ray.remote(
                 num_cpus=self.num_cpus_per_task, max_retries=self.max_retries, max_calls=self.max_calls
@@ -551,29 +532,25 @@ class RayExecutor:
             cpus = float(ray.cluster_resources().get("CPU", 1.0))
             cap = max(1, int(cpus / self.num_cpus_per_task)) * self.tasks_per_cpu
             todo = iter(tasks)
-            exhausted = False
+
+            def submit(task: EpisodeTask) -> Any:
+                # the ref inside a list is not resolved by Ray: workers fetch the context once, not per task
+                return remote.remote(context.run_id, [context_ref], task, actor)
+
             while True:
-                while not exhausted and len(pending) < cap:
-                    task = next(todo, None)
-                    if task is None:
-                        exhausted = True
-                        break
-                    # the ref inside a list is not resolved by Ray: workers fetch the context once, not per task
-                    pending[remote.remote(context.run_id, [context_ref], task, actor)] = task
+                _refill(pending, cap, todo, submit)
                 if not pending:
                     return
                 ready, _ = ray.wait(list(pending), num_returns=1)
                 for ref in ready:
-                    task = pending.pop(ref)
+                    task, _ = pending.pop(ref)
                     try:
                         yield ray.get(ref)
                     except (ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError) as exc:
                         yield _died(task, self.max_retries + 1, type(exc).__name__)
                     except ray.exceptions.RayError as exc:  # e.g. the task could not be deserialised there
                         first = str(exc).strip().splitlines()[-1] if str(exc).strip() else ""
-                        yield EpisodeResult(
-                            dataset=task.dataset, index=task.index, ok=False, error=f"{type(exc).__name__}: {first}"
-                        )
+                        yield EpisodeResult.failure(task, f"{type(exc).__name__}: {first}")
         finally:
             for ref in pending:
                 ray.cancel(ref, force=True)

@@ -7,10 +7,9 @@ episode from the ``streams.json`` files, so the run's memory does not grow with 
 
 from __future__ import annotations
 
-import logging
 import tempfile
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,12 +27,11 @@ from phaselabel.batch.tasks import (
     SourceSpec,
     StageSink,
 )
+from phaselabel.errors import ConfigError
 from phaselabel.reason.run import ReasonTotals
 from phaselabel.run import LabelSummary
 
 __all__ = ["BatchSummary", "DatasetJob", "DatasetPlan", "plan_run", "run_batch"]
-
-log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -150,14 +148,18 @@ class BatchSummary:
         }
 
 
+def _add_counts(into: dict[str, int], more: Mapping[str, int]) -> None:
+    for key, n in more.items():
+        into[key] = into.get(key, 0) + n
+
+
 class _Tally:
     """Per-dataset counts folded from results as they arrive."""
 
     def __init__(self, summary: LabelSummary) -> None:
         self.summary = summary
-        self.totals = ReasonTotals()
+        self.totals: ReasonTotals | None = None  # None until an episode reports reasoning
         self.answered_by: tuple[str, str, bool] | None = None
-        self.reasoned = False
 
     def add(self, result: EpisodeResult) -> None:
         s = self.summary
@@ -166,20 +168,16 @@ class _Tally:
             return
         s.done.append(result.index)
         s.phases += result.phases
-        for stream, n in result.rows.items():
-            s.rows[stream] = s.rows.get(stream, 0) + n
-        for rule, n in result.rules.items():
-            s.rules[rule] = s.rules.get(rule, 0) + n
-        for verb, n in result.unknown_verbs.items():
-            s.unknown_verbs[verb] = s.unknown_verbs.get(verb, 0) + n
+        _add_counts(s.rows, result.rows)
+        _add_counts(s.rules, result.rules)
+        _add_counts(s.unknown_verbs, result.unknown_verbs)
         if result.reasoning is not None:
-            self.reasoned = True
-            self.totals = self.totals + result.reasoning
+            self.totals = (self.totals or ReasonTotals()) + result.reasoning
         if result.answered_by is not None:
             self.answered_by = result.answered_by
 
     def reasoning(self, config: BatchTaskConfig) -> dict[str, object] | None:
-        if not self.reasoned:
+        if self.totals is None:
             return None
         rc = config.reason_config
         name, model, visual = self.answered_by or ("", "", False)
@@ -237,8 +235,6 @@ def run_batch(
     Raises:
         ConfigError: no jobs, or several without ``out_dir``.
     """
-    from phaselabel.errors import ConfigError
-
     if not jobs:
         raise ConfigError("run_batch needs at least one dataset")
     if out_dir is None:
@@ -247,6 +243,8 @@ def run_batch(
         out_dir = jobs[0].out_dir
     started = time.perf_counter()
     plans = plan_run(jobs, force=force, stage=config.stage)
+    remaining = [len(p.todo) for p in plans]
+    n_tasks = sum(remaining)
     root = OutputStore(out_dir)
     root.write_json(
         "manifest.json",
@@ -255,7 +253,7 @@ def run_batch(
             "generator": f"phaselabel {__version__}",
             "stage": config.stage,
             "force": force,
-            "episodes_to_do": sum(len(p.todo) for p in plans),
+            "episodes_to_do": n_tasks,
             "datasets": [p.to_dict() for p in plans],
         },
     )
@@ -268,9 +266,6 @@ def run_batch(
         datasets=tuple(DatasetTarget(source=p.job.source, out_dir=p.job.out_dir) for p in plans), config=config
     )
     summary = BatchSummary(out_dir=out_dir, names=[p.job.name for p in plans])
-    n_tasks = sum(len(p.todo) for p in plans)
-    remaining = [len(p.todo) for p in plans]
-    finished: list[LabelSummary | None] = [None] * len(plans)
     spools: dict[int, TableSpool] = {}
     run_started = time.perf_counter()
 
@@ -292,7 +287,6 @@ def run_batch(
         if d in spools:
             spools.pop(d).close()  # a run over 227 datasets keeps only a few spools open at once
         OutputStore(plans[d].job.out_dir).write_json("run_summary.json", s.to_dict())
-        finished[d] = s
 
     with ExitStack() as stack:
         for d, left in enumerate(remaining):
@@ -310,7 +304,7 @@ def run_batch(
                 remaining[d] -= 1
                 if remaining[d] == 0:
                     finish(d)
-    summary.datasets = [s for s in finished if s is not None]
+    summary.datasets = [t.summary for t, left in zip(tallies, remaining, strict=True) if left == 0]
     summary.wall_s = time.perf_counter() - started
     if len(jobs) > 1 or jobs[0].out_dir != out_dir:
         root.write_json("run_summary.json", summary.to_dict())

@@ -67,8 +67,10 @@ class OutputStore:
         return f"{self._root}/{rel}"
 
     def episode_name(self, index: int) -> str:
-        """The episode's folder name, ``episode_{index:06d}`` (SPEC §7)."""
-        return f"episode_{index:06d}"
+        """The episode's folder name, ``episode_{index:06d}`` (SPEC §7, :func:`phaselabel.run.episode_dir`)."""
+        from phaselabel.run import episode_dir
+
+        return episode_dir(".", index).name
 
     def _listed(self) -> Iterator[int]:
         """Indices of episode folders that hold a ``streams.json``."""

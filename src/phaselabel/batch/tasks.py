@@ -18,7 +18,7 @@ import traceback
 import uuid
 from collections import OrderedDict
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
@@ -311,6 +311,11 @@ class EpisodeResult:
     attempts: int = 1
     wall_s: float = 0.0
 
+    @classmethod
+    def failure(cls, task: EpisodeTask, error: str, *, attempts: int = 1) -> EpisodeResult:
+        """The result of a task that failed with ``error``."""
+        return cls(dataset=task.dataset, index=task.index, ok=False, error=error, attempts=attempts)
+
 
 # ---------------------------------------------------------------------------------------------- worker side
 class _WorkerState:
@@ -407,7 +412,7 @@ def _run(
     """Run the task's stage with outputs under the local folder ``out_dir``."""
     from phaselabel.batch.tables import episode_table_text
     from phaselabel.export.streams import read_streams
-    from phaselabel.run import label_one, segment_one
+    from phaselabel.run import episode_dir, label_one, segment_one
 
     cfg = context.config
     state = _state(context)
@@ -445,7 +450,7 @@ def _run(
         unknown_verbs=dict(labels.report.unknown_verbs),
         reasoning=labels.reasoning,
         answered_by=(backend.name, backend.model, bool(backend.visual)),
-        table=episode_table_text(read_streams(out_dir / f"episode_{task.index:06d}" / "streams.json")),
+        table=episode_table_text(read_streams(episode_dir(out_dir, task.index) / "streams.json")),
     )
 
 
@@ -488,24 +493,24 @@ def run_episode_task(
         The episode's counts, or its error.
     """
     from phaselabel.batch.store import OutputStore
+    from phaselabel.run import episode_dir
 
     _maybe_die(context.config.fault, task)
     started = time.perf_counter()
     store = OutputStore(context.datasets[task.dataset].out_dir)
+    report = _safe(report)
     try:
         if store.local_path is not None:
-            _remove_partial_files(store.local_path / store.episode_name(task.index))
-            result = _run(context, task, limiter, store.local_path, _safe(report))
+            _remove_partial_files(episode_dir(store.local_path, task.index))
+            result = _run(context, task, limiter, store.local_path, report)
         else:
             with tempfile.TemporaryDirectory(prefix="phaselabel-") as staging:
-                result = _run(context, task, limiter, Path(staging), _safe(report))
+                result = _run(context, task, limiter, Path(staging), report)
                 store.upload_episode(Path(staging), task.index)
     except PhaselabelError as exc:
         log.error("episode %d failed: %s", task.index, exc)
-        result = EpisodeResult(dataset=task.dataset, index=task.index, ok=False, error=str(exc))
+        result = EpisodeResult.failure(task, str(exc))
     except Exception as exc:
         log.error("episode %d failed unexpectedly:\n%s", task.index, traceback.format_exc())
-        result = EpisodeResult(dataset=task.dataset, index=task.index, ok=False, error=f"{type(exc).__name__}: {exc}")
-    from dataclasses import replace
-
+        result = EpisodeResult.failure(task, f"{type(exc).__name__}: {exc}")
     return replace(result, wall_s=time.perf_counter() - started)
