@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from phaselabel._shared.runs import true_runs
 from phaselabel.config import SegmentConfig, frames
 from phaselabel.datasets.synthetic import SyntheticEpisode, benchmark_suite, generate
 from phaselabel.episode import ARMS, Episode
@@ -32,7 +33,6 @@ from phaselabel.evaluate.boundaries import BoundaryScore, activity_iou, boundary
 from phaselabel.evaluate.truth import truth_masks, truth_phases
 from phaselabel.segment import segment_episode
 from phaselabel.segment.gripper import gripper_events
-from phaselabel.segment.runs import true_runs
 from phaselabel.segment.signed import filtered_velocity
 
 MARGINS = (0.25, 0.5, 1.0)

@@ -5,9 +5,9 @@ from pathlib import Path
 
 import pytest
 
+from phaselabel._shared import atomic_write_json, phases_document, read_phases, write_phases
 from phaselabel.datasets.synthetic import generate
 from phaselabel.errors import PhaselabelError
-from phaselabel.export import atomic_write_json, phases_document, read_phases, write_phases
 from phaselabel.segment import segment_episode
 
 

@@ -47,9 +47,10 @@ def test_one_bad_episode_never_stops_the_batch(tmp_path: Path) -> None:
 def test_label_one_writes_streams_json_last_and_clears_a_stale_one(tmp_path: Path) -> None:
     from phaselabel.datasets.source import open_source
     from phaselabel.errors import DatasetError
+    from phaselabel.layout import episode_dir
     from phaselabel.reason.backends.kinematic import KinematicBackend
     from phaselabel.reason.limits import RequestLimiter
-    from phaselabel.run import episode_dir, label_one
+    from phaselabel.run import label_one
 
     source = open_source("synthetic:pick_place:0@15")
     stale = episode_dir(tmp_path, 0) / "streams.json"

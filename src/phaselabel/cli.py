@@ -210,7 +210,7 @@ def _cmd_reason(args: argparse.Namespace) -> int:
     first = next((o for o in summary.outcomes if o.ok and o.files), None)
     if first is not None:
         print(f"outputs: {out}/episode_XXXXXX/ (first: {out / first.files[-1]})")
-    from phaselabel.export.reasoning import reason_summary_file_name
+    from phaselabel.layout import reason_summary_file_name
 
     print(f"summary: {out / reason_summary_file_name(args.repeat)}")
     return 1 if summary.failed else 0

@@ -15,6 +15,8 @@ from typing import Literal, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from phaselabel._shared.arrays import FloatArray
+from phaselabel._shared.runs import true_runs
 from phaselabel.config import EpisodeConfig
 from phaselabel.errors import EpisodeError
 
@@ -32,7 +34,6 @@ log = logging.getLogger(__name__)
 
 Arm = Literal["left", "right"]
 ARMS: tuple[Arm, Arm] = ("left", "right")
-FloatArray = NDArray[np.float64]
 
 
 class FrameSource(Protocol):
@@ -377,7 +378,7 @@ def _interpolate_gaps(
         m = badc[:, j]
         if not m.any():
             continue
-        starts, ends = _runs(m)
+        starts, ends = true_runs(m)
         longest = int((ends - starts).max())
         if longest > max_run or m.all():
             k = int(np.argmax(ends - starts))
@@ -412,12 +413,6 @@ def _gripper(eid: str, name: str, g: FloatArray, cfg: EpisodeConfig, repairs: li
         repairs.append(f"{name}: clipped values within {tol} of [0, 1]")
         g = np.clip(g, 0.0, 1.0)
     return g
-
-
-def _runs(mask: NDArray[np.bool_]) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
-    """Start and end (exclusive) indices of the True runs of a 1-D mask."""
-    d = np.diff(np.concatenate(([0], mask.astype(np.int8), [0])))
-    return np.flatnonzero(d == 1), np.flatnonzero(d == -1)
 
 
 def base_pose_from_velocity(velocity: FloatArray, timestamps: FloatArray) -> FloatArray:

@@ -22,14 +22,14 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from phaselabel._shared.arrays import BoolArray, FloatArray
+from phaselabel._shared.atomic import atomic_write_bytes
+from phaselabel._shared.runs import true_runs, value_runs
 from phaselabel.episode import ReferenceAnnotation
 from phaselabel.errors import MissingExtraError
-from phaselabel.export.atomic import atomic_write_bytes
 from phaselabel.segment.combine import LABELS
 from phaselabel.segment.pipeline import Segmentation, nav_direction
-from phaselabel.segment.runs import true_runs, value_runs
 from phaselabel.segment.signed import SignalSegmentation, signature_text
 
 if TYPE_CHECKING:
@@ -54,8 +54,6 @@ __all__ = [
     "write_figures",
 ]
 
-FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
 
 #: Resolution of every figure, dots per inch.
 DPI = 110

@@ -13,12 +13,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from phaselabel import __version__
+from phaselabel._shared.atomic import atomic_write_json
 from phaselabel.config import AggregateConfig, FramesConfig, ReasonConfig, SegmentConfig
 from phaselabel.datasets.source import EpisodeSource
 from phaselabel.episode import Episode
 from phaselabel.errors import PhaselabelError
-from phaselabel.export.atomic import atomic_write_json
 from phaselabel.export.phases import write_phases
+from phaselabel.layout import episode_dir
 from phaselabel.segment.pipeline import Segmentation, segment_episode
 
 if TYPE_CHECKING:
@@ -45,11 +46,6 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
-
-
-def episode_dir(out_dir: str | Path, index: int) -> Path:
-    """Output folder of one episode, ``DIR/episode_{index:06d}`` (SPEC §7)."""
-    return Path(out_dir) / f"episode_{index:06d}"
 
 
 @dataclass(frozen=True)

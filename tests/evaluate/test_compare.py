@@ -29,7 +29,8 @@ from phaselabel.evaluate.compare import (
 )
 from phaselabel.export.phases import PhasesFile
 from phaselabel.export.streams import StreamsFile
-from phaselabel.run import episode_dir, segment_dataset
+from phaselabel.layout import episode_dir
+from phaselabel.run import segment_dataset
 
 REPO = Path(__file__).resolve().parents[2]
 FPS = 10.0

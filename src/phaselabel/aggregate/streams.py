@@ -31,8 +31,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from phaselabel._shared.arrays import FloatArray
 from phaselabel.aggregate.lexicon import base_class, canonical_class, normalise_verb
 from phaselabel.aggregate.merge import (
     approach_acquire_to_grasp,
@@ -47,8 +48,6 @@ from phaselabel.config import AggregateConfig
 from phaselabel.reason.schema import PhaseAnswer
 from phaselabel.segment.gripper import GripperEvent
 from phaselabel.segment.pipeline import Phase
-
-FloatArray = NDArray[np.float64]
 
 __all__ = [
     "Aggregation",

@@ -10,19 +10,17 @@ from __future__ import annotations
 
 import json
 import os
-import re
 from collections.abc import Collection, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from phaselabel.errors import MissingExtraError, PhaselabelError
+from phaselabel.layout import episode_dir_name, episode_index_of
 
 if TYPE_CHECKING:
     from phaselabel.export.streams import StreamsFile
 
 __all__ = ["OutputStore", "is_url"]
-
-_EPISODE_DIR = re.compile(r"episode_(\d{6,})$")
 
 
 def is_url(path: str | os.PathLike[str]) -> bool:
@@ -68,9 +66,7 @@ class OutputStore:
 
     def episode_name(self, index: int) -> str:
         """The episode's folder name, ``episode_{index:06d}`` (SPEC §7, :func:`phaselabel.run.episode_dir`)."""
-        from phaselabel.run import episode_dir
-
-        return episode_dir(".", index).name
+        return episode_dir_name(index)
 
     def _listed(self) -> Iterator[int]:
         """Indices of episode folders that hold a ``streams.json``."""
@@ -81,9 +77,9 @@ class OutputStore:
         else:
             paths = [p.rstrip("/").split("/")[-2] for p in self._fs.glob(self._remote("episode_*/streams.json"))]
         for name in paths:
-            m = _EPISODE_DIR.match(name)
-            if m:
-                yield int(m.group(1))
+            index = episode_index_of(name)
+            if index is not None:
+                yield index
 
     def read_streams(self, index: int) -> StreamsFile:
         """Read and validate one episode's ``streams.json``.
@@ -130,7 +126,7 @@ class OutputStore:
             Where it was written (a path or a URL).
         """
         if self.local_path is not None:
-            from phaselabel.export.atomic import atomic_write_text
+            from phaselabel._shared.atomic import atomic_write_text
 
             return str(atomic_write_text(self.local_path / rel, text))
         self._fs.makedirs(self._root, exist_ok=True)

@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Literal
 
 from phaselabel.config import AggregateConfig, FramesConfig, ReasonConfig, SegmentConfig
 from phaselabel.errors import ConfigError, PhaselabelError
+from phaselabel.layout import episode_dir
 
 if TYPE_CHECKING:
     from phaselabel.datasets.source import EpisodeSource
@@ -412,7 +413,7 @@ def _run(
     """Run the task's stage with outputs under the local folder ``out_dir``."""
     from phaselabel.batch.tables import episode_table_text
     from phaselabel.export.streams import read_streams
-    from phaselabel.run import episode_dir, label_one, segment_one
+    from phaselabel.run import label_one, segment_one
 
     cfg = context.config
     state = _state(context)
@@ -493,7 +494,6 @@ def run_episode_task(
         The episode's counts, or its error.
     """
     from phaselabel.batch.store import OutputStore
-    from phaselabel.run import episode_dir
 
     _maybe_die(context.config.fault, task)
     started = time.perf_counter()

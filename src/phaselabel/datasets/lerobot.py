@@ -35,6 +35,7 @@ import pyarrow.compute as pc  # type: ignore[import-untyped, unused-ignore]
 import pyarrow.parquet as pq  # type: ignore[import-untyped, unused-ignore]
 from numpy.typing import NDArray
 
+from phaselabel._shared.arrays import FloatArray
 from phaselabel.config import EpisodeConfig
 from phaselabel.datasets.behavior import load_annotation_file
 from phaselabel.datasets.galaxea import split_bilingual
@@ -54,7 +55,6 @@ __all__ = ["SUPPORTED_VERSIONS", "EpisodeEntry", "LeRobotDataset", "VideoLocatio
 
 log = logging.getLogger(__name__)
 
-FloatArray = NDArray[np.float64]
 
 #: ``codebase_version`` values this reader understands.
 SUPPORTED_VERSIONS: tuple[str, ...] = ("v2.0", "v2.1", "v3.0")

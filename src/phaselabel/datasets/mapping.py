@@ -46,9 +46,9 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from phaselabel._shared.arrays import FloatArray
 from phaselabel.errors import ConfigError, DatasetError
 
 if sys.version_info >= (3, 11):
@@ -77,7 +77,6 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-FloatArray = NDArray[np.float64]
 StreamKind = Literal["position", "quaternion", "joints", "gripper", "gripper_state", "base_velocity", "base_pose"]
 
 #: Every Episode stream a mapping may fill, with its kind.

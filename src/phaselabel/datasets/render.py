@@ -41,6 +41,7 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from phaselabel._shared.arrays import FloatArray
 from phaselabel.episode import ARMS, Arm
 from phaselabel.errors import ConfigError, MissingExtraError
 
@@ -55,7 +56,6 @@ Camera = Literal["head", "head_right", "left_wrist", "right_wrist"]
 CAMERAS: tuple[Camera, ...] = ("head", "head_right", "left_wrist", "right_wrist")
 """Every camera :func:`render_frames` draws (``head_right`` is the second head eye)."""
 
-FloatArray = NDArray[np.float64]
 RGB = tuple[int, int, int]
 
 # ---------------------------------------------------------------- scene constants (robot-base frame, m)

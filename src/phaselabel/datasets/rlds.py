@@ -64,12 +64,13 @@ from typing import Any, Literal, Protocol, cast
 import numpy as np
 from numpy.typing import NDArray
 
+from phaselabel._shared.arrays import FloatArray
+from phaselabel._shared.atomic import atomic_write_bytes, atomic_write_json
 from phaselabel.config import EpisodeConfig
 from phaselabel.datasets.source import EpisodeSource
 from phaselabel.datasets.synthetic import SyntheticEpisode
 from phaselabel.episode import ARMS, Episode, ReferenceAnnotation
 from phaselabel.errors import ConfigError, DatasetError, MissingExtraError
-from phaselabel.export.atomic import atomic_write_bytes, atomic_write_json
 
 __all__ = [
     "ACTION_LEFT_GRIPPER",
@@ -97,7 +98,6 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-FloatArray = NDArray[np.float64]
 
 DEFAULT_FPS = 15.0
 """Frame rate of the Galaxea recordings, Hz (RLDS stores no timestamps)."""

@@ -75,6 +75,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.signal import lfilter
 
+from phaselabel._shared.arrays import FloatArray
 from phaselabel.episode import ARMS, Arm, Episode, ReferenceAnnotation
 from phaselabel.errors import ConfigError
 
@@ -91,7 +92,6 @@ __all__ = [
     "smoothstep",
 ]
 
-FloatArray = NDArray[np.float64]
 Stream = Literal["left", "right", "base", "torso"]
 
 SCENARIOS: tuple[str, ...] = (

@@ -53,11 +53,12 @@ import pyarrow as pa  # type: ignore[import-untyped]
 import pyarrow.parquet as pq  # type: ignore[import-untyped]
 from numpy.typing import NDArray
 
+from phaselabel._shared.arrays import FloatArray
+from phaselabel._shared.atomic import atomic_write_text
 from phaselabel.datasets.lerobot import text_index_table
 from phaselabel.datasets.render import render_frames, shoulder_centre
 from phaselabel.episode import ARMS, Arm, Episode
 from phaselabel.errors import ConfigError, DatasetError, MissingExtraError
-from phaselabel.export.atomic import atomic_write_text
 
 if TYPE_CHECKING:
     from phaselabel.datasets.synthetic import SyntheticEpisode
@@ -75,7 +76,6 @@ log = logging.getLogger(__name__)
 Version = Literal["v2.1", "v3.0"]
 Layout = Literal["galaxea", "behavior1k"]
 Robot = Literal["r1lite", "r1pro"]
-FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 CODEBASE_VERSIONS: tuple[Version, ...] = ("v2.1", "v3.0")

@@ -34,13 +34,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from phaselabel._shared.atomic import atomic_write_json, atomic_write_text
+from phaselabel._shared.runs import mask_from_runs
 from phaselabel.errors import ConfigError, PhaselabelError
 from phaselabel.evaluate.boundaries import BoundaryScore, activity_iou, boundary_score, hausdorff_s
-from phaselabel.export.atomic import atomic_write_json, atomic_write_text
 from phaselabel.export.phases import PhasesFile, read_phases
 from phaselabel.export.streams import StreamsFile, read_streams
 from phaselabel.export.tables import format_table
-from phaselabel.segment.runs import mask_from_runs
 
 if TYPE_CHECKING:
     from phaselabel.datasets.source import EpisodeSource

@@ -37,8 +37,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from phaselabel._shared.atomic import atomic_write_json, atomic_write_text
 from phaselabel.errors import ConfigError, PhaselabelError
-from phaselabel.export.atomic import atomic_write_json, atomic_write_text
 from phaselabel.export.tables import format_table
 from phaselabel.review.schema import QUESTIONS, connect
 

@@ -29,14 +29,14 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
+from phaselabel._shared.atomic import atomic_write_json, atomic_write_text
 from phaselabel.aggregate.lexicon import canonical_class
 from phaselabel.errors import ConfigError, PhaselabelError
-from phaselabel.export.atomic import atomic_write_json, atomic_write_text
 from phaselabel.export.phases import read_phases
-from phaselabel.export.reasoning import read_reasoning, reasoning_file_name
+from phaselabel.export.reasoning import read_reasoning
 from phaselabel.export.tables import format_table
+from phaselabel.layout import episode_dir, reasoning_file_name
 from phaselabel.reason.schema import PhaseAnswer
-from phaselabel.run import episode_dir
 
 if TYPE_CHECKING:
     from phaselabel.config import FramesConfig, ReasonConfig, SegmentConfig

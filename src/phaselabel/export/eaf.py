@@ -10,9 +10,9 @@ from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 
+from phaselabel._shared.atomic import atomic_write_bytes
 from phaselabel.aggregate.rows import STREAMS, StreamRow
 from phaselabel.episode import ReferenceAnnotation
-from phaselabel.export.atomic import atomic_write_bytes
 from phaselabel.segment.pipeline import Phase
 
 __all__ = [

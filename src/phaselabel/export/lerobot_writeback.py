@@ -81,10 +81,10 @@ import pyarrow as pa  # type: ignore[import-untyped, unused-ignore]
 import pyarrow.parquet as pq  # type: ignore[import-untyped, unused-ignore]
 from numpy.typing import NDArray
 
+from phaselabel._shared.atomic import atomic_write_text
 from phaselabel.aggregate.rows import STREAMS, Stream, StreamRow
 from phaselabel.datasets.lerobot import LeRobotDataset, open_lerobot, text_index_table
 from phaselabel.errors import DatasetError
-from phaselabel.export.atomic import atomic_write_text
 
 __all__ = [
     "ANNOTATION_COLUMNS",

@@ -10,10 +10,10 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from phaselabel import __version__
+from phaselabel._shared.atomic import atomic_write_json
+from phaselabel._shared.runs import true_runs
 from phaselabel.errors import PhaselabelError
-from phaselabel.export.atomic import atomic_write_json
 from phaselabel.segment.pipeline import Segmentation
-from phaselabel.segment.runs import true_runs
 
 __all__ = [
     "PHASES_SCHEMA_VERSION",

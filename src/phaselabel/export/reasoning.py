@@ -19,8 +19,8 @@ from typing import TYPE_CHECKING, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from phaselabel import __version__
+from phaselabel._shared.atomic import atomic_write_json
 from phaselabel.errors import PhaselabelError
-from phaselabel.export.atomic import atomic_write_json
 from phaselabel.export.phases import PhaseSpan
 from phaselabel.reason.schema import ANSWER_SCHEMA_VERSION, PhaseAnswer
 
@@ -33,30 +33,12 @@ __all__ = [
     "PhaseReasoningRecord",
     "ReasoningFile",
     "read_reasoning",
-    "reason_summary_file_name",
     "reasoning_document",
-    "reasoning_file_name",
     "write_reasoning",
 ]
 
 #: Version of the ``reasoning.json`` layout; bump it (and keep a reader) when a field is renamed or removed.
 REASONING_SCHEMA_VERSION = 1
-
-
-def _repeat_name(stem: str, repeat: int) -> str:
-    if isinstance(repeat, bool) or not isinstance(repeat, int) or repeat < 0:
-        raise ValueError(f"repeat must be an integer >= 0, got {repeat!r}")
-    return f"{stem}.json" if repeat == 0 else f"{stem}_repeat{repeat}.json"
-
-
-def reasoning_file_name(repeat: int = 0) -> str:
-    """``reasoning.json`` for the normal run (repeat 0), ``reasoning_repeat{K}.json`` for stability repeats."""
-    return _repeat_name("reasoning", repeat)
-
-
-def reason_summary_file_name(repeat: int = 0) -> str:
-    """``reason_summary.json`` for the normal run (repeat 0), ``reason_summary_repeat{K}.json`` for repeats."""
-    return _repeat_name("reason_summary", repeat)
 
 
 class CallRecordModel(BaseModel):

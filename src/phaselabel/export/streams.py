@@ -11,9 +11,9 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from phaselabel import __version__
+from phaselabel._shared.atomic import atomic_write_json
 from phaselabel.aggregate.rows import STREAMS, StreamRow
 from phaselabel.errors import PhaselabelError
-from phaselabel.export.atomic import atomic_write_json
 from phaselabel.export.phases import EventRecord
 
 __all__ = [

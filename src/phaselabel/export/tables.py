@@ -10,7 +10,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, TypeAlias
 
-from phaselabel.export.atomic import atomic_write_text
+from phaselabel._shared.atomic import atomic_write_text
 from phaselabel.export.streams import StreamsFile
 
 __all__ = ["CSV_COLUMNS", "append_jsonl", "csv_cell", "format_table", "table_rows", "write_csv", "write_jsonl"]

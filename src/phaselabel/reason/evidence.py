@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from phaselabel._shared.arrays import FloatArray, IntArray
 from phaselabel.episode import ARMS, Arm, Episode
 from phaselabel.errors import EpisodeError
 from phaselabel.reason.schema import PhaseAnswer
@@ -22,9 +23,6 @@ __all__ = ["CLOSED_BELOW", "ArmEvidence", "PhaseEvidence", "build_evidence"]
 
 #: A normalised gripper command below this counts as closed (0 = closed … 1 = open).
 CLOSED_BELOW = 0.5
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.intp]
 
 
 @dataclass(frozen=True, kw_only=True)

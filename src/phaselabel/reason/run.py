@@ -27,13 +27,14 @@ from pathlib import Path
 from typing import Any, Literal, Protocol
 
 from phaselabel import __version__
+from phaselabel._shared.atomic import atomic_write_json
 from phaselabel.config import FramesConfig, ReasonConfig, SegmentConfig
 from phaselabel.datasets.source import EpisodeSource
 from phaselabel.episode import Episode
 from phaselabel.errors import PhaselabelError, VideoError
-from phaselabel.export.atomic import atomic_write_json
 from phaselabel.export.phases import read_phases, write_phases
-from phaselabel.export.reasoning import reason_summary_file_name, reasoning_file_name, write_reasoning
+from phaselabel.export.reasoning import write_reasoning
+from phaselabel.layout import reason_summary_file_name, reasoning_file_name
 from phaselabel.reason.backends.base import Backend, BackendError, BackendReply, PhaseRequest
 from phaselabel.reason.backends.kinematic import kinematic_answer
 from phaselabel.reason.cache import CacheStats, ResponseCache

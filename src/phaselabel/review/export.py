@@ -9,7 +9,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from phaselabel.export.atomic import atomic_write_text
+from phaselabel._shared.atomic import atomic_write_text
 
 __all__ = ["EXPORT_COLUMNS", "EXPORT_SCHEMA_VERSION", "answers_csv", "answers_json", "write_answers"]
 

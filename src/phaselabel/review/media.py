@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from phaselabel.datasets.source import EpisodeSource
+from phaselabel.layout import episode_dir
 from phaselabel.review.study import ReviewError
 
 __all__ = ["CACHE_DIR", "VideoCache"]
@@ -83,7 +84,7 @@ class VideoCache:
             raise ReviewError(f"camera name {camera!r} is not valid", status=404)
         if camera not in self.cameras(index):
             raise ReviewError(f"episode {index} has no camera {camera!r}", status=404)
-        target = self.root / f"episode_{index:06d}" / f"{camera}.mp4"
+        target = episode_dir(self.root, index) / f"{camera}.mp4"
         if not target.resolve().is_relative_to(self.root):  # the checks above make this impossible; keep it so
             raise ReviewError(f"camera {camera!r} resolves outside the video cache", status=404)
         with self._guard:

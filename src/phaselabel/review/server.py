@@ -44,6 +44,7 @@ from starlette.staticfiles import StaticFiles
 
 from phaselabel.datasets.source import EpisodeSource
 from phaselabel.errors import ConfigError
+from phaselabel.layout import episode_dir
 from phaselabel.review.export import answers_csv, answers_json
 from phaselabel.review.media import VideoCache
 from phaselabel.review.schema import ANSWERS, EXPERIENCE_LEVELS, FAMILIARITY, QUESTIONS
@@ -151,7 +152,7 @@ class ReviewApp:
             if index in self._episodes:
                 return self._episodes[index]
         self.videos.check_episode(index)
-        folder = self.labels_dir / f"episode_{index:06d}"
+        folder = episode_dir(self.labels_dir, index)
         streams = read_streams(folder / "streams.json")
         phases = read_phases(folder / "phases.json") if (folder / "phases.json").is_file() else None
         episode = self.source.load(index)

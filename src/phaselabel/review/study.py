@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from phaselabel.errors import ConfigError, PhaselabelError
+from phaselabel.layout import STREAMS_FILE, episode_dir, episode_index_of
 from phaselabel.review.schema import ANSWERS, EXPERIENCE_LEVELS, FAMILIARITY, QUESTIONS, connect
 
 if TYPE_CHECKING:
@@ -52,7 +53,6 @@ QUESTION_STREAM: Mapping[str, str] = {"left": "left", "right": "right", "base": 
 
 _STREAMS = ("left", "right", "base")
 _REVIEWER_ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
-_EPISODE_DIR = re.compile(r"^episode_(\d{6,})$")
 
 
 class ReviewError(PhaselabelError):
@@ -202,9 +202,9 @@ def labelled_episodes(labels_dir: str | Path) -> list[int]:
     root = Path(labels_dir)
     found = []
     for child in root.iterdir() if root.is_dir() else ():
-        m = _EPISODE_DIR.match(child.name)
-        if m and (child / "streams.json").is_file():
-            found.append(int(m.group(1)))
+        index = episode_index_of(child.name)
+        if index is not None and (child / STREAMS_FILE).is_file():
+            found.append(index)
     return sorted(found)
 
 
@@ -238,7 +238,7 @@ def build_clips(
     root = Path(labels_dir)
     out: list[ClipRecord] = []
     for index in episodes if episodes is not None else labelled_episodes(root):
-        folder = root / f"episode_{index:06d}"
+        folder = episode_dir(root, index)
         doc = read_streams(folder / "streams.json")
         rows = {name: doc.streams[name] for name in ("base", "left", "right")}
         cuts = [r.start_s for rs in rows.values() for r in rs]

@@ -8,8 +8,9 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from phaselabel._shared.arrays import BoolArray
+from phaselabel._shared.runs import value_runs
 from phaselabel.segment.gripper import GripperEvent
-from phaselabel.segment.runs import value_runs
 
 __all__ = [
     "ARM_LABELS",
@@ -26,8 +27,6 @@ LABELS: tuple[str, ...] = ("STABLE", "NAV", "TORSO", "LEFT", "RIGHT", "BOTH")
 ARM_LABELS = frozenset({"LEFT", "RIGHT", "BOTH"})
 _TIER = {"STABLE": 0, "NAV": 1, "TORSO": 2, "LEFT": 3, "RIGHT": 3, "BOTH": 3}
 _NAV_BIT, _TORSO_BIT = 1, 2
-
-BoolArray = NDArray[np.bool_]
 
 
 def priority(label: str) -> int:

@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from phaselabel._shared.arrays import BoolArray, FloatArray
 from phaselabel.config import SegmentConfig, frames
 from phaselabel.episode import ARMS, Episode
 from phaselabel.segment.combine import ARM_LABELS, RawPhase, combine_streams
@@ -27,8 +28,6 @@ __all__ = ["BASE_AXES", "NAV_DIRECTIONS", "Phase", "Segmentation", "build_phases
 
 log = logging.getLogger(__name__)
 
-BoolArray = NDArray[np.bool_]
-FloatArray = NDArray[np.float64]
 BASE_AXES = ("fwd", "lat", "yaw")
 #: Navigation directions, indexed by (axis, sign > 0).
 NAV_DIRECTIONS = {

@@ -17,8 +17,9 @@ from numpy.typing import NDArray
 from scipy.ndimage import uniform_filter1d
 from scipy.signal import savgol_filter
 
+from phaselabel._shared.arrays import FloatArray
+from phaselabel._shared.runs import mask_from_runs, value_runs
 from phaselabel.config import SegmentConfig, frames, odd_frames
-from phaselabel.segment.runs import mask_from_runs, value_runs
 
 __all__ = [
     "MotionSegment",
@@ -36,7 +37,6 @@ __all__ = [
     "signed_labels",
 ]
 
-FloatArray = NDArray[np.float64]
 Signature = tuple[int, ...]
 
 

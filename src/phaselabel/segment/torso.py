@@ -5,10 +5,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
+from phaselabel._shared.arrays import BoolArray, FloatArray
+from phaselabel._shared.runs import mask_from_runs, true_runs
 from phaselabel.config import SegmentConfig
-from phaselabel.segment.runs import mask_from_runs, true_runs
 from phaselabel.segment.signed import filtered_velocity
 
 __all__ = [
@@ -19,9 +19,6 @@ __all__ = [
     "segment_torso",
     "torso_only_mask",
 ]
-
-FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
 
 
 @dataclass(frozen=True)

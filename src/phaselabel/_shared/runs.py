@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["mask_from_runs", "true_runs", "value_runs"]
+from phaselabel._shared.arrays import IntArray
 
-IntArray = NDArray[np.intp]
+__all__ = ["mask_from_runs", "true_runs", "value_runs"]
 
 
 def true_runs(mask: NDArray[np.bool_]) -> tuple[IntArray, IntArray]:
