@@ -8,11 +8,20 @@ episode's frame rate, so one config serves 15 Hz and 30 Hz data unchanged.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 
 from phaselabel.errors import ConfigError
 
-__all__ = ["AggregateConfig", "EpisodeConfig", "FramesConfig", "ReasonConfig", "SegmentConfig", "frames", "odd_frames"]
+__all__ = [
+    "AggregateConfig",
+    "EpisodeConfig",
+    "FramesConfig",
+    "LabelConfig",
+    "ReasonConfig",
+    "SegmentConfig",
+    "frames",
+    "odd_frames",
+]
 
 
 def frames(seconds: float, fps: float, *, minimum: int = 1) -> int:
@@ -257,3 +266,34 @@ class AggregateConfig:
     def to_dict(self) -> dict[str, object]:
         """All fields as a plain dict (for provenance in output files)."""
         return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+@dataclass(frozen=True, kw_only=True)
+class LabelConfig:
+    """Every setting of one ``label`` job (segment → reason → aggregate), grouped by stage.
+
+    Attributes:
+        episode: validation and repair of the episode record.
+        segment: kinematic segmentation.
+        frames: time points and image size of the pictures each phase is reasoned on.
+        reason: generation, reliability, request limits and prices of the model calls.
+        aggregate: within-stream aggregation.
+    """
+
+    episode: EpisodeConfig = field(default_factory=EpisodeConfig)
+    segment: SegmentConfig = field(default_factory=SegmentConfig)
+    frames: FramesConfig = field(default_factory=FramesConfig)
+    reason: ReasonConfig = field(default_factory=ReasonConfig)
+    aggregate: AggregateConfig = field(default_factory=AggregateConfig)
+
+    def __post_init__(self) -> None:
+        for name, kind in (
+            ("episode", EpisodeConfig),
+            ("segment", SegmentConfig),
+            ("frames", FramesConfig),
+            ("reason", ReasonConfig),
+            ("aggregate", AggregateConfig),
+        ):
+            value = getattr(self, name)
+            if not isinstance(value, kind):
+                raise ConfigError(f"LabelConfig.{name} must be a {kind.__name__}, got {type(value).__name__}")
