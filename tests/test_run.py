@@ -4,7 +4,6 @@ import json
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from phaselabel.datasets.source import SyntheticSource
 from phaselabel.episode import Episode
@@ -33,24 +32,26 @@ def test_one_bad_episode_never_stops_the_batch(tmp_path: Path) -> None:
         source, tmp_path, indices=[0, 1, 2], figures=False, on_episode=lambda o: seen.append(o.index)
     )
     assert seen == [0, 1, 2]
-    assert [o.ok for o in summary.outcomes] == [True, False, True]
-    err = summary.failed[0].error or ""
+    assert (summary.stage, summary.done, [i for i, _ in summary.failed]) == ("segment", [0, 2], [1])
+    err = summary.failed[0][1]
     assert "episode 'synthetic:handover:0@15Hz', field 'left_ee'" in err and "30 consecutive NaN/inf" in err
     assert (tmp_path / "episode_000000" / "phases.json").exists()
     assert not (tmp_path / "episode_000001").exists()
     assert (tmp_path / "episode_000002" / "phases.json").exists()
-    doc = json.loads((tmp_path / "segment_summary.json").read_text())
-    assert doc["episodes_done"] == 2 and doc["episodes_failed"] == 1
+    doc = json.loads((tmp_path / "run_summary.json").read_text())
+    assert (doc["stage"], doc["episodes_done"], doc["episodes_failed"]) == ("segment", 2, 1)
     assert doc["failures"][0]["episode_index"] == 1
 
 
-def test_label_one_writes_streams_json_last_and_clears_a_stale_one(tmp_path: Path) -> None:
+def test_a_label_task_writes_streams_json_last_and_clears_a_stale_one(tmp_path: Path) -> None:
+    from phaselabel.batch.executors import InlineExecutor
     from phaselabel.datasets.source import open_source
     from phaselabel.errors import DatasetError
+    from phaselabel.export.episode import write_labels
     from phaselabel.layout import episode_dir
+    from phaselabel.pipeline import label
     from phaselabel.reason.backends.kinematic import KinematicBackend
-    from phaselabel.reason.limits import RequestLimiter
-    from phaselabel.run import label_one
+    from phaselabel.run import label_dataset
 
     source = open_source("synthetic:pick_place:0@15")
     stale = episode_dir(tmp_path, 0) / "streams.json"
@@ -63,9 +64,12 @@ def test_label_one_writes_streams_json_last_and_clears_a_stale_one(tmp_path: Pat
 
     # a run that dies before the end leaves no streams.json, so the episode counts as not done
     broken = Unreadable("bad", [])
-    with pytest.raises(DatasetError):
-        label_one(broken, 0, tmp_path, backend=KinematicBackend(), limiter=RequestLimiter(1, 0.0), figures=False)
+    summary = label_dataset(
+        broken, tmp_path, indices=[0], backend=KinematicBackend(), figures=False, executor=InlineExecutor()
+    )
+    assert [i for i, _ in summary.failed] == [0] and "observation.state" in summary.failed[0][1]
     assert not stale.exists()
-    labels = label_one(source, 0, tmp_path, backend=KinematicBackend(), limiter=RequestLimiter(1, 0.0), figures=True)
-    names = [p.name for p in labels.files]
+    episode = source.load(0)
+    files = write_labels(episode_dir(tmp_path, 0), label(episode), episode, source_name=source.name, figures=True)
+    names = [p.name for p in files]
     assert names[-1] == "streams.json" and {"labels.eaf", "streams.png", "phases.json", "reasoning.json"} <= set(names)

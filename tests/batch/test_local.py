@@ -18,10 +18,10 @@ from phaselabel.batch import (
     make_executor,
     run_batch,
 )
+from phaselabel.batch.runner import RunSummary
 from phaselabel.cli import main
 from phaselabel.config import ReasonConfig
 from phaselabel.errors import ConfigError, DatasetError, PhaselabelError
-from phaselabel.run import LabelSummary
 
 from .conftest import INDICES, SUITE, CountingServer, read_tree, run_killing_episode_7, suite_job
 
@@ -81,16 +81,16 @@ def test_a_killed_run_resumes_and_finishes_every_episode_exactly_once(
 def test_label_exits_1_and_lists_failures_when_an_episode_fails(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    import phaselabel.run
+    import phaselabel.batch.tasks
 
-    real = phaselabel.run.label_one
+    real = phaselabel.batch.tasks.label
 
-    def label_one(source: Any, index: int, *args: Any, **kwargs: Any) -> Any:
-        if index == 2:
+    def label(episode: Any, *args: Any, **kwargs: Any) -> Any:
+        if episode.episode_index == 2:
             raise PhaselabelError("episode 2 is broken on purpose")
-        return real(source, index, *args, **kwargs)
+        return real(episode, *args, **kwargs)
 
-    monkeypatch.setattr(phaselabel.run, "label_one", label_one)
+    monkeypatch.setattr(phaselabel.batch.tasks, "label", label)
     args = ["label", SUITE, "--episodes", "0-3", "--out", str(tmp_path), "--no-figures", "-q", "--executor", "inline"]
     assert main(args) == 1
     captured = capsys.readouterr()
@@ -98,7 +98,7 @@ def test_label_exits_1_and_lists_failures_when_an_episode_fails(
     assert "1 episode(s) failed:\n  episode 2: episode 2 is broken on purpose\n" in captured.err
     summary = json.loads((tmp_path / "run_summary.json").read_text())
     assert summary["failures"] == [{"episode_index": 2, "error": "episode 2 is broken on purpose"}]
-    monkeypatch.setattr(phaselabel.run, "label_one", real)
+    monkeypatch.setattr(phaselabel.batch.tasks, "label", real)
     assert main(args) == 0  # the rerun does the failed episode only
     assert "labelled 1 episode(s) (3 already done, 0 failed)" in capsys.readouterr().out
 
@@ -197,7 +197,7 @@ def test_the_done_set_and_outputs_behind_an_fsspec_url(tmp_path: Path) -> None:
 def test_vl_request_limits_hold_across_worker_processes(tmp_path: Path) -> None:
     from phaselabel.run import label_dataset
 
-    def run(server: CountingServer, *, force: bool) -> LabelSummary:
+    def run(server: CountingServer, *, force: bool) -> RunSummary:
         return label_dataset(
             SourceSpec(dataset=SUITE),
             tmp_path,

@@ -28,10 +28,69 @@ from phaselabel.batch.tasks import (
     StageSink,
 )
 from phaselabel.errors import ConfigError
+from phaselabel.layout import MANIFEST_FILE, RUN_SUMMARY_FILE
 from phaselabel.reason.run import ReasonTotals
-from phaselabel.run import LabelSummary
 
-__all__ = ["BatchSummary", "DatasetJob", "DatasetPlan", "plan_run", "run_batch"]
+__all__ = ["BatchSummary", "DatasetJob", "DatasetPlan", "RunSummary", "plan_run", "run_batch"]
+
+
+@dataclass
+class RunSummary:
+    """What one run did for one dataset, whatever its stage (``run_summary.json``).
+
+    Only counts, episode indices and failures are kept (no per-episode documents), so the summary of a
+    10,000-episode run stays small.
+
+    Attributes:
+        source: the dataset's name.
+        out_dir: the output folder.
+        stage: ``segment`` or ``label``.
+        skipped: episodes already finished (not redone without ``force``; ``label`` only).
+        done: episodes finished in this run.
+        failed: ``(episode index, error)`` of every episode that failed, at any stage.
+        phases: phases of the episodes finished in this run.
+        events: gripper events of the episodes finished in this run.
+        rows: rows written per stream (``label``).
+        rules: aggregation rule -> number of applications (``label``).
+        unknown_verbs: verb -> number of arm answers whose verb the lexicon does not know (``label``).
+        reasoning: the reasoning stage's totals (calls, cache hits, tokens, cost), when it ran.
+        wall_s: wall time of the run, seconds.
+    """
+
+    source: str
+    out_dir: str
+    stage: str = "label"
+    skipped: list[int] = field(default_factory=list)
+    done: list[int] = field(default_factory=list)
+    failed: list[tuple[int, str]] = field(default_factory=list)
+    phases: int = 0
+    events: int = 0
+    rows: dict[str, int] = field(default_factory=lambda: {"base": 0, "left": 0, "right": 0})
+    rules: dict[str, int] = field(default_factory=dict)
+    unknown_verbs: dict[str, int] = field(default_factory=dict)
+    reasoning: dict[str, object] | None = None
+    wall_s: float = 0.0
+
+    def to_dict(self) -> dict[str, object]:
+        """JSON-ready summary (``run_summary.json``)."""
+        return {
+            "schema_version": 1,
+            "generator": f"phaselabel {__version__}",
+            "source": self.source,
+            "stage": self.stage,
+            "episodes_done": len(self.done),
+            "episodes_skipped": len(self.skipped),
+            "episodes_failed": len(self.failed),
+            "phases": self.phases,
+            "gripper_events": self.events,
+            "rows": self.rows,
+            "repairs": {k: v for k, v in sorted(self.rules.items()) if k.startswith("R")},
+            "rules": dict(sorted(self.rules.items())),
+            "unknown_verbs": dict(sorted(self.unknown_verbs.items())),
+            "failures": [{"episode_index": i, "error": e} for i, e in sorted(self.failed)],
+            "reasoning": self.reasoning,
+            "wall_s": round(self.wall_s, 3),
+        }
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -109,7 +168,7 @@ class BatchSummary:
     """
 
     out_dir: str
-    datasets: list[LabelSummary] = field(default_factory=list)
+    datasets: list[RunSummary] = field(default_factory=list)
     names: list[str] = field(default_factory=list)
     wall_s: float = 0.0
     retried: int = 0
@@ -156,7 +215,7 @@ def _add_counts(into: dict[str, int], more: Mapping[str, int]) -> None:
 class _Tally:
     """Per-dataset counts folded from results as they arrive."""
 
-    def __init__(self, summary: LabelSummary) -> None:
+    def __init__(self, summary: RunSummary) -> None:
         self.summary = summary
         self.totals: ReasonTotals | None = None  # None until an episode reports reasoning
         self.answered_by: tuple[str, str, bool] | None = None
@@ -168,6 +227,7 @@ class _Tally:
             return
         s.done.append(result.index)
         s.phases += result.phases
+        s.events += result.events
         _add_counts(s.rows, result.rows)
         _add_counts(s.rules, result.rules)
         _add_counts(s.unknown_verbs, result.unknown_verbs)
@@ -247,7 +307,7 @@ def run_batch(
     n_tasks = sum(remaining)
     root = OutputStore(out_dir)
     root.write_json(
-        "manifest.json",
+        MANIFEST_FILE,
         {
             "schema_version": 1,
             "generator": f"phaselabel {__version__}",
@@ -260,7 +320,8 @@ def run_batch(
     if on_plan is not None:
         on_plan(plans)
     tallies = [
-        _Tally(LabelSummary(source=p.job.source.name, out_dir=p.job.out_dir, skipped=list(p.done))) for p in plans
+        _Tally(RunSummary(source=p.job.source.name, out_dir=p.job.out_dir, stage=config.stage, skipped=list(p.done)))
+        for p in plans
     ]
     context = RunContext(
         datasets=tuple(DatasetTarget(source=p.job.source, out_dir=p.job.out_dir) for p in plans), config=config
@@ -286,7 +347,7 @@ def run_batch(
             write_tables(plans[d].job.out_dir, sorted(set(s.done) | set(s.skipped)), spools.get(d))
         if d in spools:
             spools.pop(d).close()  # a run over 227 datasets keeps only a few spools open at once
-        OutputStore(plans[d].job.out_dir).write_json("run_summary.json", s.to_dict())
+        OutputStore(plans[d].job.out_dir).write_json(RUN_SUMMARY_FILE, s.to_dict())
 
     with ExitStack() as stack:
         for d, left in enumerate(remaining):
@@ -307,5 +368,5 @@ def run_batch(
     summary.datasets = [t.summary for t, left in zip(tallies, remaining, strict=True) if left == 0]
     summary.wall_s = time.perf_counter() - started
     if len(jobs) > 1 or jobs[0].out_dir != out_dir:
-        root.write_json("run_summary.json", summary.to_dict())
+        root.write_json(RUN_SUMMARY_FILE, summary.to_dict())
     return summary

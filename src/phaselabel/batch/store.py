@@ -12,13 +12,12 @@ import json
 import os
 from collections.abc import Collection, Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+from phaselabel._shared.atomic import atomic_write_text
 from phaselabel.errors import MissingExtraError, PhaselabelError
+from phaselabel.export.streams import STREAMS_SCHEMA_VERSION, StreamsFile, read_streams
 from phaselabel.layout import episode_dir_name, episode_index_of
-
-if TYPE_CHECKING:
-    from phaselabel.export.streams import StreamsFile
 
 __all__ = ["OutputStore", "is_url"]
 
@@ -87,7 +86,6 @@ class OutputStore:
         Raises:
             PhaselabelError: missing, unreadable or invalid.
         """
-        from phaselabel.export.streams import STREAMS_SCHEMA_VERSION, StreamsFile, read_streams
 
         rel = f"{self.episode_name(index)}/streams.json"
         if self.local_path is not None:
@@ -126,8 +124,6 @@ class OutputStore:
             Where it was written (a path or a URL).
         """
         if self.local_path is not None:
-            from phaselabel._shared.atomic import atomic_write_text
-
             return str(atomic_write_text(self.local_path / rel, text))
         self._fs.makedirs(self._root, exist_ok=True)
         with self._fs.open(self._remote(rel), "w", encoding="utf-8") as fh:

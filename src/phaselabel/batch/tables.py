@@ -17,12 +17,11 @@ import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from types import TracebackType
-from typing import IO, TYPE_CHECKING
+from typing import IO
 
 from phaselabel.batch.store import OutputStore
-
-if TYPE_CHECKING:
-    from phaselabel.export.streams import StreamsFile
+from phaselabel.export.streams import StreamsFile
+from phaselabel.export.tables import CSV_COLUMNS, csv_cell, table_rows
 
 __all__ = ["TableSpool", "episode_table_text", "write_tables"]
 
@@ -35,7 +34,6 @@ def _csv_line(values: Sequence[str]) -> str:
 
 def episode_table_text(doc: StreamsFile) -> tuple[str, str]:
     """The JSON Lines text and the CSV lines (no header) of one episode's rows."""
-    from phaselabel.export.tables import CSV_COLUMNS, csv_cell, table_rows
 
     rows = table_rows([doc])
     jsonl = "".join(json.dumps(row, ensure_ascii=False) + "\n" for row in rows)
@@ -106,7 +104,6 @@ def write_tables(out_dir: str, indices: Sequence[int], spool: TableSpool | None 
     Returns:
         The two paths (or URLs), or None when there are no episodes (nothing is written).
     """
-    from phaselabel.export.tables import CSV_COLUMNS
 
     if not indices:
         return None

@@ -4,7 +4,8 @@ A run sends every worker one :class:`RunContext` (datasets, stage, backend, conf
 :class:`EpisodeTask` records ``(dataset, index)``. The worker reopens each dataset from its
 :class:`SourceSpec` (once per process, a few kept open), builds the backend from its
 :class:`BackendSpec` and opens the response cache (once per process), runs the episode
-(:func:`phaselabel.run.label_one` or :func:`phaselabel.run.segment_one`) and returns a small
+(:func:`phaselabel.pipeline.label` then :func:`phaselabel.export.episode.write_labels`, or the
+segmentation alone) and returns a small
 :class:`EpisodeResult` of counts: the signals and frames never leave the worker.
 """
 
@@ -20,18 +21,24 @@ from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal
+from typing import Literal
 
-from phaselabel.config import AggregateConfig, FramesConfig, ReasonConfig, SegmentConfig
+from phaselabel.batch.store import OutputStore
+from phaselabel.batch.tables import episode_table_text
+from phaselabel.config import AggregateConfig, FramesConfig, LabelConfig, ReasonConfig, SegmentConfig
+from phaselabel.datasets.source import EpisodeSource, open_source
 from phaselabel.errors import ConfigError, PhaselabelError
-from phaselabel.layout import episode_dir
-
-if TYPE_CHECKING:
-    from phaselabel.datasets.source import EpisodeSource
-    from phaselabel.reason.backends.base import Backend
-    from phaselabel.reason.cache import ResponseCache
-    from phaselabel.reason.limits import RequestLimiter
-    from phaselabel.reason.run import ReasonTotals
+from phaselabel.evaluate.truth import truth_phase_times, truth_phases
+from phaselabel.export.episode import streams_model, write_labels, write_segmentation
+from phaselabel.layout import STREAMS_FILE, episode_dir
+from phaselabel.pipeline import label
+from phaselabel.reason.backends.base import Backend
+from phaselabel.reason.backends.kinematic import KinematicBackend
+from phaselabel.reason.backends.openai_compat import OpenAICompatBackend
+from phaselabel.reason.cache import ResponseCache
+from phaselabel.reason.limits import RequestLimiter
+from phaselabel.reason.run import ReasonTotals
+from phaselabel.segment.pipeline import segment_episode
 
 __all__ = [
     "BackendSpec",
@@ -95,8 +102,6 @@ class SourceSpec:
         """Open the dataset (in the calling process)."""
         if self.source is not None:
             return self.source
-        from phaselabel.datasets.source import open_source
-
         assert self.dataset is not None
         return open_source(self.dataset, profile=self.profile, mapping=self.mapping)
 
@@ -137,11 +142,7 @@ class BackendSpec:
     def build(self, config: ReasonConfig) -> Backend:
         """Build the backend (in the calling process)."""
         if self.kind == "kinematic":
-            from phaselabel.reason.backends.kinematic import KinematicBackend
-
             return KinematicBackend()
-        from phaselabel.reason.backends.openai_compat import OpenAICompatBackend
-
         assert self.model is not None
         return OpenAICompatBackend(
             model=self.model,
@@ -206,6 +207,16 @@ class BatchTaskConfig:
     def reason_config(self) -> ReasonConfig:
         """The reasoning settings (defaults when none were given)."""
         return self.reason or ReasonConfig()
+
+    @property
+    def label_config(self) -> LabelConfig:
+        """Every stage's settings of one ``label`` task (defaults where none were given)."""
+        return LabelConfig(
+            segment=self.segment or SegmentConfig(),
+            frames=self.frames or FramesConfig(),
+            reason=self.reason_config,
+            aggregate=self.aggregate or AggregateConfig(),
+        )
 
     @property
     def visual(self) -> bool:
@@ -349,8 +360,6 @@ class _WorkerState:
         if config.cache_path is None or not config.visual:
             return None
         if self.cache is None:
-            from phaselabel.reason.cache import ResponseCache
-
             self.cache = ResponseCache(config.cache_path)
         return self.cache
 
@@ -407,52 +416,90 @@ def _maybe_die(fault: FaultInjection | None, task: EpisodeTask) -> None:
     os._exit(fault.exit_code)
 
 
-def _run(
-    context: RunContext, task: EpisodeTask, limiter: RequestLimiter, out_dir: Path, report: StageSink | None = None
-) -> EpisodeResult:
-    """Run the task's stage with outputs under the local folder ``out_dir``."""
-    from phaselabel.batch.tables import episode_table_text
-    from phaselabel.export.streams import read_streams
-    from phaselabel.run import label_one, segment_one
-
-    cfg = context.config
-    state = _state(context)
-    source = state.source(context, task.dataset)
+def _segment_task(source: EpisodeSource, task: EpisodeTask, cfg: BatchTaskConfig, out_dir: Path) -> EpisodeResult:
+    """Load and segment one episode; write ``phases.json``, ``truth.json`` (synthetic) and figures."""
     seg_cfg = cfg.segment or SegmentConfig()
-    if cfg.stage == "segment":
-        episode, seg, _ = segment_one(source, task.index, out_dir, seg_cfg, figures=cfg.figures)
-        episode.close()
-        return EpisodeResult(
-            dataset=task.dataset, index=task.index, ok=True, phases=len(seg.phases), events=len(seg.events)
+    episode = source.load(task.index)
+    try:
+        seg = segment_episode(episode, seg_cfg)
+        truth = source.truth(task.index)
+        truth_times = None if truth is None else truth_phase_times(truth_phases(truth, episode, seg_cfg), episode)
+        write_segmentation(
+            episode_dir(out_dir, task.index),
+            seg,
+            episode,
+            source_name=source.name,
+            truth=truth,
+            truth_times=truth_times,
+            figures=cfg.figures,
         )
-    backend = state.backend_for(cfg)
-    labels = label_one(
-        source,
-        task.index,
-        out_dir,
-        backend=backend,
-        limiter=limiter,
-        reason_config=cfg.reason_config,
-        frames=cfg.frames,
-        config=seg_cfg,
-        cache=state.cache_for(cfg),
-        figures=cfg.figures,
-        aggregate_config=cfg.aggregate,
-        on_stage=None if report is None else (lambda stage, n: report(StageEvent(task.dataset, task.index, stage, n))),
+    finally:
+        episode.close()
+    return EpisodeResult(
+        dataset=task.dataset, index=task.index, ok=True, phases=len(seg.phases), events=len(seg.events)
     )
+
+
+def _label_task(
+    source: EpisodeSource,
+    task: EpisodeTask,
+    cfg: BatchTaskConfig,
+    state: _WorkerState,
+    limiter: RequestLimiter,
+    out_dir: Path,
+    report: StageSink | None,
+) -> EpisodeResult:
+    """Label one episode in memory (:func:`phaselabel.pipeline.label`), then write it (``streams.json`` last)."""
+    folder = episode_dir(out_dir, task.index)
+    # a redone episode is not done until its new streams.json is written (the last file)
+    (folder / STREAMS_FILE).unlink(missing_ok=True)
+    backend = state.backend_for(cfg)
+    config = cfg.label_config
+
+    def sink(stage: str, n: int) -> None:
+        if report is not None:
+            report(StageEvent(task.dataset, task.index, stage, n))
+
+    episode = source.load(task.index)
+    try:
+        labels = label(
+            episode,
+            backend,
+            config,
+            cache=state.cache_for(cfg),
+            limiter=limiter,
+            on_stage=sink,
+        )
+        write_labels(
+            folder, labels, episode, source_name=source.name, figures=cfg.figures, aggregate_config=config.aggregate
+        )
+    finally:
+        episode.close()
     return EpisodeResult(
         dataset=task.dataset,
         index=task.index,
         ok=True,
-        phases=labels.phases,
-        events=labels.events,
-        rows=dict(labels.rows),
+        phases=labels.phases_used,
+        events=len(labels.segmentation.events),
+        rows=labels.rows,
         rules=dict(labels.report.rules),
         unknown_verbs=dict(labels.report.unknown_verbs),
-        reasoning=labels.reasoning,
+        reasoning=labels.totals,
         answered_by=(backend.name, backend.model, bool(backend.visual)),
-        table=episode_table_text(read_streams(episode_dir(out_dir, task.index) / "streams.json")),
+        table=episode_table_text(streams_model(labels, aggregate_config=config.aggregate)),
     )
+
+
+def _run(
+    context: RunContext, task: EpisodeTask, limiter: RequestLimiter, out_dir: Path, report: StageSink | None = None
+) -> EpisodeResult:
+    """Run the task's stage with outputs under the local folder ``out_dir``."""
+    cfg = context.config
+    state = _state(context)
+    source = state.source(context, task.dataset)
+    if cfg.stage == "segment":
+        return _segment_task(source, task, cfg, out_dir)
+    return _label_task(source, task, cfg, state, limiter, out_dir, report)
 
 
 def _safe(report: StageSink | None) -> StageSink | None:
@@ -493,8 +540,6 @@ def run_episode_task(
     Returns:
         The episode's counts, or its error.
     """
-    from phaselabel.batch.store import OutputStore
-
     _maybe_die(context.config.fault, task)
     started = time.perf_counter()
     store = OutputStore(context.datasets[task.dataset].out_dir)

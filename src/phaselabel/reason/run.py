@@ -423,8 +423,8 @@ def reason_episode(
     *,
     config: ReasonConfig,
     frames: FramesConfig,
-    cache: ResponseCache | None,
-    limiter: RequestLimiter,
+    cache: ResponseCache | None = None,
+    limiter: RequestLimiter | None = None,
     repeat: int = 0,
     on_phase: Callable[[PhaseReasoning], None] | None = None,
 ) -> EpisodeReasoning:
@@ -438,7 +438,8 @@ def reason_episode(
         config: retries, re-asks and generation settings.
         frames: time points and image size.
         cache: the response cache, or None to ask every time.
-        limiter: the in-flight and rate limits shared with other episodes.
+        limiter: the in-flight and rate limits shared with other episodes; None: a limiter of this
+            episode's own from ``config`` (made only when the backend is visual).
         repeat: the repeat index sent with every request (stability runs use 1, 2, …; it is part of
             the cache key, so a new index asks again by design).
         on_phase: told each phase's record as soon as it is final (an exception from it stops the
@@ -453,11 +454,14 @@ def reason_episode(
     if isinstance(repeat, bool) or not isinstance(repeat, int) or repeat < 0:
         raise ValueError(f"repeat must be an integer >= 0, got {repeat!r}")
     params = dict(backend.generation_params())
+    if backend.visual and limiter is None:
+        limiter = RequestLimiter(config.max_in_flight, config.requests_per_minute)
     previous: PhaseAnswer | None = None
     records: list[PhaseReasoning] = []
     for evidence in build_evidence(episode, seg):
         ev = replace(evidence, previous=previous)
         if backend.visual:
+            assert limiter is not None
             record = _reason_phase(
                 episode, ev, backend, params, config=config, frames=frames, cache=cache, limiter=limiter, repeat=repeat
             )
