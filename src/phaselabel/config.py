@@ -15,7 +15,9 @@ from phaselabel.errors import ConfigError
 __all__ = [
     "AggregateConfig",
     "EpisodeConfig",
+    "EvidenceConfig",
     "FramesConfig",
+    "KinematicReasonerConfig",
     "LabelConfig",
     "ReasonConfig",
     "SegmentConfig",
@@ -186,6 +188,48 @@ class FramesConfig:
 
 
 @dataclass(frozen=True, kw_only=True)
+class EvidenceConfig:
+    """Kinematic evidence per phase (SPEC §3), for the prompt and for the offline reasoner.
+
+    Attributes:
+        gripper_closed_below: a normalised gripper command (0 = closed … 1 = open) below this counts
+            as closed at a phase's first and last frame, normalised units, in (0, 1].
+    """
+
+    gripper_closed_below: float = 0.5
+
+    def __post_init__(self) -> None:
+        value = self.gripper_closed_below
+        if not isinstance(value, (int, float)) or not 0 < value <= 1:
+            raise ConfigError(f"EvidenceConfig.gripper_closed_below must be in (0, 1], got {value!r}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class KinematicReasonerConfig:
+    """Thresholds of the offline kinematic reasoner (SPEC §3 backend 2).
+
+    Attributes:
+        motion_evidence_m: smallest change of the distance to where the gripper next closes (or last
+            opened) that counts as approaching (or retracting), m.
+        same_object_window_s: both grippers closing in one phase at most this far apart count as one
+            bimanual grasp, seconds.
+        rigid_tolerance_m: two holding hands whose net displacements over a phase differ by at most
+            this moved one object together, m.
+        rigid_min_move_m: ... provided each hand moved at least this far, m.
+    """
+
+    motion_evidence_m: float = 0.02
+    same_object_window_s: float = 1.0
+    rigid_tolerance_m: float = 0.02
+    rigid_min_move_m: float = 0.05
+
+    def __post_init__(self) -> None:
+        _check_positive(
+            self, "motion_evidence_m", "same_object_window_s", "rigid_tolerance_m", "rigid_min_move_m", allow_zero=True
+        )
+
+
+@dataclass(frozen=True, kw_only=True)
 class ReasonConfig:
     """Phase-localised reasoning (SPEC §3): generation, reliability, concurrency and cost.
 
@@ -202,6 +246,8 @@ class ReasonConfig:
         requests_per_minute: most requests started per minute, over all workers (0: no limit).
         price_in_per_mtok: price of a million input tokens, for the cost estimate (currency units).
         price_out_per_mtok: price of a million output tokens.
+        evidence: how the kinematic evidence of each phase is read from the signals.
+        kinematic: thresholds of the offline kinematic reasoner (also the fallback answer).
     """
 
     temperature: float = 0.0
@@ -216,6 +262,8 @@ class ReasonConfig:
     requests_per_minute: float = 0.0
     price_in_per_mtok: float = 0.0
     price_out_per_mtok: float = 0.0
+    evidence: EvidenceConfig = field(default_factory=EvidenceConfig)
+    kinematic: KinematicReasonerConfig = field(default_factory=KinematicReasonerConfig)
 
     def __post_init__(self) -> None:
         _check_positive(
@@ -233,6 +281,10 @@ class ReasonConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or value < 0:
                 raise ConfigError(f"ReasonConfig.{name} must be an integer >= 0, got {value!r}")
+        for name, kind in (("evidence", EvidenceConfig), ("kinematic", KinematicReasonerConfig)):
+            value = getattr(self, name)
+            if not isinstance(value, kind):
+                raise ConfigError(f"ReasonConfig.{name} must be a {kind.__name__}, got {type(value).__name__}")
 
 
 @dataclass(frozen=True, kw_only=True)

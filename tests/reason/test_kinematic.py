@@ -7,19 +7,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from phaselabel.config import EvidenceConfig, KinematicReasonerConfig, ReasonConfig
 from phaselabel.datasets.synthetic import GroundTruth, benchmark_suite, generate
 from phaselabel.episode import ARMS, Episode
-from phaselabel.errors import EpisodeError
+from phaselabel.errors import ConfigError, EpisodeError
 from phaselabel.reason.backends.base import Backend
-from phaselabel.reason.backends.kinematic import (
-    MOTION_EVIDENCE_M,
-    NOT_VISUAL,
-    RIGID_MIN_MOVE_M,
-    SAME_OBJECT_WINDOW_S,
-    KinematicBackend,
-    kinematic_answer,
-    nav_phrase,
-)
+from phaselabel.reason.backends.kinematic import NOT_VISUAL, KinematicBackend, kinematic_answer, nav_phrase
 from phaselabel.reason.evidence import ArmEvidence, PhaseEvidence, build_evidence
 from phaselabel.reason.prompt import build_request
 from phaselabel.reason.schema import UNNAMED_OBJECT, ArmAnswer, Holding, PhaseAnswer, parse_answer
@@ -143,7 +136,7 @@ def test_a_previous_name_is_not_used_for_an_arm_that_holds_nothing() -> None:
     ("toward", "away", "verb"),
     [
         (0.05, None, "approach"),
-        (MOTION_EVIDENCE_M, None, "move"),  # not more than the threshold
+        (KinematicReasonerConfig().motion_evidence_m, None, "move"),  # not more than the threshold
         (0.01, -0.2, "move"),
         (None, 0.05, "retract"),
         (-0.1, 0.05, "retract"),
@@ -177,7 +170,7 @@ def test_a_missing_arm_is_idle() -> None:
 
 def test_same_object_when_both_close_close_together() -> None:
     left = _arm(events=(_close("left", 1.0),), moving=True)
-    right = _arm(events=(_close("right", 1.0 + SAME_OBJECT_WINDOW_S),), moving=True)
+    right = _arm(events=(_close("right", 1.0 + KinematicReasonerConfig().same_object_window_s),), moving=True)
     ans = kinematic_answer(_ev(left, right))
     assert ans.holding == Holding(left=UNNAMED_OBJECT, right=UNNAMED_OBJECT, same_object=True)
     apart = kinematic_answer(_ev(_arm(events=(_close("left", 0.2),)), _arm(events=(_close("right", 3.9),))))
@@ -192,7 +185,7 @@ def test_same_object_when_both_holding_hands_move_together() -> None:
     assert kinematic_answer(together).holding == Holding(left="box", right="box", same_object=True)
     apart = replace(ev, phase=replace(ev.phase, motion={"left": lift, "right": {**lift, "dy_m": -0.08}}))
     assert kinematic_answer(apart).holding == Holding(left="box", right=UNNAMED_OBJECT, same_object=False)
-    small: dict[str, float | str] = {"dx_m": 0.0, "dy_m": 0.0, "dz_m": RIGID_MIN_MOVE_M / 2}
+    small: dict[str, float | str] = {"dx_m": 0.0, "dy_m": 0.0, "dz_m": KinematicReasonerConfig().rigid_min_move_m / 2}
     still = replace(ev, phase=replace(ev.phase, motion={"left": small, "right": small}))
     assert kinematic_answer(still).holding.same_object is False
     joints = replace(ev, phase=replace(ev.phase, motion={"left": {"joint_delta_rad": 0.4}, "right": lift}))
@@ -259,6 +252,65 @@ def test_kinematic_answer_is_pure() -> None:
     assert ev.previous == _previous()
 
 
+# ------------------------------------------------------------------ the thresholds come from the config
+def test_the_default_thresholds() -> None:
+    assert KinematicReasonerConfig() == KinematicReasonerConfig(
+        motion_evidence_m=0.02, same_object_window_s=1.0, rigid_tolerance_m=0.02, rigid_min_move_m=0.05
+    )
+    assert EvidenceConfig().gripper_closed_below == 0.5
+    assert ReasonConfig().kinematic == KinematicReasonerConfig() and ReasonConfig().evidence == EvidenceConfig()
+
+
+def test_every_rule_reads_its_threshold_from_the_config() -> None:
+    reach = _ev(_arm(moving=True, toward_next_close_m=0.05))
+    assert kinematic_answer(reach).left.verb == "approach"
+    assert kinematic_answer(reach, config=KinematicReasonerConfig(motion_evidence_m=0.05)).left.verb == "move"
+    both_close = _ev(_arm(events=(_close("left", 1.0),)), _arm(events=(_close("right", 1.8),)))
+    assert kinematic_answer(both_close).holding.same_object is True
+    narrow = KinematicReasonerConfig(same_object_window_s=0.5)
+    assert kinematic_answer(both_close, config=narrow).holding.same_object is False
+    both = _arm(holding_before=True, closed_at_start=True, closed_at_end=True, moving=True)
+    ev = _ev(both, both)
+    lift: dict[str, float | str] = {"dx_m": 0.0, "dy_m": 0.0, "dz_m": 0.1}
+    lifted = replace(ev, phase=replace(ev.phase, motion={"left": lift, "right": {**lift, "dx_m": 0.03}}))
+    assert kinematic_answer(lifted).holding.same_object is False  # 3 cm apart > 2 cm
+    loose = KinematicReasonerConfig(rigid_tolerance_m=0.04)
+    assert kinematic_answer(lifted, config=loose).holding.same_object is True
+    assert kinematic_answer(lifted, config=replace(loose, rigid_min_move_m=0.2)).holding.same_object is False
+    backend = KinematicBackend(config=KinematicReasonerConfig(motion_evidence_m=0.05))
+    episode = Episode.build(episode_id="e", fps=15.0, n_frames=60, left_ee=np.zeros((60, 3)))
+    reply = backend.complete(build_request(episode, reach, images=[], image_times_s=[]))
+    assert parse_answer(reply.text, ()).left.verb == "move"
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"motion_evidence_m": -0.01},
+        {"same_object_window_s": float("nan")},
+        {"rigid_tolerance_m": "2 cm"},
+        {"rigid_min_move_m": -1.0},
+    ],
+)
+def test_kinematic_config_rejects_bad_thresholds(bad: dict[str, object]) -> None:
+    name = next(iter(bad))
+    with pytest.raises(ConfigError, match=f"KinematicReasonerConfig.{name} must be a number >= 0"):
+        KinematicReasonerConfig(**bad)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("bad", [0.0, -0.5, 1.5, float("nan")])
+def test_evidence_config_rejects_a_closed_threshold_outside_the_gripper_range(bad: float) -> None:
+    with pytest.raises(ConfigError, match="gripper_closed_below must be in \\(0, 1\\]"):
+        EvidenceConfig(gripper_closed_below=bad)
+
+
+def test_reason_config_checks_its_nested_configs() -> None:
+    with pytest.raises(ConfigError, match=r"ReasonConfig\.kinematic must be a KinematicReasonerConfig"):
+        ReasonConfig(kinematic=EvidenceConfig())  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match=r"ReasonConfig\.evidence must be a EvidenceConfig"):
+        ReasonConfig(evidence={"gripper_closed_below": 0.5})  # type: ignore[arg-type]
+
+
 # ------------------------------------------------------------------ the backend
 def test_backend_answers_from_the_request_evidence() -> None:
     backend: Backend = KinematicBackend()
@@ -273,9 +325,10 @@ def test_backend_answers_from_the_request_evidence() -> None:
 
 
 # ------------------------------------------------------------------ build_evidence on a hand-built episode
-def _reach_episode() -> Episode:
+def _reach_episode(right_gripper: float = 1.0) -> Episode:
     """Left hand: still 2 s, reaches 0.3 m along x in 2 s, still 1 s (gripper closes at 4.5 s), carries it back
-    0.3 m in 2 s, opens at 9 s, then withdraws 0.2 m along z in 1.5 s. Right arm still throughout. 15 Hz."""
+    0.3 m in 2 s, opens at 9 s, then withdraws 0.2 m along z in 1.5 s. Right arm still throughout, its
+    gripper command constant at ``right_gripper``. 15 Hz."""
     fps = 15.0
     t = np.arange(int(13 * fps)) / fps
 
@@ -294,7 +347,7 @@ def _reach_episode() -> Episode:
         left_ee=left,
         right_ee=np.zeros((t.shape[0], 3)),
         left_gripper=grip,
-        right_gripper=np.ones(t.shape[0]),
+        right_gripper=np.full(t.shape[0], right_gripper),
         task="take the cup",
         objects=("cup",),
     )
@@ -334,6 +387,18 @@ def test_build_evidence_fills_every_field_from_the_signals() -> None:
     answers = [kinematic_answer(e) for e in evidence]
     events = [(a.left.event, a.left.verb) for a in answers if a.left.event in ("ACQUIRE", "RELEASE")]
     assert events == [("ACQUIRE", "grasp"), ("RELEASE", "release")]
+
+
+def test_the_closed_threshold_comes_from_the_evidence_config() -> None:
+    episode = _reach_episode(right_gripper=0.3)  # the right gripper rests a third open
+    seg = segment_episode(episode)
+    default = build_evidence(episode, seg)
+    assert default == build_evidence(episode, seg, config=EvidenceConfig(gripper_closed_below=0.5))
+    assert {(e.arms["right"].closed_at_start, e.arms["right"].closed_at_end) for e in default} == {(True, True)}
+    tight = build_evidence(episode, seg, config=EvidenceConfig(gripper_closed_below=0.25))
+    assert {(e.arms["right"].closed_at_start, e.arms["right"].closed_at_end) for e in tight} == {(False, False)}
+    # the left arm's gripper is fully open or closed at every phase edge: the threshold does not move it
+    assert [e.arms["left"] for e in tight] == [e.arms["left"] for e in default]
 
 
 def test_build_evidence_rejects_a_foreign_segmentation() -> None:

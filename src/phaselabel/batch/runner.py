@@ -14,7 +14,7 @@ from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from phaselabel import __version__
+from phaselabel._version import __version__
 from phaselabel.batch.executors import Executor, LocalExecutor
 from phaselabel.batch.store import OutputStore
 from phaselabel.batch.tables import TableSpool, write_tables

@@ -9,7 +9,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from phaselabel import __version__
+from phaselabel._version import __version__
 from phaselabel._shared.atomic import atomic_write_json
 from phaselabel._shared.runs import true_runs
 from phaselabel.errors import PhaselabelError

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from phaselabel import __version__
+from phaselabel._version import __version__
 from phaselabel._shared.atomic import atomic_write_json
 from phaselabel.errors import PhaselabelError
 from phaselabel.export.phases import PhaseSpan

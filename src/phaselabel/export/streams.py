@@ -10,7 +10,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from phaselabel import __version__
+from phaselabel._version import __version__
 from phaselabel._shared.atomic import atomic_write_json
 from phaselabel.aggregate.rows import STREAMS, StreamRow
 from phaselabel.errors import PhaselabelError

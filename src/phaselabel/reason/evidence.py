@@ -13,16 +13,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from phaselabel._shared.arrays import FloatArray, IntArray
+from phaselabel.config import EvidenceConfig
 from phaselabel.episode import ARMS, Arm, Episode
 from phaselabel.errors import EpisodeError
 from phaselabel.reason.schema import PhaseAnswer
 from phaselabel.segment.gripper import GripperEvent
 from phaselabel.segment.pipeline import Phase, Segmentation
 
-__all__ = ["CLOSED_BELOW", "ArmEvidence", "PhaseEvidence", "build_evidence"]
-
-#: A normalised gripper command below this counts as closed (0 = closed … 1 = open).
-CLOSED_BELOW = 0.5
+__all__ = ["ArmEvidence", "PhaseEvidence", "build_evidence"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -32,7 +30,8 @@ class ArmEvidence:
     Attributes:
         present: the episode has this arm.
         moving: the arm moves by itself during the phase (after torso filtering).
-        closed_at_start: gripper command below half open at the phase start (None without a gripper).
+        closed_at_start: gripper command below :attr:`EvidenceConfig.gripper_closed_below` at the phase
+            start (None without a gripper).
         closed_at_end: the same at the phase end.
         events: this arm's gripper events inside the phase.
         holding_before: the gripper closed on something earlier (an acquire) and has not opened since.
@@ -111,8 +110,13 @@ def _distance_change(
     return [float(c) if v else None for c, v in zip(change.tolist(), valid.tolist(), strict=True)]
 
 
-def _arm_evidence(arm: Arm, episode: Episode, seg: Segmentation, starts: IntArray, ends: IntArray) -> list[ArmEvidence]:
-    """The evidence of one arm for every phase of ``seg`` (phases start at ``starts``, end before ``ends``)."""
+def _arm_evidence(
+    arm: Arm, episode: Episode, seg: Segmentation, starts: IntArray, ends: IntArray, *, closed_below: float
+) -> list[ArmEvidence]:
+    """The evidence of one arm for every phase of ``seg`` (phases start at ``starts``, end before ``ends``).
+
+    ``closed_below`` is the normalised gripper command below which the gripper counts as closed.
+    """
     n = starts.shape[0]
     lasts = ends - 1
     present = episode.arm_signal(arm) is not None
@@ -121,14 +125,14 @@ def _arm_evidence(arm: Arm, episode: Episode, seg: Segmentation, starts: IntArra
     closed_start: list[bool | None] = [None] * n
     closed_end: list[bool | None] = [None] * n
     if g is not None:
-        closed_start = [bool(v) for v in (g[starts] < CLOSED_BELOW).tolist()]
-        closed_end = [bool(v) for v in (g[lasts] < CLOSED_BELOW).tolist()]
+        closed_start = [bool(v) for v in (g[starts] < closed_below).tolist()]
+        closed_end = [bool(v) for v in (g[lasts] < closed_below).tolist()]
     arm_events = [e for e in seg.events if e.arm == arm]
     frames = np.array([e.frame for e in arm_events], dtype=np.intp)
     is_close = np.array([e.kind == "close" for e in arm_events], dtype=bool)
     # holding before the phase: the last event before its first frame is a close (events alternate, so
     # the gripper has not reopened since). The command itself is not tested: a phase may start while
-    # the closing ramp is still under way, with the command above CLOSED_BELOW but the object in hand.
+    # the closing ramp is still under way, with the command above closed_below but the object in hand.
     prior = np.searchsorted(frames, starts, side="left") - 1
     holding_before = ((prior >= 0) & is_close[np.maximum(prior, 0)] if frames.size else np.zeros(n, bool)).tolist()
     toward: list[float | None] = [None] * n
@@ -169,11 +173,11 @@ def _base_displacement(phase: Phase) -> tuple[float, float, float] | None:
     return (float(base["forward_m"]), float(base["lateral_m"]), float(base["yaw_rad"]))
 
 
-def build_evidence(episode: Episode, seg: Segmentation) -> list[PhaseEvidence]:
+def build_evidence(episode: Episode, seg: Segmentation, *, config: EvidenceConfig | None = None) -> list[PhaseEvidence]:
     """Kinematic evidence for every phase of a segmentation, in phase order.
 
     Per arm: ``moving`` from the arm's activity (after torso filtering) anywhere in the phase; gripper
-    closed when the normalised command is below :data:`CLOSED_BELOW` at the phase's first / last frame;
+    closed when the normalised command is below ``config.gripper_closed_below`` at the phase's first / last frame;
     the arm's gripper events in the phase; ``holding_before`` when its last event before the phase is
     a close; the change of the (smoothed) end-effector distance to where the gripper next closes (first
     close at or after the phase start) and to where it last opened (last open before the phase end),
@@ -184,6 +188,7 @@ def build_evidence(episode: Episode, seg: Segmentation) -> list[PhaseEvidence]:
     Args:
         episode: the episode that was segmented.
         seg: its segmentation (:func:`phaselabel.segment.pipeline.segment_episode`).
+        config: the evidence thresholds (default :class:`~phaselabel.config.EvidenceConfig`).
 
     Returns:
         One :class:`PhaseEvidence` per phase of ``seg``.
@@ -203,7 +208,10 @@ def build_evidence(episode: Episode, seg: Segmentation) -> list[PhaseEvidence]:
         return []
     starts = np.array([p.start_frame for p in seg.phases], dtype=np.intp)
     ends = np.array([p.end_frame for p in seg.phases], dtype=np.intp)
-    per_arm = {arm: _arm_evidence(arm, episode, seg, starts, ends) for arm in ARMS}
+    cfg = config or EvidenceConfig()
+    per_arm = {
+        arm: _arm_evidence(arm, episode, seg, starts, ends, closed_below=cfg.gripper_closed_below) for arm in ARMS
+    }
     objects = tuple(episode.objects)
     out: list[PhaseEvidence] = []
     for i, phase in enumerate(seg.phases):

@@ -26,7 +26,7 @@ from functools import partial
 from pathlib import Path
 from typing import Any, Literal, Protocol
 
-from phaselabel import __version__
+from phaselabel._version import __version__
 from phaselabel._shared.atomic import atomic_write_json
 from phaselabel.config import FramesConfig, ReasonConfig, SegmentConfig
 from phaselabel.datasets.source import EpisodeSource

@@ -10,7 +10,7 @@ Rules, per arm (:func:`kinematic_answer`):
   ``grasp``; ``open`` → ``RELEASE``, verb ``release``); both kinds in one phase are named in the summary;
 * no event and not moving → ``STABLE``, verb ``hold`` while holding, else ``idle``;
 * moving without an event → ``OTHERS``, verb ``carry`` while holding; otherwise ``approach`` when the
-  hand got more than :data:`MOTION_EVIDENCE_M` closer to where the gripper next closes, ``retract``
+  hand got more than ``motion_evidence_m`` closer to where the gripper next closes, ``retract``
   when it got that much farther from where it last opened (the larger change wins when both hold),
   else ``move``;
 * holding at the phase end: the last event in the phase is a close, or there is none and the arm held
@@ -18,14 +18,16 @@ Rules, per arm (:func:`kinematic_answer`):
   :data:`~phaselabel.reason.schema.UNNAMED_OBJECT`; ``contact`` is true while anything is held or
   an event happens;
 * ``same_object`` (kept simple; it only ever claims a shared object on positive evidence): both
-  hands hold at the end, and either both closed in this phase within :data:`SAME_OBJECT_WINDOW_S` of
+  hands hold at the end, and either both closed in this phase within ``same_object_window_s`` of
   each other (a bimanual grasp), or neither gripper had an event in the phase and the previous answer
-  said so or the two hands moved by the same net displacement (within :data:`RIGID_TOLERANCE_M`, each
-  at least :data:`RIGID_MIN_MOVE_M`: a bimanual lift). A handover, where one hand closes while the
+  said so or the two hands moved by the same net displacement (within ``rigid_tolerance_m``, each
+  at least ``rigid_min_move_m``: a bimanual lift). A handover, where one hand closes while the
   other still holds, is not recognised: ``same_object`` stays false. When both hands share one
   object they report one name;
 * ``nav_target``: the base direction and amount when the base moves (``forward 1.2 m``,
   ``turn left 90°``), else null.
+
+The thresholds are the fields of :class:`~phaselabel.config.KinematicReasonerConfig`.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from phaselabel.config import KinematicReasonerConfig
 from phaselabel.episode import ARMS
 from phaselabel.reason.backends.base import BackendReply, PhaseRequest
 from phaselabel.reason.evidence import ArmEvidence, PhaseEvidence
@@ -41,11 +44,7 @@ from phaselabel.reason.schema import UNNAMED_OBJECT, ArmAnswer, Holding, PhaseAn
 
 __all__ = [
     "MODEL",
-    "MOTION_EVIDENCE_M",
     "NOT_VISUAL",
-    "RIGID_MIN_MOVE_M",
-    "RIGID_TOLERANCE_M",
-    "SAME_OBJECT_WINDOW_S",
     "KinematicBackend",
     "kinematic_answer",
     "nav_phrase",
@@ -53,14 +52,6 @@ __all__ = [
 
 #: Model name of the offline reasoner (part of cache keys and provenance).
 MODEL = "kinematic-v1"
-#: Smallest change of the distance to a grasp or release point that counts as approaching or retracting, m.
-MOTION_EVIDENCE_M = 0.02
-#: Both grippers closing at most this far apart, seconds, in one phase count as one bimanual grasp.
-SAME_OBJECT_WINDOW_S = 1.0
-#: Two holding hands whose net displacements differ by at most this, m, moved one object together.
-RIGID_TOLERANCE_M = 0.02
-#: ... provided each hand moved at least this far, m.
-RIGID_MIN_MOVE_M = 0.05
 #: Suffix of every summary the offline reasoner writes.
 NOT_VISUAL = "(kinematic evidence only, not visual)"
 
@@ -119,16 +110,16 @@ def _previous_name(evidence: PhaseEvidence, arm: str) -> str | None:
     return name
 
 
-def _moving_verb(ev: ArmEvidence) -> str:
+def _moving_verb(ev: ArmEvidence, cfg: KinematicReasonerConfig) -> str:
     """Verb of an arm that moves without a gripper event and holds nothing."""
     toward = ev.toward_next_close_m if ev.toward_next_close_m is not None else -math.inf
     away = ev.away_from_last_open_m if ev.away_from_last_open_m is not None else -math.inf
-    if max(toward, away) <= MOTION_EVIDENCE_M:
+    if max(toward, away) <= cfg.motion_evidence_m:
         return "move"
     return "approach" if toward >= away else "retract"
 
 
-def _arm_facts(evidence: PhaseEvidence, arm: str) -> _ArmFacts:
+def _arm_facts(evidence: PhaseEvidence, arm: str, cfg: KinematicReasonerConfig) -> _ArmFacts:
     ev = evidence.arms.get(arm)
     if ev is None or not ev.present:
         return _ArmFacts(ArmAnswer(verb="idle", object=None, contact=False, event="STABLE"), None, (), None)
@@ -151,14 +142,14 @@ def _arm_facts(evidence: PhaseEvidence, arm: str) -> _ArmFacts:
         )
     if carried is not None:
         return _ArmFacts(ArmAnswer(verb="carry", object=carried, contact=True, event="OTHERS"), carried, (), None)
-    return _ArmFacts(ArmAnswer(verb=_moving_verb(ev), object=None, contact=False, event="OTHERS"), None, (), None)
+    return _ArmFacts(ArmAnswer(verb=_moving_verb(ev, cfg), object=None, contact=False, event="OTHERS"), None, (), None)
 
 
-def _moved_together(evidence: PhaseEvidence) -> bool:
+def _moved_together(evidence: PhaseEvidence, cfg: KinematicReasonerConfig) -> bool:
     """Whether both hands moved together, as when they carry one rigid thing between them.
 
-    True when their net displacements differ by at most :data:`RIGID_TOLERANCE_M` and each is at least
-    :data:`RIGID_MIN_MOVE_M` (end-effector arms only).
+    True when their net displacements differ by at most ``cfg.rigid_tolerance_m`` and each is at least
+    ``cfg.rigid_min_move_m`` (end-effector arms only).
     """
     deltas = []
     for arm in ARMS:
@@ -168,18 +159,19 @@ def _moved_together(evidence: PhaseEvidence) -> bool:
         deltas.append([float(motion[k]) for k in ("dx_m", "dy_m", "dz_m")])
     (lx, ly, lz), (rx, ry, rz) = deltas
     gap = math.dist((lx, ly, lz), (rx, ry, rz))
-    return gap <= RIGID_TOLERANCE_M and min(math.hypot(lx, ly, lz), math.hypot(rx, ry, rz)) >= RIGID_MIN_MOVE_M
+    moved = min(math.hypot(lx, ly, lz), math.hypot(rx, ry, rz))
+    return gap <= cfg.rigid_tolerance_m and moved >= cfg.rigid_min_move_m
 
 
-def _same_object(evidence: PhaseEvidence, left: _ArmFacts, right: _ArmFacts) -> bool:
+def _same_object(evidence: PhaseEvidence, left: _ArmFacts, right: _ArmFacts, cfg: KinematicReasonerConfig) -> bool:
     if left.holding_end is None or right.holding_end is None:
         return False
     if left.close_t_s is not None and right.close_t_s is not None:  # both grasped in this phase
-        return abs(left.close_t_s - right.close_t_s) <= SAME_OBJECT_WINDOW_S
+        return abs(left.close_t_s - right.close_t_s) <= cfg.same_object_window_s
     if left.kinds or right.kinds:  # one hand grasped anew: not known to share the other's object
         return False
     prev = evidence.previous
-    return (prev is not None and prev.holding.same_object) or _moved_together(evidence)
+    return (prev is not None and prev.holding.same_object) or _moved_together(evidence, cfg)
 
 
 _PRESENT = {
@@ -221,19 +213,21 @@ def _summary(evidence: PhaseEvidence, left: _ArmFacts, right: _ArmFacts, nav_tar
     return f"{text[0].upper()}{text[1:]} {NOT_VISUAL}"
 
 
-def kinematic_answer(evidence: PhaseEvidence) -> PhaseAnswer:
+def kinematic_answer(evidence: PhaseEvidence, *, config: KinematicReasonerConfig | None = None) -> PhaseAnswer:
     """Answer one phase from its kinematic evidence only (the rules are in the module docstring).
 
     Args:
         evidence: the phase's evidence; ``previous`` (the previous answer) supplies held-object names.
+        config: the rules' thresholds (default :class:`~phaselabel.config.KinematicReasonerConfig`).
 
     Returns:
         A schema-valid answer whose summary ends with :data:`NOT_VISUAL`.
     """
-    facts = {arm: _arm_facts(evidence, arm) for arm in ARMS}
+    cfg = config or KinematicReasonerConfig()
+    facts = {arm: _arm_facts(evidence, arm, cfg) for arm in ARMS}
     left, right = facts["left"], facts["right"]
     nav_target = nav_phrase(evidence.base_direction, evidence.base_displacement) if evidence.base_moving else None
-    same = _same_object(evidence, left, right)
+    same = _same_object(evidence, left, right, cfg)
     left_held, right_held = left.holding_end, right.holding_end
     if same and left_held is not None and right_held is not None:  # one object: one name
         named = next((n for n in (left_held, right_held) if n != UNNAMED_OBJECT), UNNAMED_OBJECT)
@@ -252,17 +246,23 @@ class KinematicBackend:
 
     It is the default when no model is configured; it ignores the images and the prompt, so its
     answers are marked as not visual.
+
+    Args:
+        config: the rules' thresholds (default :class:`~phaselabel.config.KinematicReasonerConfig`).
     """
 
     name = "kinematic"
     model = MODEL
     visual = False
 
+    def __init__(self, *, config: KinematicReasonerConfig | None = None) -> None:
+        self.config = config or KinematicReasonerConfig()
+
     def generation_params(self) -> dict[str, Any]:
-        """No generation parameters: the answer depends on the evidence only."""
+        """No generation parameters: the answer depends on the evidence and :attr:`config` only."""
         return {}
 
     def complete(self, request: PhaseRequest, *, feedback: str | None = None) -> BackendReply:
         """Answer ``request`` from ``request.evidence``; ``feedback`` is ignored (the answer is always valid)."""
-        answer = kinematic_answer(request.evidence)
+        answer = kinematic_answer(request.evidence, config=self.config)
         return BackendReply(text=answer.model_dump_json(), model=MODEL, structured="kinematic")
