@@ -76,5 +76,5 @@ def test_label_in_memory_equals_the_streams_a_batch_run_writes(tmp_path: Path) -
 
 
 def test_label_config_rejects_a_wrong_stage_config() -> None:
-    with pytest.raises(ConfigError, match="LabelConfig.segment must be a SegmentConfig, got AggregateConfig"):
+    with pytest.raises(ConfigError, match=r"LabelConfig\.segment must be a SegmentConfig, got AggregateConfig"):
         LabelConfig(segment=AggregateConfig())  # type: ignore[arg-type]
