@@ -5,9 +5,10 @@ from pathlib import Path
 
 import pytest
 
-from phaselabel._shared import atomic_write_json, phases_document, read_phases, write_phases
+from phaselabel._shared.atomic import atomic_write_json
 from phaselabel.datasets.synthetic import generate
 from phaselabel.errors import PhaselabelError
+from phaselabel.export import phases_document, read_phases, write_phases
 from phaselabel.segment import segment_episode
 
 

@@ -2,17 +2,16 @@
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from phaselabel._version import __version__
 from phaselabel._shared.atomic import atomic_write_json
 from phaselabel._shared.runs import true_runs
-from phaselabel.errors import PhaselabelError
+from phaselabel._version import __version__
+from phaselabel.export.document import read_document
 from phaselabel.segment.pipeline import Segmentation
 
 __all__ = [
@@ -121,14 +120,4 @@ def read_phases(path: str | os.PathLike[str]) -> PhasesFile:
     Raises:
         PhaselabelError: the file is not valid JSON, has an unknown schema version or misses fields.
     """
-    p = Path(path)
-    try:
-        raw = json.loads(p.read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError) as exc:
-        raise PhaselabelError(f"{p}: cannot read phases.json: {exc}") from exc
-    version = raw.get("schema_version") if isinstance(raw, dict) else None
-    if version != PHASES_SCHEMA_VERSION:
-        raise PhaselabelError(
-            f"{p}: schema_version {version!r} is not supported (this phaselabel reads {PHASES_SCHEMA_VERSION})"
-        )
-    return PhasesFile.model_validate(raw)
+    return read_document(path, PhasesFile, what="phases.json", versions={"schema_version": PHASES_SCHEMA_VERSION})

@@ -11,16 +11,15 @@ reason when the kinematic answer replaced a failed VL answer.
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field
 
-from phaselabel._version import __version__
 from phaselabel._shared.atomic import atomic_write_json
-from phaselabel.errors import PhaselabelError
+from phaselabel._version import __version__
+from phaselabel.export.document import read_document
 from phaselabel.export.phases import PhaseSpan
 from phaselabel.reason.schema import ANSWER_SCHEMA_VERSION, PhaseAnswer
 
@@ -122,26 +121,9 @@ def read_reasoning(path: str | os.PathLike[str]) -> ReasoningFile:
     Raises:
         PhaselabelError: the file is not valid JSON, has an unknown schema version or breaks the layout.
     """
-    p = Path(path)
-    try:
-        raw = json.loads(p.read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError) as exc:
-        raise PhaselabelError(f"{p}: cannot read reasoning.json: {exc}") from exc
-    if not isinstance(raw, dict):
-        raise PhaselabelError(f"{p}: reasoning.json must hold a JSON object, got {type(raw).__name__}")
-    version = raw.get("schema_version")
-    if version != REASONING_SCHEMA_VERSION:
-        raise PhaselabelError(
-            f"{p}: schema_version {version!r} is not supported (this phaselabel reads {REASONING_SCHEMA_VERSION})"
-        )
-    answer_version = raw.get("answer_schema_version")
-    if answer_version != ANSWER_SCHEMA_VERSION:
-        raise PhaselabelError(
-            f"{p}: answer_schema_version {answer_version!r} is not supported "
-            f"(this phaselabel reads {ANSWER_SCHEMA_VERSION})"
-        )
-    try:
-        return ReasoningFile.model_validate(raw)
-    except ValidationError as exc:
-        problems = "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors()[:6])
-        raise PhaselabelError(f"{p}: reasoning.json breaks the layout: {problems}") from None
+    return read_document(
+        path,
+        ReasoningFile,
+        what="reasoning.json",
+        versions={"schema_version": REASONING_SCHEMA_VERSION, "answer_schema_version": ANSWER_SCHEMA_VERSION},
+    )

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -10,10 +9,10 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from phaselabel._version import __version__
 from phaselabel._shared.atomic import atomic_write_json
+from phaselabel._version import __version__
 from phaselabel.aggregate.rows import STREAMS, StreamRow
-from phaselabel.errors import PhaselabelError
+from phaselabel.export.document import read_document
 from phaselabel.export.phases import EventRecord
 
 __all__ = [
@@ -176,20 +175,7 @@ def read_streams(path: str | os.PathLike[str]) -> StreamsFile:
         PhaselabelError: the file cannot be read, is not valid JSON, has an unknown schema version or misses fields;
             the message names the file.
     """
-    p = Path(path)
-    try:
-        raw = json.loads(p.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise PhaselabelError(f"{p}: cannot read streams.json: {exc}") from exc
-    version = raw.get("schema_version") if isinstance(raw, dict) else None
-    if version != STREAMS_SCHEMA_VERSION:
-        raise PhaselabelError(
-            f"{p}: schema_version {version!r} is not supported (this phaselabel reads {STREAMS_SCHEMA_VERSION})"
-        )
-    try:
-        return StreamsFile.model_validate(raw)
-    except ValueError as exc:  # pydantic.ValidationError is a ValueError
-        raise PhaselabelError(f"{p}: invalid streams.json: {exc}") from exc
+    return read_document(path, StreamsFile, what="streams.json", versions={"schema_version": STREAMS_SCHEMA_VERSION})
 
 
 def rows_from_file(doc: StreamsFile) -> dict[str, list[StreamRow]]:

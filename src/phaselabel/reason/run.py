@@ -26,8 +26,8 @@ from functools import partial
 from pathlib import Path
 from typing import Any, Literal, Protocol
 
-from phaselabel._version import __version__
 from phaselabel._shared.atomic import atomic_write_json
+from phaselabel._version import __version__
 from phaselabel.config import FramesConfig, ReasonConfig, SegmentConfig
 from phaselabel.datasets.source import EpisodeSource
 from phaselabel.episode import Episode
@@ -624,7 +624,7 @@ def _ensure_phases(folder: Path, seg: Segmentation, source: EpisodeSource, episo
             same = [(p.start_frame, p.end_frame, p.label) for p in old.phases] == [
                 (p.start_frame, p.end_frame, p.label) for p in seg.phases
             ]
-        except (PhaselabelError, ValueError):
+        except PhaselabelError:
             same = False
         if same:
             return None

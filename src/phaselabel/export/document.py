@@ -1,0 +1,65 @@
+"""One reader for every schema-versioned JSON artifact (``phases.json``, ``reasoning.json``, ``streams.json``).
+
+Each artifact has one pydantic model; :func:`read_document` reads a file into it and turns every way a
+file can be wrong — unreadable, not JSON, not an object, an unknown schema version, a missing or
+mistyped field — into a :class:`~phaselabel.errors.PhaselabelError` that names the file and the field.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import TypeVar
+
+from pydantic import BaseModel, ValidationError
+
+from phaselabel.errors import PhaselabelError
+
+__all__ = ["read_document", "validation_problems"]
+
+M = TypeVar("M", bound=BaseModel)
+
+#: At most this many field problems are listed in one error message.
+_MAX_PROBLEMS = 6
+
+
+def validation_problems(exc: ValidationError) -> str:
+    """The first few problems of a validation error as ``field.path: message; …``."""
+    return "; ".join(
+        f"{'.'.join(map(str, e['loc'])) or '(document)'}: {e['msg']}" for e in exc.errors()[:_MAX_PROBLEMS]
+    )
+
+
+def read_document(path: str | os.PathLike[str], model: type[M], *, what: str, versions: Mapping[str, int]) -> M:
+    """Read and validate one JSON artifact.
+
+    Args:
+        path: the file.
+        model: the artifact's pydantic model.
+        what: the artifact's name in messages (``streams.json``).
+        versions: version keys the file must carry with exactly these values (e.g. ``{"schema_version": 1}``).
+
+    Returns:
+        The validated document.
+
+    Raises:
+        PhaselabelError: the file cannot be read, is not a JSON object, carries another version, or breaks
+            the model; the message names the file (and the fields).
+    """
+    p = Path(path)
+    try:
+        raw = json.loads(p.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise PhaselabelError(f"{p}: cannot read {what}: {exc}") from exc
+    if not isinstance(raw, dict):
+        raise PhaselabelError(f"{p}: {what} must hold a JSON object, got {type(raw).__name__}")
+    for key, expected in versions.items():
+        found = raw.get(key)
+        if found != expected:
+            raise PhaselabelError(f"{p}: {key} {found!r} is not supported (this phaselabel reads {expected})")
+    try:
+        return model.model_validate(raw)
+    except ValidationError as exc:
+        raise PhaselabelError(f"{p}: invalid {what}: {validation_problems(exc)}") from None
