@@ -20,99 +20,34 @@ import argparse
 import json
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from phaselabel._shared.runs import true_runs
 from phaselabel.config import SegmentConfig, frames
-from phaselabel.datasets.synthetic import SyntheticEpisode, benchmark_suite, generate
+from phaselabel.datasets.synthetic import SyntheticEpisode, generate
 from phaselabel.episode import ARMS, Episode
-from phaselabel.evaluate.boundaries import BoundaryScore, activity_iou, boundary_score, event_recall
-from phaselabel.evaluate.truth import truth_masks, truth_phases
+from phaselabel.evaluate.suite import SegmentationScore, SuiteConfig, score_segmentation, suite_episodes
+from phaselabel.evaluate.truth import truth_boundaries_s
 from phaselabel.segment import segment_episode
 from phaselabel.segment.gripper import gripper_events
 from phaselabel.segment.signed import filtered_velocity
 
-MARGINS = (0.25, 0.5, 1.0)
-EVENT_MARGIN_S = 0.1
+SUITE = SuiteConfig()
+MARGINS = SUITE.margins_s
 PENALTY_GRID = (1.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1000.0)
 TUNE_SEEDS = (100, 101)
 TREMOR_SWEEP_M = (0.002, 0.004, 0.006, 0.008, 0.010)
 
-
-@dataclass
-class Score:
-    """Accumulated scores of one method over the suite."""
-
-    boundaries: dict[float, BoundaryScore] = field(
-        default_factory=lambda: {m: BoundaryScore(m, 0, 0, 0) for m in MARGINS}
-    )
-    false_segments: int = 0
-    still_minutes: float = 0.0
-    tremor_false: int = 0
-    tremor_minutes: float = 0.0
-    events_matched: int = 0
-    events_total: int = 0
-    iou: dict[str, list[float]] = field(default_factory=dict)
-    seconds: float = 0.0
-
-    def add_boundaries(self, pred: Sequence[float], true: Sequence[float]) -> None:
-        for m in MARGINS:
-            self.boundaries[m] = self.boundaries[m] + boundary_score(pred, true, m)
-
-
-def _boundaries(starts_s: Sequence[float]) -> list[float]:
-    return sorted(starts_s)[1:]
-
-
-def _truth_boundaries(item: SyntheticEpisode) -> list[float]:
-    ep = item.episode
-    return _boundaries([ep.frame_time(p.start) for p in truth_phases(item.truth, ep)])
-
-
-def _false_segments(active: NDArray[np.bool_], truth: NDArray[np.bool_], fps: float) -> tuple[int, float]:
-    """Detected runs with no true activity within 0.5 s, and minutes of true stillness."""
-    pad = frames(0.5, fps)
-    near = np.convolve(truth.astype(np.int32), np.ones(2 * pad + 1, np.int32), mode="same") > 0
-    starts, ends = true_runs(active)
-    false = sum(1 for s, e in zip(starts, ends, strict=True) if not near[s:e].any())
-    return false, float((~truth).sum()) / fps / 60.0
-
-
-def score_phaselabel(items: Sequence[SyntheticEpisode], config: SegmentConfig) -> Score:
-    sc = Score()
-    for item in items:
-        ep, truth = item.episode, item.truth
-        t0 = time.perf_counter()
-        seg = segment_episode(ep, config)
-        sc.seconds += time.perf_counter() - t0
-        sc.add_boundaries([p.start_s for p in seg.phases][1:], _truth_boundaries(item))
-        m = truth_masks(truth, ep.timestamps)
-        for arm in ARMS:
-            f, minutes = _false_segments(seg.arm_active[arm], m[arm], ep.fps)
-            sc.false_segments += f
-            sc.still_minutes += minutes
-            if truth.scenario == "tremor_still":
-                sc.tremor_false += f
-                sc.tremor_minutes += minutes
-            sc.iou.setdefault(arm, []).append(activity_iou(seg.arm_active[arm], m[arm]))
-        if seg.base is not None:
-            sc.iou.setdefault("base", []).append(activity_iou(seg.base.mask, m["base"]))
-        sc.iou.setdefault("torso", []).append(activity_iou(seg.torso.torso_only, m["torso_only"]))
-        got, total = event_recall(
-            [(e.arm, e.kind, e.t_s) for e in seg.events], [(e.arm, e.kind, e.t_s) for e in truth.events], EVENT_MARGIN_S
-        )
-        sc.events_matched += got
-        sc.events_total += total
-    return sc
+#: phaselabel's own scores come from the package (tests pin the same numbers)
+score_phaselabel = score_segmentation
 
 
 def _stacked_velocity(ep: Episode, cfg: SegmentConfig) -> NDArray[np.float64]:
     """All streams' filtered velocities, each divided by its activity threshold: (T, k)."""
     cols = []
-    kw = {"sg_window_s": cfg.sg_window_s, "sg_order": cfg.sg_order, "ma_window_s": cfg.ma_window_s}
+    kw: dict[str, Any] = {"sg_window_s": cfg.sg_window_s, "sg_order": cfg.sg_order, "ma_window_s": cfg.ma_window_s}
     for arm in ARMS:
         ee = ep.ee(arm)
         if ee is not None:
@@ -135,13 +70,13 @@ def ruptures_boundaries(ep: Episode, penalty: float, cfg: SegmentConfig) -> list
     return [ep.frame_time(b) for b in bkps if b < ep.n_frames]
 
 
-def score_ruptures(items: Sequence[SyntheticEpisode], penalty: float, cfg: SegmentConfig) -> Score:
-    sc = Score()
+def score_ruptures(items: Sequence[SyntheticEpisode], penalty: float, cfg: SegmentConfig) -> SegmentationScore:
+    sc = SegmentationScore(margins_s=MARGINS)
     for item in items:
         t0 = time.perf_counter()
         pred = ruptures_boundaries(item.episode, penalty, cfg)
         sc.seconds += time.perf_counter() - t0
-        sc.add_boundaries(pred, _truth_boundaries(item))
+        sc.add_boundaries(pred, truth_boundaries_s(item.truth, item.episode))
     return sc
 
 
@@ -193,22 +128,20 @@ def keyframe_boundaries(
     return [float(t[k]) for k in keys if k > 0], events
 
 
-def score_keyframes(items: Sequence[SyntheticEpisode], cfg: SegmentConfig) -> Score:
-    sc = Score()
+def score_keyframes(items: Sequence[SyntheticEpisode], cfg: SegmentConfig) -> SegmentationScore:
+    sc = SegmentationScore(margins_s=MARGINS)
     for item in items:
         t0 = time.perf_counter()
         pred, events = keyframe_boundaries(item.episode, cfg)
         sc.seconds += time.perf_counter() - t0
-        sc.add_boundaries(pred, _truth_boundaries(item))
-        got, total = event_recall(events, [(e.arm, e.kind, e.t_s) for e in item.truth.events], EVENT_MARGIN_S)
-        sc.events_matched += got
-        sc.events_total += total
+        sc.add_boundaries(pred, truth_boundaries_s(item.truth, item.episode))
+        sc.add_events(events, [(e.arm, e.kind, e.t_s) for e in item.truth.events], SUITE.event_margin_s)
     return sc
 
 
 def tune_penalty(cfg: SegmentConfig) -> float:
     """Pelt penalty with the best F1 at ±0.5 s on seeds kept apart from the suite."""
-    tune = [generate(s, seed=seed, fps=fps) for s, seed, fps in benchmark_suite(seeds=TUNE_SEEDS)]
+    tune = suite_episodes(seeds=TUNE_SEEDS)
     best = max(PENALTY_GRID, key=lambda pen: score_ruptures(tune, pen, cfg).boundaries[0.5].f1)
     return best
 
@@ -242,17 +175,15 @@ def one_hour_episode(fps: float = 15.0) -> Episode:
     )
 
 
-def _row(name: str, sc: Score, n_frames: int, with_extras: bool) -> str:
+def _row(name: str, sc: SegmentationScore, n_frames: int, with_extras: bool) -> str:
     b = sc.boundaries
     cells = [name]
     for m in MARGINS:
         cells.append(f"{b[m].precision:.3f}/{b[m].recall:.3f}/{b[m].f1:.3f}")
     if with_extras:
-        fpm = sc.false_segments / sc.still_minutes if sc.still_minutes else 0.0
-        tfpm = sc.tremor_false / sc.tremor_minutes if sc.tremor_minutes else 0.0
-        cells.append(f"{fpm:.3f} ({tfpm:.3f})")
+        cells.append(f"{sc.false_per_minute:.3f} ({sc.tremor_false_per_minute:.3f})")
         cells.append(f"{sc.events_matched}/{sc.events_total}" if sc.events_total else "-")
-        cells.append(" ".join(f"{k}={np.mean(v):.3f}" for k, v in sorted(sc.iou.items())) or "-")
+        cells.append(" ".join(f"{k}={v:.3f}" for k, v in sorted(sc.mean_iou().items())) or "-")
     else:
         cells += ["-", f"{sc.events_matched}/{sc.events_total}" if sc.events_total else "-", "-"]
     cells.append(f"{sc.seconds:.2f} s ({n_frames / sc.seconds / 1e6:.2f} Mfr/s)")
@@ -267,17 +198,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     seeds = tuple(int(s) for s in args.seeds.split(","))
     cfg = SegmentConfig()
-    suite = benchmark_suite(seeds=seeds)
-    items = [generate(s, seed=seed, fps=fps) for s, seed, fps in suite]
+    items = suite_episodes(seeds=seeds)
     n_frames = sum(i.episode.n_frames for i in items)
     minutes = sum(i.episode.duration_s for i in items) / 60
     print(
-        f"suite: {len(items)} episodes ({len({s for s, _, _ in suite})} scenarios x seeds {seeds} x 15/30 Hz), "
-        f"{minutes:.1f} min, {n_frames} frames"
+        f"suite: {len(items)} episodes ({len({i.truth.scenario for i in items})} scenarios x seeds {seeds} "
+        f"x 15/30 Hz), {minutes:.1f} min, {n_frames} frames"
     )
-    results: dict[str, Score] = {
-        "phaselabel (refined)": score_phaselabel(items, cfg),
-        "phaselabel (no refinement)": score_phaselabel(items, SegmentConfig(refine_boundaries=False)),
+    results: dict[str, SegmentationScore] = {
+        "phaselabel (refined)": score_segmentation(items, cfg),
+        "phaselabel (no refinement)": score_segmentation(items, SegmentConfig(refine_boundaries=False)),
         "RLBench keyframes": score_keyframes(items, cfg),
     }
     penalty = None
@@ -301,7 +231,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         ]
         cells = []
         for c in (cfg, SegmentConfig(refine_boundaries=False)):
-            sc = score_phaselabel(sweep, c)
+            sc = score_segmentation(sweep, c)
             cells.append(f"{sc.false_segments / sc.still_minutes:.3f}")
         print(f"| {tremor * 1000:.0f} mm | {cells[0]} | {cells[1]} |")
     hour = one_hour_episode()
@@ -329,7 +259,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 "events": [sc.events_matched, sc.events_total],
                 "seconds": sc.seconds,
                 "false_segments_per_min": sc.false_segments / sc.still_minutes if sc.still_minutes else None,
-                "iou": {k: float(np.mean(v)) for k, v in sc.iou.items()},
+                "iou": sc.mean_iou(),
             }
             for name, sc in results.items()
         }

@@ -10,12 +10,14 @@ from numpy.typing import NDArray
 from phaselabel.config import SegmentConfig
 from phaselabel.datasets.synthetic import GroundTruth, LabelInterval
 from phaselabel.episode import Episode
+from phaselabel.evaluate.boundaries import phase_boundaries
 from phaselabel.segment.combine import RawPhase
 from phaselabel.segment.gripper import GripperEvent
 from phaselabel.segment.pipeline import build_phases
 
 __all__ = [
     "stream_label_rows",
+    "truth_boundaries_s",
     "truth_events",
     "truth_masks",
     "truth_phase_times",
@@ -52,6 +54,17 @@ def truth_phases(truth: GroundTruth, episode: Episode, config: SegmentConfig | N
         config=cfg,
     )
     return shaped
+
+
+def truth_boundaries_s(
+    truth: GroundTruth, episode: Episode, config: SegmentConfig | None = None
+) -> NDArray[np.float64]:
+    """Internal boundaries of the :func:`truth_phases`, seconds: the episode's frame times at their starts.
+
+    Returns:
+        (k,) sorted boundary times, the first phase's start (0 s) left out.
+    """
+    return phase_boundaries(episode.frame_time(p.start) for p in truth_phases(truth, episode, config))
 
 
 def truth_phase_times(phases: Sequence[RawPhase], episode: Episode) -> list[tuple[float, float, str]]:
