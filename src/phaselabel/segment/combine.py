@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import NamedTuple
+from typing import Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -15,6 +15,8 @@ from phaselabel.segment.gripper import GripperEvent
 __all__ = [
     "ARM_LABELS",
     "LABELS",
+    "ArmState",
+    "PhaseLabel",
     "RawPhase",
     "attach_events",
     "combine_streams",
@@ -22,14 +24,19 @@ __all__ = [
     "priority",
 ]
 
+#: A phase's primary label.
+PhaseLabel = Literal["STABLE", "NAV", "TORSO", "LEFT", "RIGHT", "BOTH"]
+#: Which arms move in a phase.
+ArmState = Literal["LEFT", "RIGHT", "BOTH", "STABLE"]
+
 #: Primary labels, in code order (index = code). Priority tiers: ARM ≻ TORSO ≻ NAV ≻ STABLE.
-LABELS: tuple[str, ...] = ("STABLE", "NAV", "TORSO", "LEFT", "RIGHT", "BOTH")
-ARM_LABELS = frozenset({"LEFT", "RIGHT", "BOTH"})
+LABELS: tuple[PhaseLabel, ...] = ("STABLE", "NAV", "TORSO", "LEFT", "RIGHT", "BOTH")
+ARM_LABELS: frozenset[PhaseLabel] = frozenset({"LEFT", "RIGHT", "BOTH"})
 _TIER = {"STABLE": 0, "NAV": 1, "TORSO": 2, "LEFT": 3, "RIGHT": 3, "BOTH": 3}
 _NAV_BIT, _TORSO_BIT = 1, 2
 
 
-def priority(label: str) -> int:
+def priority(label: PhaseLabel) -> int:
     """Priority tier of a primary label: 3 arm, 2 torso, 1 navigation, 0 stable."""
     return _TIER[label]
 
@@ -47,7 +54,7 @@ class RawPhase(NamedTuple):
 
     start: int
     end: int
-    label: str
+    label: PhaseLabel
     context: frozenset[str]
     events: tuple[GripperEvent, ...] = ()
 

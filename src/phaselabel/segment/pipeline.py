@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -12,7 +13,7 @@ from numpy.typing import NDArray
 from phaselabel._shared.arrays import BoolArray, FloatArray
 from phaselabel.config import SegmentConfig, frames
 from phaselabel.episode import ARMS, Episode
-from phaselabel.segment.combine import ARM_LABELS, RawPhase, combine_streams
+from phaselabel.segment.combine import ArmState, PhaseLabel, RawPhase, combine_streams
 from phaselabel.segment.gripper import GripperEvent, gripper_events
 from phaselabel.segment.shape import shape_phases
 from phaselabel.segment.signed import (
@@ -27,6 +28,16 @@ from phaselabel.segment.torso import TorsoSegmentation, remove_torso_carried, se
 __all__ = ["BASE_AXES", "NAV_DIRECTIONS", "Phase", "Segmentation", "build_phases", "nav_direction", "segment_episode"]
 
 log = logging.getLogger(__name__)
+
+#: The arm state of a phase with each primary label (arms that do not lead the phase count as still).
+_ARM_STATE: dict[PhaseLabel, ArmState] = {
+    "LEFT": "LEFT",
+    "RIGHT": "RIGHT",
+    "BOTH": "BOTH",
+    "TORSO": "STABLE",
+    "NAV": "STABLE",
+    "STABLE": "STABLE",
+}
 
 BASE_AXES = ("fwd", "lat", "yaw")
 #: Navigation directions, indexed by (axis, sign > 0).
@@ -66,10 +77,10 @@ class Phase:
     end_frame: int
     start_s: float
     end_s: float
-    label: str
-    arm_state: str
-    base_label: str
-    torso_label: str
+    label: PhaseLabel
+    arm_state: ArmState
+    base_label: Literal["NAV", "STABLE"]
+    torso_label: Literal["TORSO", "STABLE"]
     context: tuple[str, ...]
     events: tuple[GripperEvent, ...]
     signatures: dict[str, tuple[str, ...]] = field(default_factory=dict)
@@ -268,7 +279,7 @@ def _finalise(
             start_s=start_s[i],
             end_s=end_s[i],
             label=p.label,
-            arm_state=p.label if p.label in ARM_LABELS else "STABLE",
+            arm_state=_ARM_STATE[p.label],
             base_label="NAV" if moving[i] else "STABLE",
             torso_label="TORSO" if (p.label == "TORSO" or "TORSO" in p.context) else "STABLE",
             context=tuple(sorted(p.context)),

@@ -5,7 +5,7 @@ from __future__ import annotations
 import heapq
 from collections.abc import Iterable, Sequence
 
-from phaselabel.segment.combine import ARM_LABELS, RawPhase, priority
+from phaselabel.segment.combine import ARM_LABELS, PhaseLabel, RawPhase, priority
 from phaselabel.segment.gripper import GripperEvent
 
 __all__ = ["absorb_short", "cluster_label", "cluster_short", "merge_equal", "shape_phases"]
@@ -24,7 +24,7 @@ def _join(label: str, parts: Iterable[RawPhase]) -> tuple[frozenset[str], tuple[
     return frozenset(ctx), tuple(sorted(events, key=lambda e: (e.frame, e.arm)))
 
 
-def _merged(label: str, parts: Sequence[RawPhase]) -> RawPhase:
+def _merged(label: PhaseLabel, parts: Sequence[RawPhase]) -> RawPhase:
     ctx, events = _join(label, parts)
     return RawPhase(parts[0].start, parts[-1].end, label, ctx, events)
 
@@ -43,7 +43,7 @@ def merge_equal(phases: Sequence[RawPhase]) -> list[RawPhase]:
     return out
 
 
-def cluster_label(labels: Iterable[str]) -> str:
+def cluster_label(labels: Iterable[PhaseLabel]) -> PhaseLabel:
     """Label of a cluster: its highest-priority label; arm activity of both arms gives ``BOTH``."""
     present = set(labels)
     arms = present & ARM_LABELS
