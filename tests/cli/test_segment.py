@@ -20,11 +20,16 @@ def test_segment_a_synthetic_episode_writes_phases_truth_and_summary(
     assert sum(len(p.events) for p in doc.phases) == len(doc.events) > 0
     truth = json.loads((folder / "truth.json").read_text())
     assert truth["scenario"] == "pick_place" and truth["seed"] == 1
-    summary = json.loads((tmp_path / "segment_summary.json").read_text())
-    assert summary["episodes_done"] == 1 and summary["episodes_failed"] == 0
-    assert summary["phases"] == len(doc.phases)
+    summary = json.loads((tmp_path / "run_summary.json").read_text())
+    assert summary["stage"] == "segment" and summary["episodes_done"] == 1 and summary["episodes_failed"] == 0
+    assert summary["phases"] == len(doc.phases) and summary["gripper_events"] == len(doc.events)
     out = capsys.readouterr().out
     assert f"segmented 1 episode(s) into {len(doc.phases)} phases" in out
+    assert out == (
+        f"segmented 1 episode(s) into {len(doc.phases)} phases ({len(doc.events)} gripper events); 0 failed\n"
+        f"outputs: {tmp_path}/episode_XXXXXX/ (first: {folder / 'phases.json'})\n"
+        f"summary: {tmp_path / 'run_summary.json'}\n"
+    )
 
 
 def test_segment_the_suite_with_a_selection(tmp_path: Path) -> None:

@@ -1,4 +1,4 @@
-"""The ``review`` and ``review-export`` subcommands."""
+"""The ``review`` command (serve the human-review web app) and ``review-export`` (its answers to a file)."""
 
 from __future__ import annotations
 
@@ -7,15 +7,24 @@ import os
 import secrets
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
-__all__ = ["register"]
+from phaselabel.cli.common import error_exit
+from phaselabel.datasets.source import open_source
+from phaselabel.review.export import write_answers
+from phaselabel.review.study import ClipConfig, Study, StudyConfig
 
-_TOKEN_ENV = "PHASELABEL_REVIEW_TOKEN"
+if TYPE_CHECKING:
+    from phaselabel.cli.common import Subparsers
+
+__all__ = ["register", "review", "review_export"]
+
+#: The environment variable holding the review app's access token.
+TOKEN_ENV = "PHASELABEL_REVIEW_TOKEN"
 
 
-def register(sub: Any) -> None:
-    """Add ``review`` and ``review-export`` to the ``phaselabel`` subparsers."""
+def register(sub: Subparsers) -> None:
+    """Add ``review`` and ``review-export`` to the ``phaselabel`` subparsers object ``sub``."""
     p = sub.add_parser(
         "review",
         help="serve the human-review web page for a labels folder",
@@ -30,7 +39,7 @@ def register(sub: Any) -> None:
     p.add_argument("--db", required=True, help="review database file (created on first use)")
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1; others need a token)")
     p.add_argument("--port", type=int, default=8765, help="port (default 8765)")
-    p.add_argument("--token", help=f"access token (default ${_TOKEN_ENV}; generated for a non-loopback host)")
+    p.add_argument("--token", help=f"access token (default ${TOKEN_ENV}; generated for a non-loopback host)")
     p.add_argument("--clip-s", type=float, default=20.0, help="target clip length, s (new study; default 20)")
     p.add_argument("--min-clip-s", type=float, default=8.0, help="shortest clip, s (new study; default 8)")
     p.add_argument("--max-clip-s", type=float, default=40.0, help="longest clip, s (new study; default 40)")
@@ -39,21 +48,21 @@ def register(sub: Any) -> None:
     p.add_argument("--shuffle-clips", action="store_true", help="also shuffle clips inside an episode")
     p.add_argument("--seed", type=int, help="study seed (reviewer shuffles derived from it; default random)")
     p.add_argument("--reviewer", action="append", default=[], metavar="ID", help="register a reviewer now (repeat)")
-    p.set_defaults(func=_cmd_review)
+    p.set_defaults(func=review)
 
     e = sub.add_parser("review-export", help="export every review answer to CSV or JSON")
     e.add_argument("db", metavar="DB", help="review database file")
     e.add_argument("--out", required=True, help="output file, .csv or .json")
-    e.set_defaults(func=_cmd_export)
+    e.set_defaults(func=review_export)
 
 
-def _cmd_review(args: argparse.Namespace) -> int:
-    from phaselabel.datasets.source import open_source
+def review(args: argparse.Namespace) -> int:
+    """Serve the review app until interrupted."""
+    # the server module is the review extra (starlette, uvicorn): imported only by the command that serves
     from phaselabel.review.server import create_app, is_loopback, open_review, serve
-    from phaselabel.review.study import ClipConfig, Study, StudyConfig
 
     loopback = is_loopback(args.host)
-    token = args.token or os.environ.get(_TOKEN_ENV) or None
+    token = args.token or os.environ.get(TOKEN_ENV) or None
     if not loopback and token is None:
         token = secrets.token_urlsafe(24)
     clip_config = ClipConfig(clip_s=args.clip_s, min_clip_s=args.min_clip_s, max_clip_s=args.max_clip_s)
@@ -66,10 +75,10 @@ def _cmd_review(args: argparse.Namespace) -> int:
     source = open_source(args.dataset, profile=args.profile, mapping=args.mapping)
     study = Study(args.db, config=study_config)
     try:
-        review = open_review(
+        app_state = open_review(
             Path(args.labels_dir), source, args.db, clip_config=clip_config, study=study, reviewers=tuple(args.reviewer)
         )
-        app = create_app(review, token=token, loopback=loopback)
+        app = create_app(app_state, token=token, loopback=loopback)
         shown = f"[{args.host}]" if ":" in args.host else args.host
         url = f"http://{shown}:{args.port}/" + (f"?token={token}" if token else "")
         print(f"review: {len(study.clips)} clips; answers in {Path(args.db).resolve()}")
@@ -82,19 +91,15 @@ def _cmd_review(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_export(args: argparse.Namespace) -> int:
-    from phaselabel.review.export import write_answers
-    from phaselabel.review.study import Study
-
+def review_export(args: argparse.Namespace) -> int:
+    """Write every answer of the review database to a CSV or JSON file."""
     if not Path(args.db).is_file():
-        print(f"phaselabel: error: review database {args.db} does not exist", file=sys.stderr)
-        return 2
+        return error_exit(f"review database {args.db} does not exist")
     with Study(args.db) as study:
         rows = study.all_answers()
     try:
         path = write_answers(args.out, rows)
     except ValueError as exc:
-        print(f"phaselabel: error: {exc}", file=sys.stderr)
-        return 2
+        return error_exit(exc)
     print(f"exported {len(rows)} answer(s) to {path}")
     return 0

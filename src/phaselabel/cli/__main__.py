@@ -1,0 +1,5 @@
+"""``python -m phaselabel.cli``."""
+
+from phaselabel.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,337 @@
+"""What every command shares: flags to configs and a backend spec, dataset opening, progress bars, errors.
+
+The command modules (:mod:`~phaselabel.cli.segment`, :mod:`~phaselabel.cli.reason`, …) add their
+parsers with these flag groups and turn the parsed namespace into library objects here, so each
+command is: parse, build, call one library function, print.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import sys
+import threading
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, TypeAlias
+
+from tqdm import tqdm
+
+from phaselabel.batch.tasks import BackendSpec, EpisodeResult, StageEvent
+from phaselabel.config import AggregateConfig, FramesConfig, ReasonConfig, SegmentConfig
+from phaselabel.datasets.selection import select
+from phaselabel.datasets.source import EpisodeSource, open_source
+from phaselabel.errors import ConfigError, PhaselabelError
+from phaselabel.reason.backends.base import Backend
+from phaselabel.reason.cache import ResponseCache
+from phaselabel.reason.run import PhaseReasoning, ReasonOutcome
+
+if TYPE_CHECKING:
+    #: The object ``ArgumentParser.add_subparsers`` returns; each command module's ``register`` takes it.
+    Subparsers: TypeAlias = argparse._SubParsersAction[argparse.ArgumentParser]
+
+__all__ = [
+    "ERROR_EXIT",
+    "BatchBars",
+    "Command",
+    "ReasonBars",
+    "ReasonSession",
+    "add_reason_args",
+    "add_segment_args",
+    "add_source_args",
+    "aggregate_config",
+    "backend_spec",
+    "close_backend",
+    "error_exit",
+    "frames_config",
+    "open_dataset",
+    "reason_config",
+    "run_command",
+    "segment_config",
+    "setup_logging",
+]
+
+#: A command: takes the parsed arguments, returns the exit code.
+Command: TypeAlias = Callable[[argparse.Namespace], int]
+
+#: Exit code of a run that stopped on bad input (a :class:`~phaselabel.errors.PhaselabelError`).
+ERROR_EXIT = 2
+
+
+# --- flags ----------------------------------------------------------------------------------------
+
+
+def add_source_args(p: argparse.ArgumentParser, *, dataset_help: str) -> None:
+    """The dataset, output folder, episode selection and field mapping flags of a per-episode command."""
+    p.add_argument("dataset", help=dataset_help)
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--episodes", default=None, help="episode selection, e.g. 0-2,7 (default: all)")
+    p.add_argument("--profile", default=None, help="built-in field mapping: galaxea, behavior1k or generic")
+    p.add_argument("--mapping", default=None, help="field mapping file (TOML) for dataset folders")
+
+
+def add_segment_args(p: argparse.ArgumentParser) -> None:
+    """The segmentation flags (read by :func:`segment_config`)."""
+    p.add_argument("--no-refine", action="store_true", help="switch off boundary refinement (SPEC §2.1)")
+    p.add_argument("--min-phase-s", type=float, default=None, help="minimum phase duration, seconds (default 1.0)")
+
+
+def add_reason_args(p: argparse.ArgumentParser) -> None:
+    """Flags shared by ``reason``, ``label`` and ``stability`` (read by :func:`reason_config`, :func:`backend_spec`)."""
+    add_source_args(p, dataset_help="a LeRobot or RLDS dataset folder, 'sample' or 'synthetic:…' (as for segment)")
+    p.add_argument(
+        "--backend",
+        choices=("kinematic", "openai"),
+        default=None,
+        help="who answers (default: openai when --model is given, else the offline kinematic reasoner)",
+    )
+    p.add_argument("--model", default=None, help="model name for --backend openai")
+    p.add_argument("--base-url", default=None, help="OpenAI-compatible endpoint, e.g. http://localhost:8000/v1")
+    p.add_argument(
+        "--api-key-env",
+        default="OPENAI_API_KEY",
+        metavar="VAR",
+        help="environment variable holding the API key (default OPENAI_API_KEY; unset: no key)",
+    )
+    p.add_argument(
+        "--structured",
+        choices=("auto", "json_schema", "json_object", "guided_json", "none"),
+        default="auto",
+        help="how the answer schema is requested (default auto: the first the server accepts)",
+    )
+    p.add_argument("--max-in-flight", type=int, default=None, help="most requests in flight at once (default 4)")
+    p.add_argument("--rpm", type=float, default=None, help="most requests per minute (default: no limit)")
+    p.add_argument("--timeout-s", type=float, default=None, help="per-request timeout, seconds (default 60)")
+    p.add_argument("--max-retries", type=int, default=None, help="retries on 429/5xx/timeouts (default 4)")
+    p.add_argument("--temperature", type=float, default=None, help="sampling temperature (default 0)")
+    p.add_argument("--seed", type=int, default=None, help="sampling seed sent to the model (default 0)")
+    p.add_argument("--no-seed", action="store_true", help="send no sampling seed")
+    p.add_argument("--max-tokens", type=int, default=None, help="most tokens per reply (default 700)")
+    p.add_argument(
+        "--repeat",
+        type=int,
+        default=0,
+        metavar="K",
+        help="repeat index K for stability runs: a new K asks every phase again (the cache is keyed by it); "
+        "writes reasoning_repeatK.json for K > 0",
+    )
+    p.add_argument("--cache", default=None, metavar="FILE", help="response cache (default DIR/vl_cache.sqlite)")
+    p.add_argument("--no-cache", action="store_true", help="ask every phase, store nothing")
+    p.add_argument("--price-in", type=float, default=None, metavar="X", help="price per million input tokens")
+    p.add_argument("--price-out", type=float, default=None, metavar="Y", help="price per million output tokens")
+    add_segment_args(p)
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+
+
+# --- flags to configs -----------------------------------------------------------------------------
+
+
+def segment_config(args: argparse.Namespace) -> SegmentConfig:
+    """The segmentation config of ``--no-refine`` and ``--min-phase-s`` (the defaults where not given)."""
+    overrides: dict[str, Any] = {}
+    if args.no_refine:
+        overrides["refine_boundaries"] = False
+    if args.min_phase_s is not None:
+        overrides["min_phase_s"] = args.min_phase_s
+    return SegmentConfig(**overrides)
+
+
+#: ``(flag attribute, ReasonConfig field)`` of every reasoning flag that overrides a default when given.
+_REASON_FLAGS: tuple[tuple[str, str], ...] = (
+    ("max_in_flight", "max_in_flight"),
+    ("rpm", "requests_per_minute"),
+    ("timeout_s", "timeout_s"),
+    ("temperature", "temperature"),
+    ("seed", "seed"),
+    ("max_tokens", "max_tokens"),
+    ("max_retries", "max_retries"),
+    ("price_in", "price_in_per_mtok"),
+    ("price_out", "price_out_per_mtok"),
+)
+
+
+def reason_config(args: argparse.Namespace) -> ReasonConfig:
+    """The reasoning config of the :func:`add_reason_args` flags (the defaults where not given)."""
+    overrides: dict[str, Any] = {}
+    for flag, name in _REASON_FLAGS:
+        value = getattr(args, flag)
+        if value is not None:
+            overrides[name] = value
+    if args.no_seed:
+        overrides["seed"] = None
+    return ReasonConfig(**overrides)
+
+
+def frames_config(args: argparse.Namespace) -> FramesConfig:
+    """The prompt-frame config (no flags yet: the defaults)."""
+    return FramesConfig()
+
+
+def aggregate_config(args: argparse.Namespace) -> AggregateConfig:
+    """The aggregation config of ``label``'s ``--no-event-cut``."""
+    return AggregateConfig(split_at_events=not args.no_event_cut)
+
+
+def backend_spec(args: argparse.Namespace) -> BackendSpec:
+    """The backend the flags ask for; the API key is read here, from the variable ``--api-key-env`` names.
+
+    Raises:
+        ConfigError: ``--model``/``--base-url`` with the kinematic reasoner, or ``--backend openai`` without a model.
+    """
+    kind = args.backend or ("openai" if args.model else "kinematic")
+    if kind == "kinematic":
+        if args.model or args.base_url:
+            raise ConfigError("--model/--base-url apply to --backend openai, not to the offline kinematic reasoner")
+        return BackendSpec(kind="kinematic", structured=args.structured)
+    if not args.model:
+        raise ConfigError("--backend openai needs --model NAME (the model the endpoint serves)")
+    api_key = os.environ.get(args.api_key_env) or None
+    if api_key is None:
+        print(
+            f"note: ${args.api_key_env} is not set; sending no API key (fine for local servers)",
+            file=sys.stderr,
+        )
+    return BackendSpec(
+        kind="openai", model=args.model, base_url=args.base_url, api_key=api_key, structured=args.structured
+    )
+
+
+def close_backend(backend: Backend) -> None:
+    """Close ``backend`` where it holds resources (an HTTP client)."""
+    close = getattr(backend, "close", None)
+    if callable(close):
+        close()
+
+
+# --- datasets -------------------------------------------------------------------------------------
+
+
+def open_dataset(args: argparse.Namespace, dataset: str, *, name: str | None = None) -> tuple[EpisodeSource, list[int]]:
+    """Open ``dataset`` with the ``--profile``/``--mapping`` flags and select the ``--episodes`` of it.
+
+    The source's notes go to stderr, prefixed with ``name`` when given (a run over several datasets).
+    """
+    source = open_source(dataset, profile=args.profile, mapping=args.mapping)
+    for note in getattr(source, "notes", ()):
+        print(f"note: {note}" if name is None else f"note: {name}: {note}", file=sys.stderr)
+    return source, select(source.indices(), args.episodes)
+
+
+# --- progress -------------------------------------------------------------------------------------
+
+
+class ReasonBars:
+    """Two progress bars, episodes and phases, fed from the worker threads of a reasoning run."""
+
+    def __init__(self, n_episodes: int, *, disable: bool) -> None:
+        self._lock = threading.Lock()
+        self.episodes = tqdm(total=n_episodes, desc="episodes", unit="episode", position=0, disable=disable or None)
+        self.phases = tqdm(total=0, desc="phases", unit="phase", position=1, disable=disable or None)
+
+    def episode_started(self, index: int, n_phases: int) -> None:
+        with self._lock:
+            self.phases.total = (self.phases.total or 0) + n_phases
+            self.phases.refresh()
+
+    def phase_done(self, index: int, record: PhaseReasoning) -> None:
+        with self._lock:
+            self.phases.update(1)
+
+    def episode_done(self, outcome: ReasonOutcome) -> None:
+        with self._lock:
+            self.episodes.update(1)
+
+    def close(self) -> None:
+        self.phases.close()
+        self.episodes.close()
+
+
+class BatchBars:
+    """Progress of a batch run: episodes finished and, inside them, episodes segmented, phases reasoned
+    (of the phases found so far) and episodes aggregated."""
+
+    def __init__(self, *, disable: bool) -> None:
+        quiet = disable or None
+        self.episodes = tqdm(total=0, desc="episodes", unit="episode", position=0, disable=quiet)
+        self.stages = {
+            "segment": tqdm(total=0, desc="segmented", unit="episode", position=1, disable=quiet),
+            "phase": tqdm(total=0, desc="phases reasoned", unit="phase", position=2, disable=quiet),
+            "aggregate": tqdm(total=0, desc="aggregated", unit="episode", position=3, disable=quiet),
+        }
+        self.n_failed = 0
+
+    def planned(self, n_todo: int) -> None:
+        """The run has ``n_todo`` episodes to do."""
+        self.episodes.total = n_todo
+        for key in ("segment", "aggregate"):
+            self.stages[key].total = n_todo
+        for b in (self.episodes, *self.stages.values()):
+            b.refresh()
+
+    def staged(self, event: StageEvent) -> None:
+        if event.stage == "segment":
+            phases = self.stages["phase"]
+            phases.total = (phases.total or 0) + event.count
+            phases.refresh()
+            self.stages["segment"].update(1)
+        elif event.stage == "phase":
+            self.stages["phase"].update(event.count)
+        elif event.stage == "aggregate":
+            self.stages["aggregate"].update(1)
+
+    def finished(self, result: EpisodeResult) -> None:
+        self.n_failed += not result.ok
+        self.episodes.update(1)
+        if self.n_failed:
+            self.episodes.set_postfix(failed=self.n_failed)
+
+    def close(self) -> None:
+        for b in (*self.stages.values(), self.episodes):
+            b.close()
+
+
+# --- a reasoning session --------------------------------------------------------------------------
+
+
+class ReasonSession:
+    """What ``reason`` and ``stability`` both set up from the flags: config, backend, source, cache, progress bars."""
+
+    def __init__(self, args: argparse.Namespace) -> None:
+        self.config = reason_config(args)
+        self.backend = backend_spec(args).build(self.config)
+        self.source, self.indices = open_dataset(args, args.dataset)
+        self.out = Path(args.out)
+        self.cache: ResponseCache | None = None
+        if self.backend.visual and not args.no_cache:
+            self.cache = ResponseCache(Path(args.cache) if args.cache else self.out / "vl_cache.sqlite")
+        self.bars = ReasonBars(len(self.indices), disable=args.quiet)
+
+    def close(self) -> None:
+        self.bars.close()
+        if self.cache is not None:
+            self.cache.close()
+        close_backend(self.backend)
+
+
+# --- running a command ----------------------------------------------------------------------------
+
+
+def setup_logging(verbose: int) -> None:
+    """Log warnings, or with ``-v`` info and ``-vv`` debug, to stderr."""
+    level = logging.WARNING - 10 * min(verbose, 2)
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+
+
+def error_exit(message: object) -> int:
+    """Print ``message`` as the command's error and return the exit code of bad input."""
+    print(f"phaselabel: error: {message}", file=sys.stderr)
+    return ERROR_EXIT
+
+
+def run_command(command: Command, args: argparse.Namespace) -> int:
+    """Run ``command``; a :class:`~phaselabel.errors.PhaselabelError` is printed and exits with code 2."""
+    try:
+        return int(command(args))
+    except PhaselabelError as exc:
+        return error_exit(exc)

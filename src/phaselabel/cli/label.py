@@ -1,0 +1,253 @@
+"""The ``label`` command (the whole pipeline, SPEC §2-§4, as a resumable batch run) and ``demo``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from phaselabel.batch import BatchTaskConfig, DatasetJob, SourceSpec, discover_datasets, make_executor, plan_run
+from phaselabel.batch.runner import DatasetPlan, run_batch
+from phaselabel.batch.store import is_url
+from phaselabel.cli.common import (
+    BatchBars,
+    add_reason_args,
+    aggregate_config,
+    backend_spec,
+    close_backend,
+    frames_config,
+    open_dataset,
+    reason_config,
+    segment_config,
+)
+from phaselabel.datasets.source import EpisodeSource
+from phaselabel.errors import ConfigError
+from phaselabel.run import write_back_labels
+
+if TYPE_CHECKING:
+    from phaselabel.cli.common import Subparsers
+
+__all__ = ["demo", "label", "register"]
+
+
+def register(sub: Subparsers) -> None:
+    """Add ``label`` and ``demo`` to the ``phaselabel`` subparsers object ``sub``."""
+    lab = sub.add_parser(
+        "label",
+        help="segment, reason and aggregate: write streams.json (and phases, reasoning, ELAN, tables) per episode",
+        description="The whole pipeline (SPEC §2-§4): kinematic phases, one description per phase, merged and "
+        "repaired base/left/right label streams. Finished episodes are skipped unless --force.",
+    )
+    _add_label_args(lab)
+    lab.set_defaults(func=label)
+
+    demo_parser = sub.add_parser(
+        "demo",
+        help="label the bundled sample offline and say where to look",
+        description="Run `phaselabel label sample` with the offline kinematic reasoner.",
+    )
+    demo_parser.add_argument("--out", default="phaselabel-demo", help="output folder (default ./phaselabel-demo)")
+    demo_parser.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+    demo_parser.set_defaults(func=demo)
+
+
+def _add_label_args(p: argparse.ArgumentParser) -> None:
+    add_reason_args(p)
+    p.add_argument(
+        "more_datasets",
+        nargs="*",
+        metavar="DATASET",
+        help="more datasets for the same run: each is labelled into DIR/NAME/ (NAME: the folder's name)",
+    )
+    p.add_argument(
+        "--discover",
+        action="store_true",
+        help="DATASET is a root folder: label every LeRobot/RLDS dataset below it, into DIR/RELATIVE/PATH/",
+    )
+    p.add_argument(
+        "--executor",
+        choices=("local", "ray", "inline"),
+        default="local",
+        help="local: a process pool on this machine (default); ray: tasks on a Ray cluster (--address); "
+        "inline: this process only",
+    )
+    p.add_argument(
+        "--workers", type=int, default=None, help="worker processes for --executor local (default: one per CPU)"
+    )
+    p.add_argument("--address", default=None, help="Ray cluster for --executor ray: auto (default) or ray://HOST:10001")
+    p.add_argument("--dry-run", action="store_true", help="print the manifest (what would be labelled) and stop")
+    p.add_argument("--force", action="store_true", help="redo episodes whose streams.json exists")
+    p.add_argument("--no-figures", action="store_true", help="write no streams.png")
+    p.add_argument(
+        "--no-event-cut",
+        action="store_true",
+        help="aggregate by the SPEC §4 rules alone: do not cut a moving arm's rows at its gripper events",
+    )
+    p.add_argument(
+        "--write-back",
+        default=None,
+        metavar="DEST",
+        help="also write a copy of the LeRobot dataset at DEST with the labels as subtask annotations",
+    )
+
+
+def _label_out(out: str, name: str) -> str:
+    """The output folder of dataset ``name`` of a several-dataset run: ``OUT/NAME`` (a path or a URL)."""
+    if is_url(out):
+        return f"{out.rstrip('/')}/{name}"
+    return str(Path(out) / name)
+
+
+def _label_datasets(args: argparse.Namespace) -> list[tuple[str, str]]:
+    """``(name, dataset)`` of every dataset the ``label`` arguments name (with ``--discover``: found below them)."""
+    given = [args.dataset, *args.more_datasets]
+    if not args.discover:
+        named: list[tuple[str, str]] = []
+        taken: set[str] = set()
+        for ds in given:
+            base = Path(ds).name or ds
+            name, n = base, 1
+            while name in taken:
+                n += 1
+                name = f"{base}-{n}"
+            taken.add(name)
+            named.append((name, ds))
+        return named
+    found = []
+    for root in given:
+        for d in discover_datasets(root):
+            name = d.name if len(given) == 1 else f"{Path(root).name}/{d.name}"
+            found.append((name, str(d.path)))
+    return found
+
+
+def label(args: argparse.Namespace) -> int:
+    """Label the selected episodes of every named dataset; exit code 1 when an episode failed."""
+    config = reason_config(args)
+    spec = backend_spec(args)
+    backend = spec.build(config)  # checks the settings before any dataset is opened; the workers build their own
+    close_backend(backend)
+    executor = make_executor(args.executor, workers=args.workers, address=args.address)
+    out: str = args.out
+    named = _label_datasets(args)
+    several = args.discover or len(named) > 1
+    if several and args.write_back:
+        raise ConfigError("--write-back applies to a run over one LeRobot dataset")
+    jobs: list[DatasetJob] = []
+    only: EpisodeSource | None = None
+    for name, ds in named:
+        source, indices = open_dataset(args, ds, name=name if several else None)
+        jobs.append(
+            DatasetJob(
+                name=name,
+                source=SourceSpec(dataset=ds, profile=args.profile, mapping=args.mapping),
+                out_dir=_label_out(out, name) if several else out,
+                indices=tuple(indices),
+            )
+        )
+        only = None if several else source
+    cache_path: str | None = None
+    if backend.visual and not args.no_cache:
+        if args.cache:
+            cache_path = args.cache
+        elif is_url(out):
+            raise ConfigError("--out is a URL: give --cache FILE, a local (or shared-disk) SQLite file")
+        else:
+            cache_path = str(Path(out) / "vl_cache.sqlite")
+    task_config = BatchTaskConfig(
+        backend=spec,
+        reason=config,
+        frames=frames_config(args),
+        segment=segment_config(args),
+        cache_path=cache_path,
+        figures=not args.no_figures,
+        aggregate=aggregate_config(args),
+    )
+
+    def show_plan(plans: Sequence[DatasetPlan]) -> None:
+        todo = sum(len(p.todo) for p in plans)
+        done = sum(len(p.done) for p in plans)
+        if several or args.dry_run:
+            print(f"manifest: {len(plans)} dataset(s), {todo} episode(s) to label, {done} already done")
+            for p in plans:
+                print(f"  {p.job.name}: {len(p.todo)} to do, {len(p.done)} done ({len(p.job.indices)} selected)")
+
+    if args.dry_run:
+        show_plan(plan_run(jobs, force=args.force))
+        return 0
+    bars = BatchBars(disable=args.quiet)
+
+    def planned(plans: Sequence[DatasetPlan]) -> None:
+        show_plan(plans)
+        bars.planned(sum(len(p.todo) for p in plans))
+
+    try:
+        batch = run_batch(
+            jobs,
+            config=task_config,
+            executor=executor,
+            force=args.force,
+            out_dir=out,
+            on_plan=planned,
+            on_result=bars.finished,
+            on_stage=bars.staged,
+        )
+    finally:
+        bars.close()
+    for name, summary in zip(batch.names, batch.datasets, strict=True):
+        d = summary.to_dict()
+        rows = d["rows"]
+        assert isinstance(rows, dict)
+        head = f"{name}: " if several else ""
+        print(
+            f"{head}labelled {d['episodes_done']} episode(s) ({d['episodes_skipped']} already done, "
+            f"{d['episodes_failed']} failed): {d['phases']} phases -> rows base {rows.get('base', 0)}, "
+            f"left {rows.get('left', 0)}, right {rows.get('right', 0)}"
+        )
+        repairs = ", ".join(f"{k} {v}" for k, v in dict(d["repairs"]).items()) or "none"  # type: ignore[call-overload]
+        unknown = sum(summary.unknown_verbs.values())
+        print(f"  repairs applied: {repairs}; unknown verbs: {unknown}")
+        if summary.reasoning is not None:
+            r = summary.reasoning
+            print(
+                f"  reasoning with {backend.name} ({backend.model}): VL calls {r.get('vl_calls')}, cached hits "
+                f"{r.get('cached_hits')}, tokens in {r.get('tokens_in')}, out {r.get('tokens_out')}, "
+                f"estimated cost {r.get('estimated_cost', 0.0)}"
+            )
+    done = sum(len(s.done) for s in batch.datasets)
+    print(
+        f"{done} episode(s) in {batch.wall_s:.1f} s ({done / max(batch.wall_s, 1e-9):.2f} episodes/s) with {executor!r}"
+    )
+    failures = batch.failed
+    if failures:
+        print(f"{len(failures)} episode(s) failed:", file=sys.stderr)
+    for name, index, error in failures:
+        print(f"  {name + ' ' if several else ''}episode {index}: {error}", file=sys.stderr)
+    where = f"{out}/NAME" if several else out
+    print(f"outputs: {where}/episode_XXXXXX/streams.json, {where}/labels.jsonl, {where}/labels.csv")
+    print(f"summary: {out.rstrip('/')}/run_summary.json, manifest: {out.rstrip('/')}/manifest.json")
+    if args.write_back and only is not None:
+        s = batch.datasets[0]
+        labelled = sorted(set(s.done) | set(s.skipped))
+        dest = write_back_labels(only, out, args.write_back, indices=labelled)
+        print(f"labelled copy of the dataset: {dest}")
+    return 1 if failures else 0
+
+
+def demo(args: argparse.Namespace) -> int:
+    """``phaselabel label sample`` into ``--out`` with the offline reasoner, then say which files to open."""
+    parser = argparse.ArgumentParser(prog="phaselabel label")
+    _add_label_args(parser)
+    code = label(parser.parse_args(["sample", "--out", args.out] + (["-q"] if args.quiet else [])))
+    folder = Path(args.out) / "episode_000000"
+    print(
+        "\nlook at:\n"
+        f"  {folder / 'streams.png'}   phases, per-phase answers and the merged label streams\n"
+        f"  {folder / 'phases.png'}    how the kinematic phases were built\n"
+        f"  {folder / 'streams.json'}  the labels (also {Path(args.out) / 'labels.csv'}, {folder / 'labels.eaf'})\n"
+        "the answers come from the offline kinematic reasoner; add --model/--base-url to `phaselabel label` "
+        "for a vision-language model"
+    )
+    return code
