@@ -3,7 +3,7 @@
 Throughput: the test server (``tests/support/oai_server.py``, a real HTTP server on 127.0.0.1,
 request checks on) answers every call after an artificial latency (default 1 s). ``--episodes``
 synthetic ``kitchen`` episodes (seeds 0, 1, …), each cut at the start of its ``--phases``-th phase
-so that segmentation gives that many phases, are reasoned by :func:`phaselabel.reason.run.reason_dataset`
+so that segmentation gives that many phases, are reasoned by :func:`phaselabel.run.reason_dataset`
 through the real ``openai`` backend, without cache, with 1, 4 and 16 requests in flight. No cameras:
 the triptychs are blank panels (the payload is measured separately, below). Prints the wall time,
 the speedup over one request in flight, the ideal wall time ``max(E·P/c, P) · latency`` (phases of
@@ -33,18 +33,20 @@ import sys
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
+from phaselabel.batch.runner import RunSummary
 from phaselabel.config import FramesConfig, ReasonConfig, SegmentConfig
 from phaselabel.datasets import synthetic
 from phaselabel.datasets.source import EpisodeSource
 from phaselabel.episode import Episode
 from phaselabel.export.reasoning import read_reasoning
 from phaselabel.reason.backends.openai_compat import OpenAICompatBackend
-from phaselabel.reason.run import ReasonSummary, reason_dataset
+from phaselabel.run import reason_dataset
 from phaselabel.segment.pipeline import segment_episode
 from support.oai_server import OpenAITestServer
 
@@ -83,7 +85,7 @@ class CutKitchen(EpisodeSource):
         return self._episodes[index]
 
 
-def throughput(source: CutKitchen, latency_s: float, concurrency: int, out: Path) -> tuple[ReasonSummary, int, int]:
+def throughput(source: CutKitchen, latency_s: float, concurrency: int, out: Path) -> tuple[RunSummary, int, int]:
     """One run; returns the summary, the server's request count and the problems its checks found."""
     config = ReasonConfig(max_in_flight=concurrency, timeout_s=30.0 + 5 * latency_s)
     with (
@@ -99,8 +101,9 @@ def throughput(source: CutKitchen, latency_s: float, concurrency: int, out: Path
 
 def payload(frames: FramesConfig) -> dict[str, float]:
     """Images, bytes, characters and tokens per phase on a 640x480 H.264 episode."""
-    from phaselabel.datasets.lerobot import open_lerobot
     from phaselabel.datasets.writers import write_lerobot
+
+    from phaselabel.datasets.lerobot import open_lerobot
 
     root = CACHE / f"reasoning_pick_place_{PAYLOAD_SIZE[0]}x{PAYLOAD_SIZE[1]}_h264"
     if not (root / "meta" / "info.json").exists():
@@ -117,7 +120,7 @@ def payload(frames: FramesConfig) -> dict[str, float]:
     ):
         summary = reason_dataset(source, out, indices=source.indices(), backend=backend, config=config, frames=frames)
         if summary.failed:
-            raise RuntimeError(f"payload run failed: {summary.failed[0].error}")
+            raise RuntimeError(f"payload run failed: {summary.failed[0][1]}")
         doc = read_reasoning(Path(out) / "episode_000000" / "reasoning.json")
         chars = [len(r.prompt_text) for r in srv.requests]
         problems = sum(len(r.problems) for r in srv.requests)
@@ -165,9 +168,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         per_episode = n_phases / args.episodes
         ideal = max(n_phases / c, per_episode) * args.latency_s
         speedup = base / wall if levels[0] == 1 else float("nan")
-        fallbacks = sum(summary.totals.fallbacks.values())
+        r: dict[str, Any] = summary.reasoning or {}
+        fallbacks = sum(r["fallbacks"].values())
         print(
-            f"| {c} | {wall:.1f} s | {speedup:.1f}x | {ideal:.1f} s | {summary.peak_in_flight} | {requests} | "
+            f"| {c} | {wall:.1f} s | {speedup:.1f}x | {ideal:.1f} s | {r['peak_in_flight']} | {requests} | "
             f"{fallbacks} |"
         )
         rows.append(
@@ -176,10 +180,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 "wall_s": round(wall, 3),
                 "speedup": round(speedup, 2),
                 "ideal_wall_s": round(ideal, 3),
-                "peak_in_flight": summary.peak_in_flight,
+                "peak_in_flight": r["peak_in_flight"],
                 "requests": requests,
-                "tokens_in": summary.totals.tokens_in,
-                "tokens_out": summary.totals.tokens_out,
+                "tokens_in": r["tokens_in"],
+                "tokens_out": r["tokens_out"],
             }
         )
     result: dict[str, object] = {"latency_s": args.latency_s, "episodes": args.episodes, "phases": n_phases}

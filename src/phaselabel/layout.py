@@ -29,6 +29,7 @@ __all__ = [
     "episode_index_of",
     "reason_summary_file_name",
     "reasoning_file_name",
+    "summary_file_name",
 ]
 
 PHASES_FILE = "phases.json"
@@ -85,3 +86,9 @@ def reasoning_file_name(repeat: int = 0) -> str:
 def reason_summary_file_name(repeat: int = 0) -> str:
     """``reason_summary.json`` for the normal run (repeat 0), ``reason_summary_repeat{K}.json`` for repeats."""
     return _repeat_name("reason_summary", repeat)
+
+
+def summary_file_name(stage: str, repeat: int = 0) -> str:
+    """The run summary of a stage: ``run_summary.json`` (``segment``, ``label``), ``reason_summary.json``
+    (``reason``; ``reason_summary_repeat{K}.json`` for stability repeats, so they do not overwrite it)."""
+    return reason_summary_file_name(repeat) if stage == "reason" else RUN_SUMMARY_FILE

@@ -9,23 +9,24 @@ To label one in-memory episode without writing anything, use :func:`phaselabel.p
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from pathlib import Path
 
-from phaselabel.batch.executors import Executor, InlineExecutor
+from phaselabel.batch.executors import Executor, InlineExecutor, ThreadExecutor
 from phaselabel.batch.runner import DatasetJob, RunSummary, run_batch
-from phaselabel.batch.tasks import BackendSpec, BatchTaskConfig, EpisodeResult, SourceSpec
+from phaselabel.batch.tasks import BackendSpec, BatchTaskConfig, EpisodeResult, SourceSpec, StageSink
 from phaselabel.config import AggregateConfig, FramesConfig, ReasonConfig, SegmentConfig
 from phaselabel.datasets.lerobot import LeRobotDataset
 from phaselabel.datasets.source import EpisodeSource
 from phaselabel.errors import PhaselabelError
+from phaselabel.evaluate.stability import StabilityConfig, StabilityReport, stability_from_dir
 from phaselabel.export.lerobot_writeback import write_back
 from phaselabel.export.streams import read_streams, rows_from_file
 from phaselabel.layout import STREAMS_FILE, episode_dir
 from phaselabel.reason.backends.base import Backend
 from phaselabel.reason.cache import ResponseCache
-from phaselabel.reason.run import ReasonOutcome, ReasonProgress, ReasonTotals
 
-__all__ = ["label_dataset", "segment_dataset", "write_back_labels"]
+__all__ = ["label_dataset", "reason_dataset", "run_stability", "segment_dataset", "write_back_labels"]
 
 
 def _job(source: EpisodeSource | SourceSpec, out_dir: str | Path, indices: Sequence[int]) -> DatasetJob:
@@ -84,8 +85,8 @@ def label_dataset(
     cache: ResponseCache | str | Path | None = None,
     force: bool = False,
     figures: bool = True,
-    progress: ReasonProgress | None = None,
-    on_episode: Callable[[int, bool], None] | None = None,
+    on_episode: Callable[[EpisodeResult], None] | None = None,
+    on_stage: StageSink | None = None,
     executor: Executor | None = None,
     aggregate_config: AggregateConfig | None = None,
 ) -> RunSummary:
@@ -111,8 +112,8 @@ def label_dataset(
         cache: the response cache (or its path): every worker opens the same SQLite file.
         force: redo finished episodes.
         figures: write figures.
-        progress: told ``episode_started``/``episode_done`` as each episode finishes (no per-phase reports).
-        on_episode: told ``(index, ok)`` as each episode finishes.
+        on_episode: told each episode's result as it finishes.
+        on_stage: told the progress inside episodes (segmented, each phase reasoned, aggregated).
         executor: who runs the tasks; default :class:`~phaselabel.batch.executors.LocalExecutor` (a process
             pool sized to the machine).
         aggregate_config: aggregation settings (the gripper-event cut); defaults when None.
@@ -121,29 +122,145 @@ def label_dataset(
         The run's summary (also written as ``run_summary.json``).
     """
     job = _job(source, out_dir, indices)
-
-    def told(result: EpisodeResult) -> None:
-        if on_episode is not None:
-            on_episode(result.index, result.ok)
-        if progress is not None:
-            progress.episode_started(result.index, result.phases)
-            progress.episode_done(
-                ReasonOutcome(
-                    index=result.index, ok=result.ok, totals=result.reasoning or ReasonTotals(), error=result.error
-                )
-            )
-
     task_config = BatchTaskConfig(
         backend=backend,
         reason=reason_config,
         frames=frames,
         segment=config,
-        cache_path=None if cache is None else str(getattr(cache, "path", cache)),
+        cache_path=_cache_path(cache),
         figures=figures,
         aggregate=aggregate_config,
     )
-    batch = run_batch([job], executor=executor, config=task_config, force=force, on_result=told)
+    batch = run_batch(
+        [job], executor=executor, config=task_config, force=force, on_result=on_episode, on_stage=on_stage
+    )
     return batch.datasets[0]
+
+
+def reason_dataset(
+    source: EpisodeSource | SourceSpec,
+    out_dir: str | Path,
+    *,
+    indices: Sequence[int],
+    backend: Backend | BackendSpec,
+    config: ReasonConfig | None = None,
+    frames: FramesConfig | None = None,
+    seg_config: SegmentConfig | None = None,
+    cache: ResponseCache | str | Path | None = None,
+    repeat: int = 0,
+    executor: Executor | None = None,
+    on_episode: Callable[[EpisodeResult], None] | None = None,
+    on_stage: StageSink | None = None,
+) -> RunSummary:
+    """Segment and reason the selected episodes (the ``reason`` stage); one bad episode never stops the run.
+
+    Per episode: load, segment, write ``phases.json`` when missing (or when it no longer matches),
+    reason every phase in order, write ``reasoning.json`` (``reasoning_repeat{K}.json`` for a repeat
+    index K > 0). At the end ``DIR/reason_summary.json`` (``reason_summary_repeat{K}.json``).
+
+    Args:
+        source: the dataset, or a spec naming it.
+        out_dir: the output folder (``DIR/episode_{index:06d}/``).
+        indices: the episodes.
+        backend: who answers (shared by the threads of the default executor, so it must be thread-safe;
+            both built-in backends are).
+        config: generation, reliability, limits and prices.
+        frames: time points and image size.
+        seg_config: segmentation settings.
+        cache: the response cache (or its path), or None to ask every time.
+        repeat: the repeat index of every request (part of the cache key: a new index asks again).
+        executor: who runs the tasks; default :class:`~phaselabel.batch.executors.ThreadExecutor` (model
+            calls wait on I/O; twice ``max_in_flight`` episodes at once).
+        on_episode: told each episode's result as it finishes.
+        on_stage: told the progress inside episodes (segmented, each phase reasoned).
+
+    Returns:
+        The run's summary (also written as ``reason_summary.json``).
+    """
+    task_config = BatchTaskConfig(
+        stage="reason",
+        backend=backend,
+        reason=config,
+        frames=frames,
+        segment=seg_config,
+        cache_path=_cache_path(cache),
+        repeat=repeat,
+    )
+    batch = run_batch(
+        [_job(source, out_dir, indices)],
+        executor=executor or ThreadExecutor(),
+        config=task_config,
+        force=True,
+        on_result=on_episode,
+        on_stage=on_stage,
+    )
+    return batch.datasets[0]
+
+
+def run_stability(
+    source: EpisodeSource | SourceSpec,
+    out_dir: str | Path,
+    *,
+    indices: Sequence[int],
+    backend: Backend | BackendSpec,
+    config: StabilityConfig | None = None,
+    reason_config: ReasonConfig | None = None,
+    frames: FramesConfig | None = None,
+    seg_config: SegmentConfig | None = None,
+    cache: ResponseCache | str | Path | None = None,
+    executor: Executor | None = None,
+    on_stage: StageSink | None = None,
+) -> tuple[StabilityReport, list[RunSummary]]:
+    """Reason the selected episodes R times with identical inputs (repeat indices 1..R), then count agreement.
+
+    Every repeat is one ``reason`` run (existing ``reasoning_repeat{K}.json`` files are overwritten); only
+    the response cache may answer, and only a request identical to one already asked with the same repeat.
+
+    Args:
+        source: the dataset.
+        out_dir: output folder (``episode_XXXXXX/reasoning_repeat{K}.json`` per repeat).
+        indices: the episodes.
+        backend: who answers.
+        config: repeats and the base-target rule.
+        reason_config: generation, limits, prices.
+        frames: time points and image size.
+        seg_config: segmentation settings (the same for every repeat).
+        cache: the response cache (or its path), or None.
+        executor: who runs each repeat's tasks (default: threads, see :func:`reason_dataset`).
+        on_stage: told the progress inside episodes.
+
+    Returns:
+        The agreement counts and each repeat's summary.
+    """
+    cfg = config or StabilityConfig()
+    summaries = [
+        reason_dataset(
+            source,
+            out_dir,
+            indices=indices,
+            backend=backend,
+            config=reason_config,
+            frames=frames,
+            seg_config=seg_config,
+            cache=cache,
+            repeat=k,
+            executor=executor,
+            on_stage=on_stage,
+        )
+        for k in cfg.repeat_indices
+    ]
+    failed_runs = {
+        i: f"repeat {k}: {e}" for k, s in zip(cfg.repeat_indices, summaries, strict=True) for i, e in s.failed
+    }
+    report = stability_from_dir(out_dir, indices=[i for i in indices if i not in failed_runs], config=cfg)
+    return replace(report, failed={**failed_runs, **report.failed}), summaries
+
+
+def _cache_path(cache: ResponseCache | str | Path | None) -> str | None:
+    """The path every worker opens the response cache at."""
+    if cache is None:
+        return None
+    return str(cache.path if isinstance(cache, ResponseCache) else cache)
 
 
 def write_back_labels(

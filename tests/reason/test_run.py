@@ -16,6 +16,7 @@ import pytest
 from numpy.typing import NDArray
 from PIL import Image
 
+from phaselabel.batch.executors import ThreadExecutor
 from phaselabel.config import FramesConfig, ReasonConfig, SegmentConfig
 from phaselabel.datasets import synthetic
 from phaselabel.datasets.source import SyntheticSource
@@ -27,7 +28,8 @@ from phaselabel.reason.backends.openai_compat import OpenAICompatBackend
 from phaselabel.reason.cache import ResponseCache
 from phaselabel.reason.evidence import build_evidence
 from phaselabel.reason.limits import RequestLimiter
-from phaselabel.reason.run import EpisodeReasoning, PhaseReasoning, reason_dataset, reason_episode
+from phaselabel.reason.run import EpisodeReasoning, PhaseReasoning, reason_episode
+from phaselabel.run import reason_dataset
 from phaselabel.segment.pipeline import Segmentation, segment_episode
 from support.oai_server import OpenAITestServer, RecordedRequest, default_answer
 
@@ -296,19 +298,21 @@ def test_episodes_in_parallel_respect_max_in_flight_and_write_outputs(tmp_path: 
             config=config,
             frames=FRAMES,
             cache=cache,
-            max_workers=5,
+            executor=ThreadExecutor(workers=5),
         )
         assert srv.errors == [] and _problems(srv) == []
         n_requests = len(srv.requests)
-    assert peak == 2 and summary.peak_in_flight == 2
-    assert [o.ok for o in summary.outcomes] == [True, True, False, True, True]
-    assert "corrupt episode" in (summary.failed[0].error or "")
+    assert peak == 2 and summary.reasoning is not None and summary.reasoning["peak_in_flight"] == 2
+    assert (summary.stage, summary.done, [i for i, _ in summary.failed]) == ("reason", [0, 1, 3, 4], [2])
+    assert "corrupt episode" in summary.failed[0][1]
     doc = json.loads((tmp_path / "reason_summary.json").read_text())
-    assert doc["episodes_done"] == 4 and doc["episodes_failed"] == 1
-    assert doc["vl_calls"] == doc["requests"] == n_requests == doc["phases"] and doc["cached_hits"] == 0
-    assert doc["tokens_in"] > 0 and doc["peak_in_flight"] == 2 and doc["failures"][0]["episode_index"] == 2
-    for o in summary.done:
-        folder = tmp_path / f"episode_{o.index:06d}"
+    assert doc["stage"] == "reason" and doc["episodes_done"] == 4 and doc["episodes_failed"] == 1
+    r = doc["reasoning"]
+    assert r["vl_calls"] == r["requests"] == n_requests == r["phases"] == doc["phases"] and r["cached_hits"] == 0
+    assert r["tokens_in"] > 0 and r["peak_in_flight"] == 2 and doc["failures"][0]["episode_index"] == 2
+    assert (r["backend"], r["model"], r["visual"], r["repeat"]) == ("openai", "test-vl", True, 0)
+    for index in summary.done:
+        folder = tmp_path / f"episode_{index:06d}"
         phases = read_phases(folder / "phases.json")
         reasoning = read_reasoning(folder / "reasoning.json")
         assert [p.index for p in reasoning.phases] == [p.index for p in phases.phases]
@@ -316,13 +320,14 @@ def test_episodes_in_parallel_respect_max_in_flight_and_write_outputs(tmp_path: 
             (p.start_frame, p.end_frame) for p in phases.phases
         ]
         assert reasoning.backend == "openai" and reasoning.model == "test-vl" and reasoning.visual
-        assert reasoning.episode_index == o.index and all(p.provenance == ["vl"] for p in reasoning.phases)
+        assert reasoning.episode_index == index and all(p.provenance == ["vl"] for p in reasoning.phases)
     assert not (tmp_path / "episode_000002").exists()
 
 
 def test_real_video_triptychs(tmp_path: Path) -> None:
-    from phaselabel.datasets.lerobot import open_lerobot
     from phaselabel.datasets.writers import write_lerobot
+
+    from phaselabel.datasets.lerobot import open_lerobot
     from phaselabel.video import available_codecs
 
     if not available_codecs().get("h264", {}).get("encode"):
@@ -336,7 +341,8 @@ def test_real_video_triptychs(tmp_path: Path) -> None:
         )
         assert srv.errors == [] and _problems(srv) == []
         requests = list(srv.requests)
-    assert summary.failed == [] and summary.totals.requests == len(requests) > 0
+    assert summary.failed == [] and summary.reasoning is not None
+    assert summary.reasoning["requests"] == len(requests) > 0
     with Image.open(io.BytesIO(requests[0].images[0])) as img:
         width, height = img.size
         pixels = np.asarray(img.convert("RGB"))

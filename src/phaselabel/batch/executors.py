@@ -10,6 +10,8 @@ VL request limits (``ReasonConfig.max_in_flight`` and ``requests_per_minute``) h
 together, through one :class:`~phaselabel.reason.limits.RequestLimiter`:
 
 * :class:`InlineExecutor`: a plain limiter in this process.
+* :class:`ThreadExecutor`: a plain limiter in this process, shared by its threads (model calls wait on
+  I/O, so threads keep many requests in flight without a process per request).
 * :class:`LocalExecutor`: the limiter lives in a :mod:`multiprocessing` manager process; every worker
   holds a proxy and asks it for each slot (one round trip per request, negligible next to a VL call).
   Dividing the budget per worker was rejected: it wastes slots whenever workers are busy loading or
@@ -30,7 +32,7 @@ import queue
 import threading
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, ThreadPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import replace
 from itertools import islice
@@ -48,13 +50,28 @@ from phaselabel.batch.tasks import (
 from phaselabel.errors import ConfigError, MissingExtraError, PhaselabelError
 from phaselabel.reason.limits import LimiterStats, RequestLimiter
 
-__all__ = ["Executor", "InlineExecutor", "LocalExecutor", "ProxyLimiter", "RayExecutor", "make_executor"]
+__all__ = [
+    "Executor",
+    "InlineExecutor",
+    "LocalExecutor",
+    "ProxyLimiter",
+    "RayExecutor",
+    "ThreadExecutor",
+    "make_executor",
+]
 
 log = logging.getLogger(__name__)
 
 
 class Executor(Protocol):
-    """Runs episode tasks and yields their results as they finish."""
+    """Runs episode tasks and yields their results as they finish.
+
+    Attributes:
+        limiter_stats: the request limiter's statistics of the last run (peak in flight, …), when the
+            executor can read them; None before a run or when it cannot.
+    """
+
+    limiter_stats: LimiterStats | None
 
     def run(
         self,
@@ -126,6 +143,9 @@ def default_workers(context: RunContext) -> int:
 class InlineExecutor:
     """Runs every task in this process, one after another (debugging, one-episode runs, fsspec ``memory://``)."""
 
+    def __init__(self) -> None:
+        self.limiter_stats: LimiterStats | None = None
+
     def __repr__(self) -> str:
         return "InlineExecutor()"
 
@@ -143,6 +163,68 @@ class InlineExecutor:
             for task in tasks:
                 yield run_episode_task(context, task, limiter, on_stage)
         finally:
+            self.limiter_stats = limiter.stats()
+            close_worker_state()
+
+
+class ThreadExecutor:
+    """Runs tasks on threads of this process, sharing one backend, one cache and one request limiter.
+
+    Suited to model-bound stages (``reason``, or ``label`` with a hosted model): each episode spends
+    most of its time waiting on requests, so a few dozen threads keep ``max_in_flight`` requests busy
+    while other episodes load and segment. Episode loading is serialised (readers are not promised to
+    be thread-safe); CPU-bound work runs one thread at a time under the GIL, so for the offline
+    reasoner prefer :class:`LocalExecutor`.
+
+    Args:
+        workers: threads; default twice ``ReasonConfig.max_in_flight`` (so the in-flight slots stay
+            busy while other episodes load, segment and render images), never more than tasks.
+
+    Raises:
+        ConfigError: ``workers`` is not an integer >= 1.
+    """
+
+    def __init__(self, *, workers: int | None = None) -> None:
+        if workers is not None:
+            _check_int("ThreadExecutor workers", workers)
+        self.workers = workers
+        self.limiter_stats: LimiterStats | None = None
+
+    def __repr__(self) -> str:
+        return f"ThreadExecutor(workers={self.workers})"
+
+    def run(
+        self,
+        context: RunContext,
+        tasks: Iterable[EpisodeTask],
+        *,
+        n_tasks: int | None = None,
+        on_stage: StageSink | None = None,
+    ) -> Iterator[EpisodeResult]:
+        """See :meth:`Executor.run`."""
+        workers = self.workers or 2 * context.config.reason_config.max_in_flight
+        if n_tasks is not None:
+            workers = max(1, min(workers, n_tasks))
+        limiter = _limiter(context)
+        todo = iter(tasks)
+        pending: dict[Future[EpisodeResult], tuple[EpisodeTask, int]] = {}
+        pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="phaselabel-task")
+
+        def submit(task: EpisodeTask) -> Future[EpisodeResult]:
+            return pool.submit(run_episode_task, context, task, limiter, on_stage)
+
+        try:
+            while True:
+                _refill(pending, 2 * workers, todo, submit)
+                if not pending:
+                    return
+                finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    pending.pop(fut)
+                    yield fut.result()  # run_episode_task turns every error into a failed result
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
+            self.limiter_stats = limiter.stats()
             close_worker_state()
 
 
@@ -200,7 +282,8 @@ _LimiterManager.register("RequestLimiter", RequestLimiter, exposed=("acquire", "
 #: Modules the fork server imports once, so that forked workers start with them loaded.
 _WORKER_MODULES = (
     "phaselabel.batch.executors",
-    "phaselabel.run",
+    "phaselabel.batch.tasks",
+    "phaselabel.pipeline",
     "phaselabel.reason.run",
     "phaselabel.aggregate.streams",
     "phaselabel.export.eaf",
@@ -324,6 +407,7 @@ class LocalExecutor:
         self.tasks_per_worker = tasks_per_worker
         self.start_method = start_method
         self.inline_when_single = inline_when_single
+        self.limiter_stats: LimiterStats | None = None
 
     def __repr__(self) -> str:
         return f"LocalExecutor(workers={self.workers}, max_tasks_per_child={self.max_tasks_per_child})"
@@ -341,7 +425,11 @@ class LocalExecutor:
         if n_tasks is not None:
             workers = max(1, min(workers, n_tasks))
         if workers == 1 and self.inline_when_single:
-            yield from InlineExecutor().run(context, tasks, n_tasks=n_tasks, on_stage=on_stage)
+            inline = InlineExecutor()
+            try:
+                yield from inline.run(context, tasks, n_tasks=n_tasks, on_stage=on_stage)
+            finally:
+                self.limiter_stats = inline.limiter_stats
             return
         _check_picklable(context)
         mp = multiprocessing.get_context(self.start_method)
@@ -410,6 +498,7 @@ class LocalExecutor:
             if pump is not None:
                 pump.close()
             if manager is not None:
+                self.limiter_stats = proxy.stats()
                 manager.shutdown()
 
 
@@ -490,6 +579,7 @@ class RayExecutor:
         self.tasks_per_cpu = tasks_per_cpu
         self.max_calls = max_calls
         self.init_kwargs = dict(init_kwargs or {})
+        self.limiter_stats: LimiterStats | None = None
 
     def __repr__(self) -> str:
         return f"RayExecutor(address={self.address!r}, num_cpus_per_task={self.num_cpus_per_task:g})"
@@ -561,7 +651,7 @@ class RayExecutor:
 
 
 def make_executor(kind: str, *, workers: int | None = None, address: str | None = None) -> Executor:
-    """The executor the command line names: ``local`` (default), ``ray`` or ``inline``.
+    """The executor the command line names: ``local`` (default), ``threads``, ``ray`` or ``inline``.
 
     Raises:
         ConfigError: an unknown kind, or an option that does not apply to it.
@@ -572,8 +662,12 @@ def make_executor(kind: str, *, workers: int | None = None, address: str | None 
         return LocalExecutor(workers=workers)
     if kind == "inline":
         return InlineExecutor()
+    if kind == "threads":
+        if address is not None:
+            raise ConfigError("--address applies to --executor ray, not threads")
+        return ThreadExecutor(workers=workers)
     if kind == "ray":
         if workers is not None:
             raise ConfigError("--workers applies to --executor local; Ray uses the cluster's CPUs")
         return RayExecutor(address=address or "auto")
-    raise ConfigError(f"executor must be 'local', 'ray' or 'inline', got {kind!r}")
+    raise ConfigError(f"executor must be 'local', 'threads', 'ray' or 'inline', got {kind!r}")

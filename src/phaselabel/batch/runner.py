@@ -28,7 +28,7 @@ from phaselabel.batch.tasks import (
     StageSink,
 )
 from phaselabel.errors import ConfigError
-from phaselabel.layout import MANIFEST_FILE, RUN_SUMMARY_FILE
+from phaselabel.layout import MANIFEST_FILE, RUN_SUMMARY_FILE, summary_file_name
 from phaselabel.reason.run import ReasonTotals
 
 __all__ = ["BatchSummary", "DatasetJob", "DatasetPlan", "RunSummary", "plan_run", "run_batch"]
@@ -44,7 +44,7 @@ class RunSummary:
     Attributes:
         source: the dataset's name.
         out_dir: the output folder.
-        stage: ``segment`` or ``label``.
+        stage: ``segment``, ``reason`` or ``label``.
         skipped: episodes already finished (not redone without ``force``; ``label`` only).
         done: episodes finished in this run.
         failed: ``(episode index, error)`` of every episode that failed, at any stage.
@@ -140,7 +140,7 @@ def plan_run(jobs: Sequence[DatasetJob], *, force: bool = False, stage: str = "l
     """Read each dataset's finished episodes from its output folder and list what is left.
 
     An episode is finished when its ``streams.json`` is valid (``label``) — with ``force`` nothing is.
-    The ``segment`` stage always redoes every episode.
+    The ``segment`` and ``reason`` stages always redo every episode (model answers come from the cache).
     """
     plans = []
     for job in jobs:
@@ -245,6 +245,7 @@ class _Tally:
             "backend": name,
             "model": model,
             "visual": visual,
+            "repeat": config.repeat,
             **self.totals.to_dict(),
             "vl_calls": self.totals.requests if visual else 0,
             "price_in_per_mtok": rc.price_in_per_mtok,
@@ -327,6 +328,8 @@ def run_batch(
         datasets=tuple(DatasetTarget(source=p.job.source, out_dir=p.job.out_dir) for p in plans), config=config
     )
     summary = BatchSummary(out_dir=out_dir, names=[p.job.name for p in plans])
+    summary_name = summary_file_name(config.stage, config.repeat)
+    runner = executor or LocalExecutor()
     spools: dict[int, TableSpool] = {}
     run_started = time.perf_counter()
 
@@ -347,14 +350,14 @@ def run_batch(
             write_tables(plans[d].job.out_dir, sorted(set(s.done) | set(s.skipped)), spools.get(d))
         if d in spools:
             spools.pop(d).close()  # a run over 227 datasets keeps only a few spools open at once
-        OutputStore(plans[d].job.out_dir).write_json(RUN_SUMMARY_FILE, s.to_dict())
+        OutputStore(plans[d].job.out_dir).write_json(summary_name, s.to_dict())
 
     with ExitStack() as stack:
         for d, left in enumerate(remaining):
             if left == 0:
                 finish(d)
         if n_tasks:
-            for result in (executor or LocalExecutor()).run(context, _tasks(plans), n_tasks=n_tasks, on_stage=on_stage):
+            for result in runner.run(context, _tasks(plans), n_tasks=n_tasks, on_stage=on_stage):
                 d = result.dataset
                 tallies[d].add(result)
                 summary.retried += result.attempts > 1
@@ -366,6 +369,13 @@ def run_batch(
                 if remaining[d] == 0:
                     finish(d)
     summary.datasets = [t.summary for t, left in zip(tallies, remaining, strict=True) if left == 0]
+    stats = runner.limiter_stats if n_tasks else None
+    if stats is not None and config.visual:
+        # the peak is known once the executor has finished: add it to the summaries written above
+        for tally, plan, left in zip(tallies, plans, remaining, strict=True):
+            if left == 0 and tally.summary.reasoning is not None:
+                tally.summary.reasoning["peak_in_flight"] = stats.peak_in_flight
+                OutputStore(plan.job.out_dir).write_json(summary_name, tally.summary.to_dict())
     summary.wall_s = time.perf_counter() - started
     if len(jobs) > 1 or jobs[0].out_dir != out_dir:
         root.write_json(RUN_SUMMARY_FILE, summary.to_dict())

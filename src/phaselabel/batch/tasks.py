@@ -14,6 +14,7 @@ from __future__ import annotations
 import logging
 import os
 import tempfile
+import threading
 import time
 import traceback
 import uuid
@@ -27,18 +28,21 @@ from phaselabel.batch.store import OutputStore
 from phaselabel.batch.tables import episode_table_text
 from phaselabel.config import AggregateConfig, FramesConfig, LabelConfig, ReasonConfig, SegmentConfig
 from phaselabel.datasets.source import EpisodeSource, open_source
+from phaselabel.episode import Episode
 from phaselabel.errors import ConfigError, PhaselabelError
 from phaselabel.evaluate.truth import truth_phase_times, truth_phases
-from phaselabel.export.episode import streams_model, write_labels, write_segmentation
-from phaselabel.layout import STREAMS_FILE, episode_dir
+from phaselabel.export.episode import phases_extra, streams_model, write_labels, write_segmentation
+from phaselabel.export.phases import read_phases, write_phases
+from phaselabel.export.reasoning import write_reasoning
+from phaselabel.layout import PHASES_FILE, STREAMS_FILE, episode_dir, reasoning_file_name
 from phaselabel.pipeline import label
 from phaselabel.reason.backends.base import Backend
 from phaselabel.reason.backends.kinematic import KinematicBackend
 from phaselabel.reason.backends.openai_compat import OpenAICompatBackend
 from phaselabel.reason.cache import ResponseCache
 from phaselabel.reason.limits import RequestLimiter
-from phaselabel.reason.run import ReasonTotals
-from phaselabel.segment.pipeline import segment_episode
+from phaselabel.reason.run import ReasonTotals, reason_episode
+from phaselabel.segment.pipeline import Segmentation, segment_episode
 
 __all__ = [
     "BackendSpec",
@@ -57,7 +61,10 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-Stage = Literal["label", "segment"]
+#: What a task does: ``segment`` (phases.json), ``reason`` (phases.json + reasoning.json, the stability
+#: repeats included) or ``label`` (segment → reason → aggregate → every file).
+Stage = Literal["segment", "reason", "label"]
+STAGES: tuple[Stage, ...] = ("segment", "reason", "label")
 
 #: Datasets a worker process keeps open at once (least recently used ones are closed first).
 SOURCES_PER_WORKER = 4
@@ -178,7 +185,8 @@ class BatchTaskConfig:
     """What every episode task of a run does.
 
     Attributes:
-        stage: ``label`` (segment → reason → aggregate → write) or ``segment`` (``phases.json`` only).
+        stage: ``label`` (segment → reason → aggregate → write), ``reason`` (``phases.json`` and
+            ``reasoning.json``) or ``segment`` (``phases.json`` and figures).
         backend: who answers: a spec built in each worker, or a picklable backend object.
         reason: generation, reliability, limits and prices; the limits hold over all workers together.
         frames: time points and image size.
@@ -186,6 +194,8 @@ class BatchTaskConfig:
         cache_path: the SQLite response cache every worker opens (a local or shared-disk path), or None.
         figures: write figures.
         aggregate: aggregation settings (the gripper-event cut), or None for the defaults.
+        repeat: the repeat index of every model request (``reason``; stability runs ask again with 1, 2, …
+            and write ``reasoning_repeat{K}.json``).
         fault: fault injection for tests, or None.
     """
 
@@ -197,11 +207,14 @@ class BatchTaskConfig:
     cache_path: str | None = None
     figures: bool = True
     aggregate: AggregateConfig | None = None
+    repeat: int = 0
     fault: FaultInjection | None = None
 
     def __post_init__(self) -> None:
-        if self.stage not in ("label", "segment"):
-            raise ConfigError(f"BatchTaskConfig stage must be 'label' or 'segment', got {self.stage!r}")
+        if self.stage not in STAGES:
+            raise ConfigError(f"BatchTaskConfig stage must be one of {', '.join(STAGES)}, got {self.stage!r}")
+        if isinstance(self.repeat, bool) or not isinstance(self.repeat, int) or self.repeat < 0:
+            raise ConfigError(f"BatchTaskConfig repeat must be an integer >= 0, got {self.repeat!r}")
 
     @property
     def reason_config(self) -> ReasonConfig:
@@ -221,7 +234,7 @@ class BatchTaskConfig:
     @property
     def visual(self) -> bool:
         """Whether tasks make VL requests (and so need the shared request limiter)."""
-        return self.stage == "label" and bool(self.backend.visual)
+        return self.stage != "segment" and bool(self.backend.visual)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -338,30 +351,41 @@ class _WorkerState:
         self.sources: OrderedDict[int, EpisodeSource] = OrderedDict()
         self.backend: Backend | None = None
         self.cache: ResponseCache | None = None
+        # tasks of the thread executor share this state; dataset readers are not promised to be thread-safe
+        self._lock = threading.RLock()
+        self._load_lock = threading.Lock()
 
     def source(self, context: RunContext, dataset: int) -> EpisodeSource:
-        if dataset in self.sources:
-            self.sources.move_to_end(dataset)
-            return self.sources[dataset]
-        opened = context.datasets[dataset].source.open()
-        self.sources[dataset] = opened
-        while len(self.sources) > SOURCES_PER_WORKER:
-            _, old = self.sources.popitem(last=False)
-            _close(old)
-        return opened
+        with self._lock:
+            if dataset in self.sources:
+                self.sources.move_to_end(dataset)
+                return self.sources[dataset]
+            opened = context.datasets[dataset].source.open()
+            self.sources[dataset] = opened
+            while len(self.sources) > SOURCES_PER_WORKER:
+                _, old = self.sources.popitem(last=False)
+                _close(old)
+            return opened
+
+    def load(self, source: EpisodeSource, index: int) -> Episode:
+        """Load one episode (one load at a time per process)."""
+        with self._load_lock:
+            return source.load(index)
 
     def backend_for(self, config: BatchTaskConfig) -> Backend:
-        if self.backend is None:
-            spec = config.backend
-            self.backend = spec.build(config.reason_config) if isinstance(spec, BackendSpec) else spec
-        return self.backend
+        with self._lock:
+            if self.backend is None:
+                spec = config.backend
+                self.backend = spec.build(config.reason_config) if isinstance(spec, BackendSpec) else spec
+            return self.backend
 
     def cache_for(self, config: BatchTaskConfig) -> ResponseCache | None:
         if config.cache_path is None or not config.visual:
             return None
-        if self.cache is None:
-            self.cache = ResponseCache(config.cache_path)
-        return self.cache
+        with self._lock:
+            if self.cache is None:
+                self.cache = ResponseCache(config.cache_path)
+            return self.cache
 
     def close(self) -> None:
         for opened in self.sources.values():
@@ -387,21 +411,26 @@ def _close(obj: object) -> None:
 _STATE: _WorkerState | None = None
 
 
+_STATE_LOCK = threading.Lock()
+
+
 def _state(context: RunContext) -> _WorkerState:
     global _STATE
-    if _STATE is None or _STATE.run_id != context.run_id:
-        if _STATE is not None:
-            _STATE.close()
-        _STATE = _WorkerState(context.run_id)
-    return _STATE
+    with _STATE_LOCK:
+        if _STATE is None or _STATE.run_id != context.run_id:
+            if _STATE is not None:
+                _STATE.close()
+            _STATE = _WorkerState(context.run_id)
+        return _STATE
 
 
 def close_worker_state() -> None:
     """Close what this process keeps open for tasks (sources, backend, cache); the next task reopens them."""
     global _STATE
-    if _STATE is not None:
-        _STATE.close()
-        _STATE = None
+    with _STATE_LOCK:
+        if _STATE is not None:
+            _STATE.close()
+            _STATE = None
 
 
 def _maybe_die(fault: FaultInjection | None, task: EpisodeTask) -> None:
@@ -416,10 +445,12 @@ def _maybe_die(fault: FaultInjection | None, task: EpisodeTask) -> None:
     os._exit(fault.exit_code)
 
 
-def _segment_task(source: EpisodeSource, task: EpisodeTask, cfg: BatchTaskConfig, out_dir: Path) -> EpisodeResult:
+def _segment_task(
+    source: EpisodeSource, task: EpisodeTask, cfg: BatchTaskConfig, state: _WorkerState, out_dir: Path
+) -> EpisodeResult:
     """Load and segment one episode; write ``phases.json``, ``truth.json`` (synthetic) and figures."""
     seg_cfg = cfg.segment or SegmentConfig()
-    episode = source.load(task.index)
+    episode = state.load(source, task.index)
     try:
         seg = segment_episode(episode, seg_cfg)
         truth = source.truth(task.index)
@@ -437,6 +468,69 @@ def _segment_task(source: EpisodeSource, task: EpisodeTask, cfg: BatchTaskConfig
         episode.close()
     return EpisodeResult(
         dataset=task.dataset, index=task.index, ok=True, phases=len(seg.phases), events=len(seg.events)
+    )
+
+
+def _phases_match(path: Path, seg: Segmentation) -> bool:
+    """Whether the ``phases.json`` at ``path`` describes the phases of ``seg``."""
+    try:
+        old = read_phases(path)
+    except PhaselabelError:
+        return False
+    return [(p.start_frame, p.end_frame, p.label) for p in old.phases] == [
+        (p.start_frame, p.end_frame, p.label) for p in seg.phases
+    ]
+
+
+def _reason_task(
+    source: EpisodeSource,
+    task: EpisodeTask,
+    cfg: BatchTaskConfig,
+    state: _WorkerState,
+    limiter: RequestLimiter,
+    out_dir: Path,
+    report: StageSink | None,
+) -> EpisodeResult:
+    """Segment and reason one episode; write ``phases.json`` (when missing or stale) and its reasoning file."""
+    folder = episode_dir(out_dir, task.index)
+    backend = state.backend_for(cfg)
+    config = cfg.label_config
+
+    def sink(stage: str, n: int) -> None:
+        if report is not None:
+            report(StageEvent(task.dataset, task.index, stage, n))
+
+    episode = state.load(source, task.index)
+    try:
+        seg = segment_episode(episode, config.segment)
+        phases_path = folder / PHASES_FILE
+        if not (phases_path.exists() and _phases_match(phases_path, seg)):
+            if phases_path.exists():
+                log.warning("%s: its phases differ from this segmentation; rewriting it to match", phases_path)
+            write_phases(phases_path, seg, extra=phases_extra(source.name, episode))
+        sink("segment", len(seg.phases))
+        reasoning = reason_episode(
+            episode,
+            seg,
+            backend,
+            config=config.reason,
+            frames=config.frames,
+            cache=state.cache_for(cfg),
+            limiter=limiter,
+            repeat=cfg.repeat,
+            on_phase=lambda _record: sink("phase", 1),
+        )
+        write_reasoning(folder / reasoning_file_name(cfg.repeat), reasoning, extra={"source": source.name})
+    finally:
+        episode.close()
+    return EpisodeResult(
+        dataset=task.dataset,
+        index=task.index,
+        ok=True,
+        phases=len(seg.phases),
+        events=len(seg.events),
+        reasoning=reasoning.totals,
+        answered_by=(backend.name, backend.model, bool(backend.visual)),
     )
 
 
@@ -460,7 +554,7 @@ def _label_task(
         if report is not None:
             report(StageEvent(task.dataset, task.index, stage, n))
 
-    episode = source.load(task.index)
+    episode = state.load(source, task.index)
     try:
         labels = label(
             episode,
@@ -498,7 +592,9 @@ def _run(
     state = _state(context)
     source = state.source(context, task.dataset)
     if cfg.stage == "segment":
-        return _segment_task(source, task, cfg, out_dir)
+        return _segment_task(source, task, cfg, state, out_dir)
+    if cfg.stage == "reason":
+        return _reason_task(source, task, cfg, state, limiter, out_dir, report)
     return _label_task(source, task, cfg, state, limiter, out_dir, report)
 
 

@@ -13,7 +13,7 @@ from phaselabel.evaluate.boundaries import (
 )
 from phaselabel.evaluate.compare import CompareConfig, CompareReport, class_accuracy, compare_labels
 from phaselabel.evaluate.review_stats import BootstrapConfig, ReviewStats, load_review, review_stats
-from phaselabel.evaluate.stability import StabilityConfig, StabilityReport, run_stability, stability_from_dir
+from phaselabel.evaluate.stability import StabilityConfig, StabilityReport, stability_from_dir
 
 __all__ = [
     "BootstrapConfig",
@@ -32,6 +32,5 @@ __all__ = [
     "load_review",
     "phase_boundaries",
     "review_stats",
-    "run_stability",
     "stability_from_dir",
 ]

@@ -25,9 +25,9 @@ import csv
 import io
 import os
 from collections.abc import Hashable, Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import Any, Literal
 
 from phaselabel._shared.atomic import atomic_write_json, atomic_write_text
 from phaselabel.aggregate.lexicon import canonical_class
@@ -38,13 +38,6 @@ from phaselabel.export.tables import format_table
 from phaselabel.layout import episode_dir, reasoning_file_name
 from phaselabel.reason.schema import PhaseAnswer
 
-if TYPE_CHECKING:
-    from phaselabel.config import FramesConfig, ReasonConfig, SegmentConfig
-    from phaselabel.datasets.source import EpisodeSource
-    from phaselabel.reason.backends.base import Backend
-    from phaselabel.reason.cache import ResponseCache
-    from phaselabel.reason.run import ReasonProgress, ReasonSummary
-
 __all__ = [
     "FIELDS",
     "PAPER_FIELDS",
@@ -54,7 +47,6 @@ __all__ = [
     "StabilityReport",
     "answer_fields",
     "classify",
-    "run_stability",
     "stability_counts",
     "stability_from_dir",
     "write_stability",
@@ -349,7 +341,7 @@ def stability_from_dir(
     """Count agreement from the ``reasoning_repeat{K}.json`` files (K = 1..R) of every episode folder.
 
     Args:
-        out_dir: the folder ``reason --repeat K`` (or :func:`run_stability`) wrote.
+        out_dir: the folder ``reason --repeat K`` (or :func:`phaselabel.run.run_stability`) wrote.
         indices: only these episodes (default: every ``episode_XXXXXX`` folder).
         config: repeats and the base-target rule.
 
@@ -396,62 +388,6 @@ def stability_from_dir(
         detail = "; ".join(f"episode {i}: {w}" for i, w in sorted(failed.items())) or "no episode folders"
         raise PhaselabelError(f"{root}: no episode has every stability repeat ({detail})")
     return StabilityReport(repeats=cfg.repeat_indices, episodes=episodes, failed=failed)
-
-
-def run_stability(
-    source: EpisodeSource,
-    out_dir: str | os.PathLike[str],
-    *,
-    indices: Sequence[int],
-    backend: Backend,
-    config: StabilityConfig | None = None,
-    reason_config: ReasonConfig | None = None,
-    frames: FramesConfig | None = None,
-    seg_config: SegmentConfig | None = None,
-    cache: ResponseCache | None = None,
-    progress: ReasonProgress | None = None,
-) -> tuple[StabilityReport, list[ReasonSummary]]:
-    """Reason the selected episodes R times with identical inputs (repeat indices 1..R), then count agreement.
-
-    Every repeat reasons again (existing ``reasoning_repeat{K}.json`` files are overwritten); only the
-    response cache may answer, and only a request identical to one already asked with the same repeat.
-
-    Args:
-        source: the dataset.
-        out_dir: output folder (``episode_XXXXXX/reasoning_repeat{K}.json`` per repeat).
-        indices: the episodes.
-        backend: who answers.
-        config: repeats and the base-target rule.
-        reason_config: generation, limits, prices.
-        frames: time points and image size.
-        seg_config: segmentation settings (the same for every repeat).
-        cache: the response cache, or None.
-        progress: progress reports.
-
-    Returns:
-        The agreement counts and each repeat's reasoning summary.
-    """
-    from phaselabel.reason.run import reason_dataset
-
-    cfg = config or StabilityConfig()
-    summaries = [
-        reason_dataset(
-            source,
-            Path(out_dir),
-            indices=indices,
-            backend=backend,
-            config=reason_config,
-            frames=frames,
-            seg_config=seg_config,
-            cache=cache,
-            repeat=k,
-            progress=progress,
-        )
-        for k in cfg.repeat_indices
-    ]
-    failed_runs = {o.index: f"repeat {s.repeat}: {o.error}" for s in summaries for o in s.failed}
-    report = stability_from_dir(out_dir, indices=[i for i in indices if i not in failed_runs], config=cfg)
-    return replace(report, failed={**failed_runs, **report.failed}), summaries
 
 
 def write_stability(report: StabilityReport, out_dir: str | os.PathLike[str]) -> list[Path]:

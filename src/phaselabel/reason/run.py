@@ -1,4 +1,4 @@
-"""Phase-localised reasoning of episodes and datasets (SPEC §3): order, cache, limits, retries, fallback.
+"""Phase-localised reasoning of one episode (SPEC §3): order, cache, limits, retries, fallback.
 
 * :func:`reason_episode` describes the phases of one episode strictly in chronological order; each
   request carries the previous phase's final answer. A visual backend gets the phase's JPEG
@@ -7,43 +7,33 @@
   asked again with its validation error, and a phase that still fails gets the kinematic answer
   (provenance ``vl_failed``) while the run goes on. Only valid answers are cached, so an interrupted
   episode resumes without repeating a paid call.
-* :func:`reason_dataset` runs episodes concurrently (one thread each, all sharing one limiter),
-  writes ``DIR/episode_{index:06d}/reasoning.json`` next to ``phases.json`` and
-  ``DIR/reason_summary.json``; one bad episode is recorded and the run goes on.
+
+Whole datasets are reasoned by the batch runner's ``reason`` stage (:func:`phaselabel.run.reason_dataset`),
+which writes the files; nothing here touches the disk.
 """
 
 from __future__ import annotations
 
 import logging
-import threading
 import time
-import traceback
 from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field, replace
 from functools import partial
-from pathlib import Path
-from typing import Any, Literal, Protocol
+from typing import Any, Literal
 
-from phaselabel._shared.atomic import atomic_write_json
-from phaselabel._version import __version__
-from phaselabel.config import FramesConfig, ReasonConfig, SegmentConfig
-from phaselabel.datasets.source import EpisodeSource
+from phaselabel.config import FramesConfig, ReasonConfig
 from phaselabel.episode import Episode
-from phaselabel.errors import PhaselabelError, VideoError
-from phaselabel.export.phases import read_phases, write_phases
-from phaselabel.export.reasoning import write_reasoning
-from phaselabel.layout import reason_summary_file_name, reasoning_file_name
+from phaselabel.errors import VideoError
 from phaselabel.reason.backends.base import Backend, BackendError, BackendReply, PhaseRequest
 from phaselabel.reason.backends.kinematic import kinematic_answer
-from phaselabel.reason.cache import CacheStats, ResponseCache
+from phaselabel.reason.cache import ResponseCache
 from phaselabel.reason.evidence import PhaseEvidence, build_evidence
 from phaselabel.reason.limits import RequestLimiter
 from phaselabel.reason.prompt import build_request
 from phaselabel.reason.retry import call_with_retries
 from phaselabel.reason.schema import AnswerError, PhaseAnswer, parse_answer
-from phaselabel.segment.pipeline import Segmentation, segment_episode
+from phaselabel.segment.pipeline import Segmentation
 from phaselabel.video import phase_triptychs
 
 __all__ = [
@@ -51,11 +41,7 @@ __all__ = [
     "CallRecord",
     "EpisodeReasoning",
     "PhaseReasoning",
-    "ReasonOutcome",
-    "ReasonProgress",
-    "ReasonSummary",
     "ReasonTotals",
-    "reason_dataset",
     "reason_episode",
 ]
 
@@ -481,301 +467,3 @@ def reason_episode(
         params=params,
         phases=tuple(records),
     )
-
-
-# ---------------------------------------------------------------------------------------------- datasets
-@dataclass(frozen=True, kw_only=True)
-class ReasonOutcome:
-    """What happened to one episode of a dataset run.
-
-    Attributes:
-        index: the episode index.
-        ok: whether ``reasoning.json`` was written.
-        totals: phases, calls, cache hits, fallbacks and tokens (on failure: of the phases before it).
-        files: files written, relative to the run's output folder.
-        wall_s: wall time of the episode, seconds.
-        error: the error message on failure.
-    """
-
-    index: int
-    ok: bool
-    totals: ReasonTotals = field(default_factory=ReasonTotals)
-    files: tuple[str, ...] = ()
-    wall_s: float = 0.0
-    error: str | None = None
-
-    def to_dict(self) -> dict[str, object]:
-        """JSON-ready dict (an ``episodes[]`` entry of ``reason_summary.json``)."""
-        return {
-            "episode_index": self.index,
-            "ok": self.ok,
-            **self.totals.to_dict(),
-            "wall_s": round(self.wall_s, 3),
-            "files": list(self.files),
-            "error": self.error,
-        }
-
-
-class ReasonProgress(Protocol):
-    """Progress reports of :func:`reason_dataset`; called from the worker threads."""
-
-    def episode_started(self, index: int, n_phases: int) -> None:
-        """An episode is segmented and its ``n_phases`` phases are about to be reasoned."""
-        ...
-
-    def phase_done(self, index: int, record: PhaseReasoning) -> None:
-        """A phase of episode ``index`` has its final answer."""
-        ...
-
-    def episode_done(self, outcome: ReasonOutcome) -> None:
-        """An episode finished (or failed)."""
-        ...
-
-
-@dataclass
-class ReasonSummary:
-    """Episodes, calls, cache hits, fallbacks, tokens and cost of one :func:`reason_dataset` run.
-
-    Attributes:
-        source: the dataset's name.
-        out_dir: the output folder.
-        backend: the backend's name.
-        model: the model name.
-        visual: whether the backend looks at images.
-        repeat: the repeat index.
-        config: the reasoning settings (prices, limits).
-        outcomes: one per episode, in the order of the selection.
-        wall_s: wall time of the run, seconds.
-        peak_in_flight: most requests that were in flight at once.
-        cache: the cache's statistics at the end (None without a cache).
-    """
-
-    source: str
-    out_dir: str
-    backend: str
-    model: str
-    visual: bool
-    repeat: int
-    config: ReasonConfig
-    outcomes: list[ReasonOutcome] = field(default_factory=list)
-    wall_s: float = 0.0
-    peak_in_flight: int = 0
-    cache: CacheStats | None = None
-
-    @property
-    def done(self) -> list[ReasonOutcome]:
-        """Outcomes of the episodes that were written."""
-        return [o for o in self.outcomes if o.ok]
-
-    @property
-    def failed(self) -> list[ReasonOutcome]:
-        """Outcomes of failed episodes."""
-        return [o for o in self.outcomes if not o.ok]
-
-    @property
-    def totals(self) -> ReasonTotals:
-        """Phases of the written episodes; calls, cache hits, fallbacks and tokens of every episode (failed too)."""
-        total = sum((o.totals for o in self.outcomes), ReasonTotals())
-        return replace(total, phases=sum(o.totals.phases for o in self.done))
-
-    @property
-    def estimated_cost(self) -> float:
-        """Tokens priced with ``config.price_in_per_mtok`` / ``price_out_per_mtok`` (per million tokens)."""
-        return self.totals.cost(self.config)
-
-    def to_dict(self) -> dict[str, object]:
-        """JSON-ready summary (``reason_summary.json``)."""
-        totals = self.totals
-        return {
-            "schema_version": 1,
-            "generator": f"phaselabel {__version__}",
-            "source": self.source,
-            "backend": self.backend,
-            "model": self.model,
-            "visual": self.visual,
-            "repeat": self.repeat,
-            "episodes_done": len(self.done),
-            "episodes_failed": len(self.failed),
-            "failures": [{"episode_index": o.index, "error": o.error} for o in self.failed],
-            **totals.to_dict(),
-            "vl_calls": totals.requests if self.visual else 0,
-            "price_in_per_mtok": self.config.price_in_per_mtok,
-            "price_out_per_mtok": self.config.price_out_per_mtok,
-            "estimated_cost": round(totals.cost(self.config), 6),
-            "wall_s": round(self.wall_s, 3),
-            "max_in_flight": self.config.max_in_flight,
-            "peak_in_flight": self.peak_in_flight,
-            "requests_per_minute": self.config.requests_per_minute,
-            "cache": None if self.cache is None else self.cache.to_dict(),
-            "episodes": [o.to_dict() for o in self.outcomes],
-        }
-
-
-class _Stopped(Exception):
-    """The run was interrupted; the episode stops after its current phase."""
-
-
-def _ensure_phases(folder: Path, seg: Segmentation, source: EpisodeSource, episode: Episode) -> Path | None:
-    """Write ``phases.json`` when it is missing or describes other phases; returns the path when written."""
-    path = folder / "phases.json"
-    if path.exists():
-        try:
-            old = read_phases(path)
-            same = [(p.start_frame, p.end_frame, p.label) for p in old.phases] == [
-                (p.start_frame, p.end_frame, p.label) for p in seg.phases
-            ]
-        except PhaselabelError:
-            same = False
-        if same:
-            return None
-        log.warning("%s: its phases differ from this segmentation; rewriting it to match reasoning.json", path)
-    extra: dict[str, object] = {
-        "source": source.name,
-        "episode_source": episode.source,
-        "repairs": list(episode.repairs),
-    }
-    return write_phases(path, seg, extra=extra)
-
-
-def reason_dataset(
-    source: EpisodeSource,
-    out_dir: str | Path,
-    *,
-    indices: Sequence[int],
-    backend: Backend,
-    config: ReasonConfig | None = None,
-    frames: FramesConfig | None = None,
-    seg_config: SegmentConfig | None = None,
-    cache: ResponseCache | None = None,
-    repeat: int = 0,
-    max_workers: int | None = None,
-    progress: ReasonProgress | None = None,
-    limiter: RequestLimiter | None = None,
-) -> ReasonSummary:
-    """Segment and reason the selected episodes concurrently; one bad episode is recorded and the run goes on.
-
-    Per episode: load, segment, write ``phases.json`` when missing (or when it no longer matches),
-    reason (:func:`reason_episode`), write ``reasoning.json`` (``reasoning_repeat{K}.json`` for a
-    repeat index K > 0) atomically. At the end ``DIR/reason_summary.json`` (``reason_summary_repeat{K}.json``).
-
-    Args:
-        source: the dataset.
-        out_dir: the output folder (``DIR/episode_{index:06d}/``).
-        indices: the episodes, in order.
-        backend: who answers (shared by every worker; it must be thread-safe).
-        config: generation, reliability, limits and prices.
-        frames: time points and image size.
-        seg_config: segmentation settings.
-        cache: the response cache, or None.
-        repeat: the repeat index of every request.
-        max_workers: episodes reasoned at once; default twice ``config.max_in_flight`` (so that the
-            in-flight slots stay busy while other episodes load, segment and render images).
-        progress: progress reports (called from worker threads).
-        limiter: the request limiter; default one from ``config.max_in_flight`` and
-            ``config.requests_per_minute``.
-
-    Returns:
-        The run's summary (also written as ``reason_summary.json``).
-    """
-    cfg = config or ReasonConfig()
-    frames_cfg = frames or FramesConfig()
-    seg_cfg = seg_config or SegmentConfig()
-    lim = limiter or RequestLimiter(cfg.max_in_flight, cfg.requests_per_minute)
-    workers = max_workers if max_workers is not None else 2 * cfg.max_in_flight
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"max_workers must be an integer >= 1, got {max_workers!r}")
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    name = reasoning_file_name(repeat)
-    load_lock = threading.Lock()  # dataset readers are not promised to be thread-safe
-    stop = threading.Event()
-
-    def one(index: int) -> ReasonOutcome:
-        started = time.perf_counter()
-        records: list[PhaseReasoning] = []
-
-        def fail(error: str) -> ReasonOutcome:
-            totals = ReasonTotals.of(records)
-            return ReasonOutcome(
-                index=index, ok=False, totals=totals, error=error, wall_s=time.perf_counter() - started
-            )
-
-        def on_phase(record: PhaseReasoning) -> None:
-            records.append(record)
-            if progress is not None:
-                progress.phase_done(index, record)
-            if stop.is_set():
-                raise _Stopped("interrupted")
-
-        episode: Episode | None = None
-        try:
-            with load_lock:
-                episode = source.load(index)
-            seg = segment_episode(episode, seg_cfg)
-            folder = out / f"episode_{index:06d}"
-            written = [p for p in (_ensure_phases(folder, seg, source, episode),) if p is not None]
-            if progress is not None:
-                progress.episode_started(index, len(seg.phases))
-            result = reason_episode(
-                episode,
-                seg,
-                backend,
-                config=cfg,
-                frames=frames_cfg,
-                cache=cache,
-                limiter=lim,
-                repeat=repeat,
-                on_phase=on_phase,
-            )
-            written.append(write_reasoning(folder / name, result, extra={"source": source.name}))
-            return ReasonOutcome(
-                index=index,
-                totals=ReasonTotals.of(records),
-                ok=True,
-                files=tuple(str(p.relative_to(out)) for p in written),
-                wall_s=time.perf_counter() - started,
-            )
-        except _Stopped:
-            return fail("interrupted")
-        except PhaselabelError as exc:
-            log.error("episode %d failed: %s", index, exc)
-            return fail(str(exc))
-        except Exception as exc:
-            log.error("episode %d failed unexpectedly:\n%s", index, traceback.format_exc())
-            return fail(f"{type(exc).__name__}: {exc}")
-        finally:
-            if episode is not None:
-                episode.close()
-
-    summary = ReasonSummary(
-        source=source.name,
-        out_dir=str(out),
-        backend=backend.name,
-        model=backend.model,
-        visual=backend.visual,
-        repeat=repeat,
-        config=cfg,
-    )
-    started = time.perf_counter()
-    results: dict[int, ReasonOutcome] = {}
-    pool = ThreadPoolExecutor(max_workers=max(1, min(workers, len(indices))), thread_name_prefix="reason")
-    try:
-        pending: set[Future[ReasonOutcome]] = {pool.submit(one, i) for i in indices}
-        while pending:
-            finished, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
-            for fut in finished:
-                outcome = fut.result()
-                results[outcome.index] = outcome
-                if progress is not None:
-                    progress.episode_done(outcome)
-    except BaseException:
-        stop.set()  # running episodes stop after their current phase; queued ones never start
-        pool.shutdown(wait=True, cancel_futures=True)
-        raise
-    pool.shutdown(wait=True)
-    summary.outcomes = [results[i] for i in indices]
-    summary.wall_s = time.perf_counter() - started
-    summary.peak_in_flight = lim.stats().peak_in_flight
-    summary.cache = cache.stats() if cache is not None else None
-    atomic_write_json(out / reason_summary_file_name(repeat), summary.to_dict())
-    return summary
