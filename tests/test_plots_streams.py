@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from phaselabel import plots
-from phaselabel.aggregate import aggregate_streams
+from phaselabel.aggregate import aggregate
 from phaselabel.aggregate.rows import StreamRow
 from phaselabel.datasets.synthetic import generate
 from phaselabel.episode import Episode
@@ -18,6 +18,7 @@ from phaselabel.reason.evidence import build_evidence
 from phaselabel.reason.schema import PhaseAnswer
 from phaselabel.segment import segment_episode
 from phaselabel.segment.pipeline import Phase
+from support.answered import answered
 
 pytest.importorskip("matplotlib")
 
@@ -42,8 +43,8 @@ def _labelled(scenario: str) -> _Labelled:
     for ev in build_evidence(ep, seg):
         prev = kinematic_answer(replace(ev, previous=prev))
         answers.append(prev)
-    streams = aggregate_streams(
-        seg.phases, answers, [["kinematic"]] * len(answers), seg.events, timestamps=ep.timestamps, fps=ep.fps
+    streams = aggregate(
+        answered(seg.phases, answers, [["kinematic"]] * len(answers)), seg.events, timestamps=ep.timestamps, fps=ep.fps
     )
     return _Labelled(ep, list(seg.phases), answers, streams)
 

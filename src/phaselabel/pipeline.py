@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 from phaselabel.aggregate.rows import StreamRow
-from phaselabel.aggregate.streams import AggregationReport, aggregate
+from phaselabel.aggregate.streams import AggregationReport, AnsweredPhase, aggregate
 from phaselabel.config import LabelConfig
 from phaselabel.episode import Episode
 from phaselabel.reason.backends.base import Backend
@@ -132,10 +132,9 @@ def label(
         repeat=repeat,
         on_phase=None if on_stage is None else (lambda _record: on_stage("phase", 1)),
     )
+    answered = [AnsweredPhase(p, r.answer, r.provenance) for p, r in zip(seg.phases, reasoning.phases, strict=True)]
     result = aggregate(
-        seg.phases,
-        [p.answer for p in reasoning.phases],
-        [p.provenance for p in reasoning.phases],
+        answered,
         seg.events,
         timestamps=episode.timestamps,
         fps=episode.fps,

@@ -14,6 +14,7 @@ from phaselabel.config import AggregateConfig
 from phaselabel.reason.schema import ArmAnswer, Holding, PhaseAnswer
 from phaselabel.segment.gripper import GripperEvent
 from phaselabel.segment.pipeline import Phase
+from support.answered import answered
 
 FPS = 10.0
 SPEC_ONLY = AggregateConfig(split_at_events=False)
@@ -58,7 +59,9 @@ def _episode(
 def _run(left: Sequence[tuple[str, str | None, str]], grips: Sequence[tuple[int, str]] = ()) -> Aggregation:
     phases, answers, events = _episode(left, grips)
     ts = np.arange(len(phases) * N) / FPS
-    return aggregate(phases, answers, [["vl"]] * len(phases), events, timestamps=ts, fps=FPS, config=SPEC_ONLY)
+    return aggregate(
+        answered(phases, answers, [["vl"]] * len(phases)), events, timestamps=ts, fps=FPS, config=SPEC_ONLY
+    )
 
 
 def _left(agg: Aggregation) -> list[tuple[str, tuple[int, ...], tuple[str, ...]]]:
@@ -166,6 +169,8 @@ def test_r4_without_opening_release_becomes_hold() -> None:
 def test_r4_ignores_the_other_arms_opening() -> None:
     phases, answers, _ = _episode([("hold", "cup", "STABLE"), ("release", "cup", "RELEASE"), ("hold", "cup", "STABLE")])
     events = [GripperEvent(arm="right", kind="open", frame=15, t_s=1.5)]
-    agg = aggregate(phases, answers, [["vl"]] * 3, events, timestamps=np.arange(30) / FPS, fps=FPS, config=SPEC_ONLY)
+    agg = aggregate(
+        answered(phases, answers, [["vl"]] * 3), events, timestamps=np.arange(30) / FPS, fps=FPS, config=SPEC_ONLY
+    )
     assert [r.kind for r in agg.streams["left"]] == ["hold"]
     assert agg.streams["left"][0].gripper_events == ()

@@ -17,6 +17,7 @@ from phaselabel.config import AggregateConfig
 from phaselabel.reason.schema import ArmAnswer, Holding, PhaseAnswer
 from phaselabel.segment.gripper import GripperEvent
 from phaselabel.segment.pipeline import Phase
+from support.answered import answered
 
 FPS = 10.0
 
@@ -79,7 +80,7 @@ def _rows(
     phases = [_phase(i, lo, hi, events, state) for i, (lo, hi, state) in enumerate(spans)]
     n = spans[-1][1]
     agg = aggregate(
-        phases, answers, [["vl"]] * len(phases), events, timestamps=np.arange(n) / FPS, fps=FPS, config=config
+        answered(phases, answers, [["vl"]] * len(phases)), events, timestamps=np.arange(n) / FPS, fps=FPS, config=config
     )
     return [(r.kind, r.start_frame, r.end_frame, r.verb, r.provenance) for r in agg.streams["left"]]
 

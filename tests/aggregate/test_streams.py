@@ -11,13 +11,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from phaselabel.aggregate.rows import ARM_KINDS, STREAMS, StreamRow
-from phaselabel.aggregate.streams import aggregate, aggregate_streams, check_cover
+from phaselabel.aggregate.streams import aggregate, check_cover
 from phaselabel.datasets.synthetic import SyntheticEpisode, generate
 from phaselabel.reason.backends.kinematic import kinematic_answer
 from phaselabel.reason.evidence import build_evidence
 from phaselabel.reason.schema import EVENTS, UNNAMED_OBJECT, ArmAnswer, Holding, PhaseAnswer
 from phaselabel.segment.gripper import GripperEvent
 from phaselabel.segment.pipeline import Phase, segment_episode
+from support.answered import answered
 
 FPS = 10.0
 VERBS = [
@@ -85,7 +86,7 @@ def test_rows_cover_and_partition(
         (GripperEvent(arm=a, kind=k, frame=min(int(u * lo), lo - 1), t_s=0.0) for a, k, u in grips),  # type: ignore[arg-type]
         key=lambda e: e.frame,
     )
-    agg = aggregate(phases, answers, [["vl"]] * len(phases), events, timestamps=np.arange(lo) / FPS, fps=FPS)
+    agg = aggregate(answered(phases, answers, [["vl"]] * len(phases)), events, timestamps=np.arange(lo) / FPS, fps=FPS)
     assert set(agg.streams) == set(STREAMS)
     for stream, rows in agg.streams.items():
         check_cover(rows, lo)
@@ -114,7 +115,9 @@ def test_unknown_verbs_are_counted_and_marked() -> None:
         _answer(odd, _idle()),
         _answer(_idle(), ArmAnswer(verb="xyzzy", object=None, contact=False, event="STABLE")),
     ]
-    agg = aggregate(phases, answers, [["vl"], ["vl_failed", "kinematic"]], [], timestamps=np.arange(10) / FPS, fps=FPS)
+    agg = aggregate(
+        answered(phases, answers, [["vl"], ["vl_failed", "kinematic"]]), [], timestamps=np.arange(10) / FPS, fps=FPS
+    )
     assert agg.report.unknown_verbs == {"frobnicates": 1, "xyzzy": 1}  # unknown words are left as written
     assert agg.report.n_unknown == 2
     left = agg.streams["left"]
@@ -138,7 +141,9 @@ def test_base_stream_merges_and_faces() -> None:
     ]
     navs = [None, "forward 1.2 m", "forward 0.4 m", "turn left 45°", "turn left 45°", None]
     answers = [_answer(_idle(), _idle(), nav) for nav in navs]
-    streams = aggregate_streams(phases, answers, [["kinematic"]] * 6, [], timestamps=np.arange(30) / FPS, fps=FPS)
+    streams = aggregate(
+        answered(phases, answers, [["kinematic"]] * 6), [], timestamps=np.arange(30) / FPS, fps=FPS
+    ).streams
     base = streams["base"]
     assert [(r.kind, r.direction, r.phase_ids, r.extra["facing_deg"]) for r in base] == [
         ("idle", None, (0,), 0.0),
@@ -154,7 +159,9 @@ def test_base_stream_merges_and_faces() -> None:
 def test_base_destinations_stay_apart() -> None:
     phases = [_phase(0, 0, 5, True), _phase(1, 5, 10, True)]
     answers = [_answer(_idle(), _idle(), "to the table"), _answer(_idle(), _idle(), "to the sink")]
-    base = aggregate_streams(phases, answers, [["vl"]] * 2, [], timestamps=np.arange(10) / FPS, fps=FPS)["base"]
+    base = aggregate(answered(phases, answers, [["vl"]] * 2), [], timestamps=np.arange(10) / FPS, fps=FPS).streams[
+        "base"
+    ]
     assert [(r.kind, r.direction, r.object) for r in base] == [
         ("navigate", "forward", "table"),
         ("navigate", "forward", "sink"),
@@ -165,14 +172,12 @@ def test_invalid_inputs() -> None:
     phases = [_phase(0, 0, 5), _phase(1, 5, 10)]
     answers = [_answer(_idle(), _idle())] * 2
     ts = np.arange(10) / FPS
-    with pytest.raises(ValueError, match="one answer"):
-        aggregate(phases, answers[:1], [["vl"]] * 2, [], timestamps=ts, fps=FPS)
     with pytest.raises(ValueError, match="episode end"):
-        aggregate(phases, answers, [["vl"]] * 2, [], timestamps=np.arange(12) / FPS, fps=FPS)
+        aggregate(answered(phases, answers, [["vl"]] * 2), [], timestamps=np.arange(12) / FPS, fps=FPS)
     with pytest.raises(ValueError, match="does not start"):
-        aggregate([phases[1], phases[0]], answers, [["vl"]] * 2, [], timestamps=ts, fps=FPS)
+        aggregate(answered([phases[1], phases[0]], answers, [["vl"]] * 2), [], timestamps=ts, fps=FPS)
     with pytest.raises(ValueError, match="non-empty"):
-        aggregate(phases, answers, [["vl"]] * 2, [], timestamps=np.array([]), fps=FPS)
+        aggregate(answered(phases, answers, [["vl"]] * 2), [], timestamps=np.array([]), fps=FPS)
 
 
 def test_check_cover() -> None:
@@ -202,7 +207,7 @@ def _accuracy(syn: SyntheticEpisode) -> tuple[int, int, int]:
         prev = kinematic_answer(replace(ev, previous=prev))
         answers.append(prev)
     agg = aggregate(
-        seg.phases, answers, [["kinematic"]] * len(answers), seg.events, timestamps=ep.timestamps, fps=ep.fps
+        answered(seg.phases, answers, [["kinematic"]] * len(answers)), seg.events, timestamps=ep.timestamps, fps=ep.fps
     )
     assert agg.report.n_unknown == 0
     ts = ep.timestamps

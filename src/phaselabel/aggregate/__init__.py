@@ -4,16 +4,16 @@ from __future__ import annotations
 
 from phaselabel.aggregate.lexicon import base_class, canonical_class, normalise_verb
 from phaselabel.aggregate.rows import ARM_KINDS, STREAMS, StreamRow
-from phaselabel.aggregate.streams import Aggregation, AggregationReport, aggregate, aggregate_streams
+from phaselabel.aggregate.streams import Aggregation, AggregationReport, AnsweredPhase, aggregate
 
 __all__ = [
     "ARM_KINDS",
     "STREAMS",
     "Aggregation",
     "AggregationReport",
+    "AnsweredPhase",
     "StreamRow",
     "aggregate",
-    "aggregate_streams",
     "base_class",
     "canonical_class",
     "normalise_verb",

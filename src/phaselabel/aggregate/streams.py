@@ -52,10 +52,10 @@ from phaselabel.segment.pipeline import Phase
 __all__ = [
     "Aggregation",
     "AggregationReport",
+    "AnsweredPhase",
     "aggregate",
     "aggregate_arm",
     "aggregate_base",
-    "aggregate_streams",
     "check_cover",
     "raw_class",
 ]
@@ -118,14 +118,7 @@ def _times(timestamps: ArrayLike, fps: float) -> FloatArray:
     return out
 
 
-def _validate(
-    phases: Sequence[Phase], answers: Sequence[PhaseAnswer], provenance: Sequence[Sequence[str]], n: int
-) -> None:
-    if not (len(phases) == len(answers) == len(provenance)):
-        raise ValueError(
-            f"need one answer and one provenance per phase: {len(phases)} phases, {len(answers)} answers, "
-            f"{len(provenance)} provenance lists"
-        )
+def _validate(phases: Sequence[Phase], n: int) -> None:
     problem = _cover_problem([(f"phase {p.index}", p.start_frame, p.end_frame) for p in phases], n)
     if problem:
         raise ValueError(problem)
@@ -252,22 +245,33 @@ def aggregate_base(
     return merge_base(rows, counts)
 
 
+@dataclass(frozen=True)
+class AnsweredPhase:
+    """One phase with the answer that describes it: the unit the aggregation reads.
+
+    Attributes:
+        phase: the kinematic phase.
+        answer: its answer (from a model, the cache or the kinematic reasoner).
+        provenance: how the answer was obtained (``kinematic``, ``vl``, ``vl_failed``, …).
+    """
+
+    phase: Phase
+    answer: PhaseAnswer
+    provenance: tuple[str, ...] = ()
+
+
 def aggregate(
-    phases: Sequence[Phase],
-    answers: Sequence[PhaseAnswer],
-    provenance: Sequence[Sequence[str]],
+    answered: Sequence[AnsweredPhase],
     events: Sequence[GripperEvent],
     *,
     timestamps: ArrayLike,
     fps: float,
     config: AggregateConfig | None = None,
 ) -> Aggregation:
-    """Aggregate one episode's per-phase answers into base, left and right rows (SPEC §4).
+    """Aggregate one episode's answered phases into base, left and right rows (SPEC §4).
 
     Args:
-        phases: the episode's phases P, contiguous from frame 0 to ``T``.
-        answers: one answer per phase.
-        provenance: per phase, the answer's provenance (``kinematic``, ``vl``, ``vl_failed``, …).
+        answered: the episode's phases P with their answers, contiguous from frame 0 to ``T``.
         events: every gripper event of the episode (each arm's stream uses its own).
         timestamps: (T,) frame times, seconds.
         fps: frame rate, Hz (the end time of the last frame).
@@ -278,11 +282,14 @@ def aggregate(
         and of rule applications.
 
     Raises:
-        ValueError: lengths disagree, or the phases do not cover ``[0, T)`` contiguously.
+        ValueError: the phases do not cover ``[0, T)`` contiguously.
     """
     times = _times(timestamps, fps)
     n = times.size - 1
-    _validate(phases, answers, provenance, n)
+    phases = [a.phase for a in answered]
+    answers = [a.answer for a in answered]
+    provenance = [a.provenance for a in answered]
+    _validate(phases, n)
     report = AggregationReport()
     streams: dict[str, list[StreamRow]] = {}
     for stream in STREAMS:
@@ -296,17 +303,3 @@ def aggregate(
         check_cover(rows, n)
         streams[stream] = rows
     return Aggregation(streams=streams, report=report)
-
-
-def aggregate_streams(
-    phases: Sequence[Phase],
-    answers: Sequence[PhaseAnswer],
-    provenance: Sequence[Sequence[str]],
-    events: Sequence[GripperEvent],
-    *,
-    timestamps: ArrayLike,
-    fps: float,
-    config: AggregateConfig | None = None,
-) -> dict[str, list[StreamRow]]:
-    """The rows of each stream; :func:`aggregate` without the report (same arguments)."""
-    return aggregate(phases, answers, provenance, events, timestamps=timestamps, fps=fps, config=config).streams
