@@ -3,12 +3,12 @@
 An episode at 15 Hz with three 1280x720 cameras (head, left and right wrist; content moves every
 frame) is encoded once per codec and keyframe interval into ``bench/.cache/``. Phases like the
 segmenter's (one every 2–6 s, ~150 per 10 minutes) get the reasoner's time points
-(:func:`phaselabel.video.phase_time_points`, default FramesConfig). For each video set it measures,
+(:func:`phaselabel.reason.images.phase_time_points`, default FramesConfig). For each video set it measures,
 each in a fresh process so that peak memory is its own:
 
 * fetch: one :class:`~phaselabel.video.VideoFrameSource` per camera, phases in chronological order,
   one ``frames_at`` call per phase per camera (frames converted to RGB), its wall time and peak RSS;
-  then the same phases through :func:`~phaselabel.video.phase_triptychs` (fetch + compose + JPEG);
+  then the same phases through :func:`~phaselabel.reason.images.phase_triptychs` (fetch + compose + JPEG);
 * full decode: every frame of the three videos decoded in order (no RGB conversion; the cheapest
   way to touch every frame).
 
@@ -40,14 +40,8 @@ from numpy.typing import NDArray
 
 from phaselabel.config import FramesConfig
 from phaselabel.episode import Episode
-from phaselabel.video import (
-    CAMERAS,
-    VideoFrameSource,
-    available_codecs,
-    phase_time_points,
-    phase_triptychs,
-    write_video,
-)
+from phaselabel.reason.images import CAMERAS, phase_time_points, phase_triptychs
+from phaselabel.video import VideoFrameSource, available_codecs, write_video
 
 FPS = 15.0
 WIDTH, HEIGHT = 1280, 720

@@ -42,7 +42,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from phaselabel.batch.runner import RunSummary
 from phaselabel.config import FramesConfig, ReasonConfig, SegmentConfig
 from phaselabel.datasets import synthetic
-from phaselabel.datasets.source import EpisodeSource
+from phaselabel.datasets.base import EpisodeSource
 from phaselabel.episode import Episode
 from phaselabel.export.reasoning import read_reasoning
 from phaselabel.reason.backends.openai_compat import OpenAICompatBackend
@@ -101,9 +101,8 @@ def throughput(source: CutKitchen, latency_s: float, concurrency: int, out: Path
 
 def payload(frames: FramesConfig) -> dict[str, float]:
     """Images, bytes, characters and tokens per phase on a 640x480 H.264 episode."""
-    from phaselabel.datasets.writers import write_lerobot
-
     from phaselabel.datasets.lerobot import open_lerobot
+    from phaselabel.testing.lerobot_writer import write_lerobot
 
     root = CACHE / f"reasoning_pick_place_{PAYLOAD_SIZE[0]}x{PAYLOAD_SIZE[1]}_h264"
     if not (root / "meta" / "info.json").exists():

@@ -138,9 +138,9 @@ def run_load(url: str, *, reviewers: int = 30, duration_s: float = 120.0, seed: 
 def _labelled(root: Path) -> tuple[Path, Path]:
     from phaselabel.datasets import synthetic
     from phaselabel.datasets.lerobot import open_lerobot
-    from phaselabel.datasets.writers import write_lerobot
     from phaselabel.reason.backends.kinematic import KinematicBackend
     from phaselabel.run import label_dataset
+    from phaselabel.testing.lerobot_writer import write_lerobot
 
     items = [
         synthetic.generate("kitchen", seed=0, fps=15.0, episode_index=0),

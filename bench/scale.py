@@ -44,7 +44,7 @@ from phaselabel.batch import (
     SourceSpec,
     run_batch,
 )
-from phaselabel.datasets.source import EpisodeSource
+from phaselabel.datasets.base import EpisodeSource
 from phaselabel.datasets.synthetic import generate
 from phaselabel.episode import Episode
 

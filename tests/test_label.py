@@ -81,7 +81,7 @@ def test_label_writes_back_a_labelled_copy_of_a_lerobot_dataset(tmp_path: Path) 
 
     from phaselabel.datasets.lerobot import open_lerobot
     from phaselabel.datasets.synthetic import generate
-    from phaselabel.datasets.writers import write_lerobot
+    from phaselabel.testing.lerobot_writer import write_lerobot
 
     items = [generate("pick_place", seed=0, fps=15.0), generate("handover", seed=1, fps=15.0)]
     root = write_lerobot(items, tmp_path / "ds", version="v3.0", layout="galaxea", videos=False)

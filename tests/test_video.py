@@ -18,16 +18,8 @@ from phaselabel import video
 from phaselabel.config import FramesConfig
 from phaselabel.episode import Episode
 from phaselabel.errors import MissingExtraError, VideoError
-from phaselabel.video import (
-    CODECS,
-    VideoFrameSource,
-    available_codecs,
-    encode_jpeg,
-    phase_time_points,
-    phase_triptychs,
-    triptych,
-    write_video,
-)
+from phaselabel.reason.images import encode_jpeg, phase_time_points, phase_triptychs, triptych
+from phaselabel.video import CODECS, VideoFrameSource, available_codecs, write_video
 
 av = pytest.importorskip("av")
 Image = pytest.importorskip("PIL.Image")

@@ -16,8 +16,8 @@ from phaselabel.batch.executors import Executor, InlineExecutor, ThreadExecutor
 from phaselabel.batch.runner import DatasetJob, RunSummary, run_batch
 from phaselabel.batch.tasks import BackendSpec, BatchTaskConfig, EpisodeResult, SourceSpec, StageSink
 from phaselabel.config import AggregateConfig, FramesConfig, ReasonConfig, SegmentConfig
+from phaselabel.datasets.base import EpisodeSource
 from phaselabel.datasets.lerobot import LeRobotDataset
-from phaselabel.datasets.source import EpisodeSource
 from phaselabel.errors import PhaselabelError
 from phaselabel.evaluate.stability import StabilityConfig, StabilityReport, stability_from_dir
 from phaselabel.export.lerobot_writeback import write_back

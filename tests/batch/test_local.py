@@ -105,7 +105,7 @@ def test_label_exits_1_and_lists_failures_when_an_episode_fails(
 
 def _two_lerobot_datasets(root: Path) -> None:
     from phaselabel.datasets.synthetic import generate
-    from phaselabel.datasets.writers import write_lerobot
+    from phaselabel.testing.lerobot_writer import write_lerobot
 
     write_lerobot([generate("pick_place", seed=0, fps=15.0)], root / "task_a", layout="galaxea", videos=False)
     write_lerobot(

@@ -78,9 +78,9 @@ def test_bad_input_is_a_clear_error(args: list[str], message: str, capsys: pytes
 
 
 def test_segment_reads_written_lerobot_and_rlds_datasets(tmp_path: Path) -> None:
-    from phaselabel.datasets.rlds import write_rlds
     from phaselabel.datasets.synthetic import generate
-    from phaselabel.datasets.writers import write_lerobot
+    from phaselabel.testing.lerobot_writer import write_lerobot
+    from phaselabel.testing.rlds_writer import write_rlds
 
     items = [generate("pick_place", seed=0, fps=15.0), generate("navigate_then_pick", seed=1, fps=15.0)]
     lerobot = write_lerobot(items, tmp_path / "lerobot", version="v3.0", layout="galaxea", videos=False)

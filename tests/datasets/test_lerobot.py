@@ -11,8 +11,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import sys
-import types
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -120,7 +118,7 @@ def _corrupt_column(path: Path, column: str) -> None:
 
 @pytest.fixture
 def video_calls(monkeypatch: pytest.MonkeyPatch) -> list[tuple[Path, dict[str, Any]]]:
-    """Replace ``phaselabel.video`` with a recorder of ``VideoFrameSource(...)`` calls."""
+    """Replace the reader's ``VideoFrameSource`` with a recorder of ``VideoFrameSource(...)`` calls."""
     calls: list[tuple[Path, dict[str, Any]]] = []
 
     class RecordingFrameSource:
@@ -130,9 +128,7 @@ def video_calls(monkeypatch: pytest.MonkeyPatch) -> list[tuple[Path, dict[str, A
         def frames_at(self, times_s: Sequence[float]) -> list[np.ndarray]:
             raise AssertionError("no frame should be decoded while loading")
 
-    module = types.ModuleType("phaselabel.video")
-    module.VideoFrameSource = RecordingFrameSource  # type: ignore[attr-defined]
-    monkeypatch.setitem(sys.modules, "phaselabel.video", module)
+    monkeypatch.setattr("phaselabel.datasets.lerobot.VideoFrameSource", RecordingFrameSource)
     return calls
 
 

@@ -15,20 +15,18 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
+from phaselabel.datasets.base import EpisodeSource
 from phaselabel.datasets.rlds import (
     CAMERA_FEATURES,
     RldsDataset,
     open_rlds,
     parse_features,
-    pattern_frames,
     split_instruction,
-    synthetic_instructions,
-    write_rlds,
 )
-from phaselabel.datasets.source import EpisodeSource
 from phaselabel.datasets.synthetic import SyntheticEpisode, generate
 from phaselabel.episode import ARMS
 from phaselabel.errors import ConfigError, DatasetError, MissingExtraError
+from phaselabel.testing.rlds_writer import pattern_frames, synthetic_instructions, write_rlds
 
 tfrecord = pytest.importorskip("tfrecord")
 pytest.importorskip("PIL")

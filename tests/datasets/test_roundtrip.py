@@ -9,10 +9,11 @@ import numpy as np
 import pytest
 
 from phaselabel.datasets.lerobot import LeRobotDataset, open_lerobot
-from phaselabel.datasets.render import render_frames
+from phaselabel.datasets.source import REFERENCE_READERS
 from phaselabel.datasets.synthetic import SyntheticEpisode, generate
-from phaselabel.datasets.writers import write_lerobot
 from phaselabel.segment import segment_episode
+from phaselabel.testing.lerobot_writer import write_lerobot
+from phaselabel.testing.render import render_frames
 
 pytest.importorskip("av")
 
@@ -45,7 +46,7 @@ def written(
     root = write_lerobot(
         items, tmp_path_factory.mktemp(layout) / "ds", version=version, layout=layout, codec="h264", crf=16
     )
-    yield layout, items, open_lerobot(root, profile=layout)
+    yield layout, items, open_lerobot(root, profile=layout, reference_readers=REFERENCE_READERS)
 
 
 def test_signals_come_back_identical(written: tuple[str, list[SyntheticEpisode], LeRobotDataset]) -> None:

@@ -1,4 +1,4 @@
-"""LeRobot dataset writers and the synthetic camera renderer (``phaselabel.datasets.writers`` / ``.render``)."""
+"""LeRobot dataset writers and the synthetic camera renderer (``phaselabel.testing.lerobot_writer`` / ``.render``)."""
 
 from __future__ import annotations
 
@@ -14,10 +14,10 @@ import pyarrow.parquet as pq
 import pytest
 from numpy.typing import NDArray
 
-from phaselabel.datasets.render import CAMERAS, render_frames
 from phaselabel.datasets.synthetic import SyntheticEpisode, generate
-from phaselabel.datasets.writers import write_lerobot, write_sample
 from phaselabel.errors import ConfigError, DatasetError
+from phaselabel.testing.lerobot_writer import write_lerobot, write_sample
+from phaselabel.testing.render import CAMERAS, render_frames
 
 av = pytest.importorskip("av")
 

@@ -18,7 +18,6 @@ import pytest
 from phaselabel.aggregate.rows import STREAMS, StreamRow
 from phaselabel.datasets.lerobot import open_lerobot
 from phaselabel.datasets.synthetic import SyntheticEpisode, generate
-from phaselabel.datasets.writers import write_lerobot
 from phaselabel.errors import DatasetError
 from phaselabel.export.lerobot_writeback import (
     ANNOTATION_COLUMNS,
@@ -28,6 +27,7 @@ from phaselabel.export.lerobot_writeback import (
     row_label,
     write_back,
 )
+from phaselabel.testing.lerobot_writer import write_lerobot
 
 Rows = dict[int, dict[str, list[StreamRow]]]
 

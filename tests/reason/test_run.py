@@ -325,9 +325,8 @@ def test_episodes_in_parallel_respect_max_in_flight_and_write_outputs(tmp_path: 
 
 
 def test_real_video_triptychs(tmp_path: Path) -> None:
-    from phaselabel.datasets.writers import write_lerobot
-
     from phaselabel.datasets.lerobot import open_lerobot
+    from phaselabel.testing.lerobot_writer import write_lerobot
     from phaselabel.video import available_codecs
 
     if not available_codecs().get("h264", {}).get("encode"):

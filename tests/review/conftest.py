@@ -40,9 +40,9 @@ def labelled(tmp_path_factory: pytest.TempPathFactory) -> Labelled:
     camera, labelled with the offline kinematic reasoner."""
     from phaselabel.datasets import synthetic
     from phaselabel.datasets.lerobot import open_lerobot
-    from phaselabel.datasets.writers import write_lerobot
     from phaselabel.reason.backends.kinematic import KinematicBackend
     from phaselabel.run import label_dataset
+    from phaselabel.testing.lerobot_writer import write_lerobot
 
     root = tmp_path_factory.mktemp("review")
     items = [

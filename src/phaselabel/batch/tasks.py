@@ -27,7 +27,8 @@ from typing import Literal
 from phaselabel.batch.store import OutputStore
 from phaselabel.batch.tables import episode_table_text
 from phaselabel.config import AggregateConfig, FramesConfig, LabelConfig, ReasonConfig, SegmentConfig
-from phaselabel.datasets.source import EpisodeSource, open_source
+from phaselabel.datasets.base import EpisodeSource
+from phaselabel.datasets.source import open_source
 from phaselabel.episode import Episode
 from phaselabel.errors import ConfigError, PhaselabelError
 from phaselabel.evaluate.truth import truth_phase_times, truth_phases

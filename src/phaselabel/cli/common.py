@@ -20,8 +20,9 @@ from tqdm import tqdm
 
 from phaselabel.batch.tasks import BackendSpec, EpisodeResult, StageEvent
 from phaselabel.config import AggregateConfig, FramesConfig, ReasonConfig, SegmentConfig
+from phaselabel.datasets.base import EpisodeSource
 from phaselabel.datasets.selection import select
-from phaselabel.datasets.source import EpisodeSource, open_source
+from phaselabel.datasets.source import open_source
 from phaselabel.errors import ConfigError, PhaselabelError
 from phaselabel.reason.backends.base import Backend
 from phaselabel.reason.cache import ResponseCache

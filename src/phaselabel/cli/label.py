@@ -22,7 +22,7 @@ from phaselabel.cli.common import (
     reason_config,
     segment_config,
 )
-from phaselabel.datasets.source import EpisodeSource
+from phaselabel.datasets.base import EpisodeSource
 from phaselabel.errors import ConfigError
 from phaselabel.run import write_back_labels
 

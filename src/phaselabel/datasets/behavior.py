@@ -8,6 +8,9 @@ follow the public BEHAVIOR-1K analysis scripts (``skill_description``, ``skill_t
 ``object_id``, ``manipulating_object_id``, ``frame_duration``); the primitive list uses the
 ``primitive_`` prefix, and unprefixed ``description``/``type`` keys are accepted too.
 ``frame_duration`` intervals are taken as half-open ``[start, end)`` frames.
+
+:func:`read_reference` is the reader of the ``behavior_json`` reference source of a field mapping
+(:class:`~phaselabel.datasets.lerobot.ReferenceReader`); :func:`open_behavior1k` opens a dataset with it.
 """
 
 from __future__ import annotations
@@ -17,26 +20,26 @@ import logging
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from phaselabel.config import EpisodeConfig
+from phaselabel.datasets.lerobot import LeRobotDataset, ReferenceReader, open_lerobot
+from phaselabel.datasets.mapping import FieldMapping, ReferenceSpec
 from phaselabel.episode import ReferenceAnnotation
 from phaselabel.errors import DatasetError
 
-if TYPE_CHECKING:
-    from phaselabel.config import EpisodeConfig
-    from phaselabel.datasets.lerobot import LeRobotDataset
-    from phaselabel.datasets.mapping import FieldMapping
-
 __all__ = [
     "DEFAULT_KEYS",
+    "READERS",
     "BehaviorAnnotation",
     "BehaviorAnnotationFile",
     "load_annotation_file",
     "open_behavior1k",
     "parse_annotations",
+    "read_reference",
 ]
 
 log = logging.getLogger(__name__)
@@ -243,12 +246,23 @@ def load_annotation_file(path: str | Path, *, keys: Mapping[str, str] = DEFAULT_
     return parsed
 
 
+def read_reference(path: Path, spec: ReferenceSpec) -> BehaviorAnnotationFile:
+    """The ``behavior_json`` reference reader: one episode's annotation file, the lists named by ``spec.keys``.
+
+    Raises:
+        DatasetError: the file cannot be read or is not valid JSON (naming the file).
+    """
+    return load_annotation_file(path, keys=spec.keys)
+
+
+READERS: Mapping[str, ReferenceReader] = {"behavior_json": read_reference}
+"""The reference readers of this dataset, by mapping ``[[reference]]`` source."""
+
+
 def open_behavior1k(
     root: str | Path, *, mapping: FieldMapping | None = None, config: EpisodeConfig | None = None
 ) -> LeRobotDataset:
-    """Open a BEHAVIOR-1K dataset folder with the ``behavior1k`` profile (or ``mapping``)."""
-    from phaselabel.datasets.lerobot import open_lerobot
-
+    """Open a BEHAVIOR-1K dataset folder with the ``behavior1k`` profile (or ``mapping``) and its annotation files."""
     if mapping is not None:
-        return open_lerobot(root, mapping=mapping, config=config)
-    return open_lerobot(root, profile="behavior1k", config=config)
+        return open_lerobot(root, mapping=mapping, config=config, reference_readers=READERS)
+    return open_lerobot(root, profile="behavior1k", config=config, reference_readers=READERS)

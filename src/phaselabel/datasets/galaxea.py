@@ -10,12 +10,11 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import Any, Literal
 
-if TYPE_CHECKING:
-    from phaselabel.config import EpisodeConfig
-    from phaselabel.datasets.lerobot import LeRobotDataset
-    from phaselabel.datasets.mapping import FieldMapping
+from phaselabel.config import EpisodeConfig
+from phaselabel.datasets.lerobot import LeRobotDataset, open_lerobot
+from phaselabel.datasets.mapping import FieldMapping
 
 __all__ = ["NOT_ANNOTATIONS", "open_galaxea", "robot_variant", "split_bilingual"]
 
@@ -58,8 +57,6 @@ def open_galaxea(
     root: str | Path, *, mapping: FieldMapping | None = None, config: EpisodeConfig | None = None
 ) -> LeRobotDataset:
     """Open one Galaxea per-task LeRobot dataset folder with the ``galaxea`` profile (or ``mapping``)."""
-    from phaselabel.datasets.lerobot import open_lerobot
-
     if mapping is not None:
         return open_lerobot(root, mapping=mapping, config=config)
     return open_lerobot(root, profile="galaxea", config=config)

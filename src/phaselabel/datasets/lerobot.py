@@ -1,44 +1,53 @@
 """LeRobot datasets (v2.0/v2.1 and v3.0) as Episode records, through a field mapping (SPEC §1, §6).
 
-Layouts, as the LeRobot writer produces them:
+Layouts, as the LeRobot writer produces them (the metadata files and path templates are in
+:mod:`phaselabel.datasets.lerobot_meta`):
 
-* **v2.x** — one parquet file per episode at ``data_path`` (``data/chunk-{episode_chunk:03d}/
-  episode_{episode_index:06d}.parquet``, ``episode_chunk = episode_index // chunks_size``) and one
-  mp4 per camera at ``video_path``; ``meta/episodes.jsonl`` (``episode_index``, ``tasks``,
-  ``length``), ``meta/tasks.jsonl`` (``task_index``, ``task``), ``meta/episodes_stats.jsonl``.
-* **v3.0** — many episodes per parquet file (``data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet``)
-  and per mp4; ``meta/episodes/chunk-*/file-*.parquet`` rows give each episode's
-  ``data/chunk_index``, ``data/file_index``, global row range ``dataset_from_index`` …
-  ``dataset_to_index`` (end exclusive) and per camera ``videos/<key>/chunk_index``,
-  ``file_index``, ``from_timestamp``, ``to_timestamp``; ``meta/tasks.parquet`` has the task text
-  as its (pandas) index. A frame at parquet time ``t`` is at ``from_timestamp + t`` in the mp4.
+* **v2.x** — one parquet file per episode at ``data_path`` and one mp4 per camera at ``video_path``.
+* **v3.0** — many episodes per parquet file and per mp4; the episode metadata gives each episode's
+  data file, global row range and, per camera, its mp4 and time window. A frame at parquet time
+  ``t`` is at ``from_timestamp + t`` in the mp4.
 
 Path templates come from ``meta/info.json`` unless the mapping overrides them (BEHAVIOR-1K).
 :meth:`LeRobotDataset.load` reads only the columns the mapping needs; for v3.0 it reads only the
 episode's rows (``episode_index`` filter, pruned by row-group statistics). Shape-[1] features may
 be plain scalar columns or one-element lists; both are read.
+
+This reader knows no dataset's own annotation format: a ``[[reference]]`` of the mapping whose
+``source`` is not ``column`` (e.g. ``behavior_json``) is read by the :class:`ReferenceReader` given
+for that source (:func:`phaselabel.datasets.source.open_source` passes every known one).
 """
 
 from __future__ import annotations
 
-import json
 import logging
-from collections.abc import Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
 from difflib import get_close_matches
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any, NoReturn, Protocol
 
 import numpy as np
 import pyarrow as pa  # type: ignore[import-untyped, unused-ignore]
 import pyarrow.compute as pc  # type: ignore[import-untyped, unused-ignore]
 import pyarrow.parquet as pq  # type: ignore[import-untyped, unused-ignore]
-from numpy.typing import NDArray
 
 from phaselabel._shared.arrays import FloatArray
+from phaselabel._shared.runs import value_runs
 from phaselabel.config import EpisodeConfig
-from phaselabel.datasets.behavior import load_annotation_file
-from phaselabel.datasets.galaxea import split_bilingual
+from phaselabel.datasets.base import EpisodeSource
+from phaselabel.datasets.lerobot_meta import (
+    DEFAULT_CHUNKS_SIZE,
+    V2_DATA_PATH,
+    V2_VIDEO_PATH,
+    V3_DATA_PATH,
+    V3_VIDEO_PATH,
+    EpisodeEntry,
+    LazyStats,
+    int_or_none,
+    read_episodes,
+    read_info,
+    read_tasks,
+)
 from phaselabel.datasets.mapping import (
     FieldMapping,
     ReferenceSpec,
@@ -47,11 +56,11 @@ from phaselabel.datasets.mapping import (
     builtin_profile,
     guess_mapping,
 )
-from phaselabel.datasets.source import EpisodeSource
 from phaselabel.episode import Episode, FrameSource, ReferenceAnnotation
 from phaselabel.errors import ConfigError, DatasetError
+from phaselabel.video import VideoFrameSource
 
-__all__ = ["SUPPORTED_VERSIONS", "EpisodeEntry", "LeRobotDataset", "VideoLocation", "open_lerobot"]
+__all__ = ["SUPPORTED_VERSIONS", "AnnotationDocument", "LeRobotDataset", "ReferenceReader", "open_lerobot"]
 
 log = logging.getLogger(__name__)
 
@@ -59,288 +68,31 @@ log = logging.getLogger(__name__)
 #: ``codebase_version`` values this reader understands.
 SUPPORTED_VERSIONS: tuple[str, ...] = ("v2.0", "v2.1", "v3.0")
 
-INFO_PATH = "meta/info.json"
-_V2_EPISODES = "meta/episodes.jsonl"
-_V2_TASKS = "meta/tasks.jsonl"
-_V2_EPISODE_STATS = "meta/episodes_stats.jsonl"
-_V3_TASKS = "meta/tasks.parquet"
-_STATS = "meta/stats.json"
-_V2_DATA = "data/chunk-{episode_chunk:03d}/episode_{episode_index:06d}.parquet"
-_V2_VIDEO = "videos/chunk-{episode_chunk:03d}/{video_key}/episode_{episode_index:06d}.mp4"
-_V3_DATA = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
-_V3_VIDEO = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
-_DEFAULT_CHUNKS_SIZE = 1000
+
+class AnnotationDocument(Protocol):
+    """A parsed per-episode annotation file: what a :class:`ReferenceReader` returns."""
+
+    @property
+    def object_ids(self) -> tuple[str, ...]:
+        """The object ids the annotations name, first appearance first."""
+        ...
+
+    def to_reference(self, timestamps: FloatArray, fps: float) -> list[ReferenceAnnotation]:
+        """The annotations as reference intervals of an episode with these (T,) timestamps, seconds, at ``fps`` Hz."""
+        ...
 
 
-@dataclass(frozen=True, kw_only=True)
-class VideoLocation:
-    """Where one camera's frames of one episode are (v3.0 episode metadata).
+class ReferenceReader(Protocol):
+    """Reads one episode's annotation file for a ``[[reference]]`` whose ``source`` is not ``column``.
 
-    Attributes:
-        chunk_index, file_index: the mp4 file (``video_path`` template fields).
-        from_s: time of the episode's first frame in that mp4, seconds.
-        to_s: time of the episode's end in that mp4, seconds (``None`` if not recorded).
-    """
-
-    chunk_index: int
-    file_index: int
-    from_s: float = 0.0
-    to_s: float | None = None
-
-
-@dataclass(frozen=True, kw_only=True)
-class EpisodeEntry:
-    """One episode as listed in the dataset metadata.
-
-    Attributes:
-        index: ``episode_index``.
-        length: number of frames, if listed.
-        tasks: task texts of the episode.
-        data_chunk, data_file: v3.0 data file indices.
-        from_index, to_index: v3.0 global row range ``[from, to)``.
-        videos: v3.0 per camera key, where its frames are.
-    """
-
-    index: int
-    length: int | None = None
-    tasks: tuple[str, ...] = ()
-    data_chunk: int | None = None
-    data_file: int | None = None
-    from_index: int | None = None
-    to_index: int | None = None
-    videos: Mapping[str, VideoLocation] = field(default_factory=dict)
-
-
-class _LazyStats(Mapping[str, Any]):
-    """``meta/stats.json`` (or the min/max over ``episodes_stats.jsonl``), read on first access."""
-
-    def __init__(self, root: Path) -> None:
-        self._root = root
-        self._data: dict[str, Any] | None = None
-
-    def _load(self) -> dict[str, Any]:
-        if self._data is None:
-            self._data = _read_stats(self._root)
-        return self._data
-
-    def __getitem__(self, key: str) -> Any:
-        return self._load()[key]
-
-    def __iter__(self) -> Iterator[str]:
-        return iter(self._load())
-
-    def __len__(self) -> int:
-        return len(self._load())
-
-
-def _read_stats(root: Path) -> dict[str, Any]:
-    path = root / _STATS
-    if path.is_file():
-        try:
-            data = json.loads(path.read_text(encoding="utf-8"))
-            return data if isinstance(data, dict) else {}
-        except (OSError, json.JSONDecodeError) as exc:
-            log.warning("%s: cannot read %s (%s); guessing without statistics", root.name, _STATS, exc)
-            return {}
-    path = root / _V2_EPISODE_STATS
-    if not path.is_file():
-        return {}
-    lo: dict[str, NDArray[np.float64]] = {}
-    hi: dict[str, NDArray[np.float64]] = {}
-    try:
-        with path.open(encoding="utf-8") as fh:
-            for line in fh:
-                if not line.strip():
-                    continue
-                stats = json.loads(line).get("stats") or {}
-                for key, s in stats.items():
-                    if not isinstance(s, dict) or "min" not in s or "max" not in s:
-                        continue
-                    try:
-                        mn = np.asarray(s["min"], dtype=np.float64).reshape(-1)
-                        mx = np.asarray(s["max"], dtype=np.float64).reshape(-1)
-                    except (TypeError, ValueError):
-                        continue
-                    if key in lo and lo[key].shape == mn.shape:
-                        lo[key] = np.minimum(lo[key], mn)
-                        hi[key] = np.maximum(hi[key], mx)
-                    elif key not in lo:
-                        lo[key], hi[key] = mn, mx
-    except (OSError, json.JSONDecodeError) as exc:
-        log.warning("%s: cannot read %s (%s); guessing without statistics", root.name, _V2_EPISODE_STATS, exc)
-        return {}
-    return {k: {"min": lo[k].tolist(), "max": hi[k].tolist()} for k in lo}
-
-
-# ---------------------------------------------------------------------- metadata readers
-def _read_info(root: Path, name: str) -> dict[str, Any]:
-    path = root / INFO_PATH
-    if not path.is_file():
-        raise DatasetError(
-            f"{INFO_PATH} not found in {root}: this is not a LeRobot dataset folder",
-            dataset=name,
-            field=INFO_PATH,
-        )
-    try:
-        info = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError) as exc:
-        raise DatasetError(f"cannot read {INFO_PATH}: {exc}", dataset=name, field=INFO_PATH) from None
-    if not isinstance(info, dict):
-        raise DatasetError(f"{INFO_PATH} must be a JSON object", dataset=name, field=INFO_PATH)
-    return info
-
-
-def _int_or_none(value: object) -> int | None:
-    if value is None or isinstance(value, bool):
-        return None
-    try:
-        return int(value)  # type: ignore[call-overload, no-any-return]
-    except (TypeError, ValueError):
-        return None
-
-
-def _tasks_of(value: object) -> tuple[str, ...]:
-    if isinstance(value, str):
-        return (value,)
-    if isinstance(value, (list, tuple)):
-        return tuple(str(v) for v in value if v is not None)
-    return ()
-
-
-def _jsonl_rows(path: Path, rel: str, name: str) -> Iterator[tuple[int, dict[str, Any]]]:
-    """``(line number, object)`` of every non-blank line of a JSON Lines metadata file.
+    The mapping names the reader by that ``source`` (e.g. ``behavior_json``);
+    :func:`~phaselabel.datasets.source.open_source` passes every known reader.
 
     Raises:
-        DatasetError: the file cannot be read, or a line is not a JSON object (naming the line).
+        DatasetError: the file cannot be read or parsed (the episode then loads without it).
     """
-    try:
-        lines = path.read_text(encoding="utf-8").splitlines()
-    except OSError as exc:
-        raise DatasetError(f"cannot read {rel}: {exc}", dataset=name, field=rel) from None
-    for number, line in enumerate(lines, start=1):
-        if not line.strip():
-            continue
-        try:
-            row = json.loads(line)
-        except json.JSONDecodeError as exc:
-            raise DatasetError(f"line {number} of {rel} is not valid JSON: {exc}", dataset=name, field=rel) from None
-        if not isinstance(row, dict):
-            raise DatasetError(f"line {number} of {rel} is not a JSON object", dataset=name, field=rel)
-        yield number, row
 
-
-def _read_v2_episodes(root: Path, name: str) -> dict[int, EpisodeEntry]:
-    path = root / _V2_EPISODES
-    if not path.is_file():
-        raise DatasetError(f"{_V2_EPISODES} not found: cannot list the episodes", dataset=name, field=_V2_EPISODES)
-    entries: dict[int, EpisodeEntry] = {}
-    for number, row in _jsonl_rows(path, _V2_EPISODES, name):
-        index = _int_or_none(row.get("episode_index"))
-        if index is None:
-            raise DatasetError(
-                f"line {number} of {_V2_EPISODES} has no integer episode_index", dataset=name, field=_V2_EPISODES
-            )
-        entries[index] = EpisodeEntry(
-            index=index, length=_int_or_none(row.get("length")), tasks=_tasks_of(row.get("tasks"))
-        )
-    return entries
-
-
-def _read_v3_episodes(root: Path, name: str) -> dict[int, EpisodeEntry]:
-    files = sorted((root / "meta" / "episodes").glob("*/*.parquet"))
-    if not files:
-        raise DatasetError(
-            "no meta/episodes/chunk-*/file-*.parquet files: cannot list the episodes",
-            dataset=name,
-            field="meta/episodes",
-        )
-    entries: dict[int, EpisodeEntry] = {}
-    for f in files:
-        rel = f.relative_to(root).as_posix()
-        try:
-            names = pq.read_schema(f).names
-            wanted = [c for c in names if not c.startswith("stats/")]
-            rows = pq.read_table(f, columns=wanted).to_pylist()
-        except (pa.ArrowException, OSError) as exc:
-            raise DatasetError(f"cannot read episode metadata {rel}: {exc}", dataset=name, field=rel) from None
-        video_keys = sorted(
-            {
-                c.removeprefix("videos/").rsplit("/", 1)[0]
-                for c in wanted
-                if c.startswith("videos/") and c.count("/") >= 2
-            }
-        )
-        for row in rows:
-            index = _int_or_none(row.get("episode_index"))
-            if index is None:
-                raise DatasetError(f"{rel}: a row has no integer episode_index", dataset=name, field=rel)
-            videos: dict[str, VideoLocation] = {}
-            for key in video_keys:
-                chunk = _int_or_none(row.get(f"videos/{key}/chunk_index"))
-                file = _int_or_none(row.get(f"videos/{key}/file_index"))
-                if chunk is None or file is None:
-                    continue
-                start = row.get(f"videos/{key}/from_timestamp")
-                end = row.get(f"videos/{key}/to_timestamp")
-                videos[key] = VideoLocation(
-                    chunk_index=chunk,
-                    file_index=file,
-                    from_s=float(start) if start is not None else 0.0,
-                    to_s=float(end) if end is not None else None,
-                )
-            entries[index] = EpisodeEntry(
-                index=index,
-                length=_int_or_none(row.get("length")),
-                tasks=_tasks_of(row.get("tasks")),
-                data_chunk=_int_or_none(row.get("data/chunk_index")),
-                data_file=_int_or_none(row.get("data/file_index")),
-                from_index=_int_or_none(row.get("dataset_from_index")),
-                to_index=_int_or_none(row.get("dataset_to_index")),
-                videos=videos,
-            )
-    return entries
-
-
-def _read_tasks(root: Path, name: str, version: str) -> dict[int, str]:
-    if version == "v3.0":
-        path = root / _V3_TASKS
-        if not path.is_file():
-            return {}
-        try:
-            table = pq.read_table(path)
-        except (pa.ArrowException, OSError) as exc:
-            raise DatasetError(f"cannot read {_V3_TASKS}: {exc}", dataset=name, field=_V3_TASKS) from None
-        text_col = "task" if "task" in table.column_names else None
-        meta = table.schema.metadata or {}
-        if text_col is None and b"pandas" in meta:
-            try:
-                index_cols = json.loads(meta[b"pandas"]).get("index_columns") or []
-            except json.JSONDecodeError:
-                index_cols = []
-            text_col = next((c for c in index_cols if isinstance(c, str) and c in table.column_names), None)
-        if text_col is None:
-            text_col = next((c for c in table.column_names if c != "task_index"), None)
-        if text_col is None or "task_index" not in table.column_names:
-            raise DatasetError(
-                f"{_V3_TASKS} needs a task_index column and the task text (its index)", dataset=name, field=_V3_TASKS
-            )
-        return {
-            int(i): str(t)
-            for i, t in zip(table["task_index"].to_pylist(), table[text_col].to_pylist(), strict=True)
-            if i is not None
-        }
-    path = root / _V2_TASKS
-    if not path.is_file():
-        return {}
-    tasks: dict[int, str] = {}
-    for number, row in _jsonl_rows(path, _V2_TASKS, name):
-        try:
-            tasks[int(row["task_index"])] = str(row["task"])
-        except (KeyError, TypeError, ValueError) as exc:
-            raise DatasetError(
-                f"line {number} of {_V2_TASKS} needs task_index and task ({exc})", dataset=name, field=_V2_TASKS
-            ) from None
-    return tasks
+    def __call__(self, path: Path, spec: ReferenceSpec) -> AnnotationDocument: ...
 
 
 # ---------------------------------------------------------------------- column conversion
@@ -389,17 +141,6 @@ def _scalars(column: pa.ChunkedArray) -> list[object]:
     return out
 
 
-def _value_runs(values: Sequence[object]) -> list[tuple[int, int, object]]:
-    """``(start, end, value)`` of the maximal runs of equal values."""
-    runs: list[tuple[int, int, object]] = []
-    start = 0
-    for i in range(1, len(values) + 1):
-        if i == len(values) or values[i] != values[start]:
-            runs.append((start, i, values[start]))
-            start = i
-    return runs
-
-
 def _similar(name: str, available: Sequence[str]) -> list[str]:
     close = get_close_matches(name, available, n=5, cutoff=0.5)
     stem = name.rsplit(".", 1)[0]
@@ -433,6 +174,7 @@ class LeRobotDataset(EpisodeSource):
         version: ``codebase_version`` (one of :data:`SUPPORTED_VERSIONS`).
         mapping: the field mapping in use.
         notes: guesses made for the mapping and other remarks, human-readable.
+        reference_readers: per reference ``source`` other than ``column``, the reader of its annotation files.
     """
 
     def __init__(
@@ -448,6 +190,7 @@ class LeRobotDataset(EpisodeSource):
         episodes: Mapping[int, EpisodeEntry],
         tasks: Mapping[int, str],
         config: EpisodeConfig | None,
+        reference_readers: Mapping[str, ReferenceReader] | None = None,
     ) -> None:
         self.name = name
         self.root = root
@@ -466,6 +209,16 @@ class LeRobotDataset(EpisodeSource):
                 note = f"camera {cam}: {key} is not a video feature of this dataset; not used"
                 self.notes.append(note)
                 log.warning("%s: %s", name, note)
+        self.reference_readers = dict(reference_readers or {})
+        self._unread: dict[str, str] = {}  # reference source without a reader -> its note, warned on first load
+        for source in dict.fromkeys(r.source for r in mapping.reference if r.source != "column"):
+            if source not in self.reference_readers:
+                note = (
+                    f"reference {source}: no reader given, so these annotations are not read "
+                    "(phaselabel.datasets.source.open_source passes every known reader)"
+                )
+                self.notes.append(note)
+                self._unread[source] = note
 
     # ------------------------------------------------------------------ listing
     @property
@@ -499,8 +252,8 @@ class LeRobotDataset(EpisodeSource):
     @property
     def chunks_size(self) -> int:
         """Episodes per chunk (``episode_chunk = episode_index // chunks_size``)."""
-        size = self.mapping.paths.chunks_size or _int_or_none(self.info.get("chunks_size"))
-        return size if size and size > 0 else _DEFAULT_CHUNKS_SIZE
+        size = self.mapping.paths.chunks_size or int_or_none(self.info.get("chunks_size"))
+        return size if size and size > 0 else DEFAULT_CHUNKS_SIZE
 
     def _template_fields(self, e: EpisodeEntry) -> dict[str, object]:
         return {"episode_index": e.index, "episode_chunk": e.index // self.chunks_size}
@@ -514,7 +267,7 @@ class LeRobotDataset(EpisodeSource):
         e = self.entry(index)
         fields = self._template_fields(e)
         if self.version == "v3.0":
-            templates = [self.info.get("data_path"), self.mapping.paths.data, _V3_DATA]
+            templates = [self.info.get("data_path"), self.mapping.paths.data, V3_DATA_PATH]
             if e.data_chunk is None or e.data_file is None:
                 raise DatasetError(
                     "the episode metadata gives no data/chunk_index and data/file_index",
@@ -524,7 +277,7 @@ class LeRobotDataset(EpisodeSource):
                 )
             fields.update(chunk_index=e.data_chunk, file_index=e.data_file)
         else:
-            templates = [self.info.get("data_path"), self.mapping.paths.data, _V2_DATA]
+            templates = [self.info.get("data_path"), self.mapping.paths.data, V2_DATA_PATH]
             fields["chunk_index"] = fields["episode_chunk"]
         return self._first_existing(templates, "data_path", index, fields)
 
@@ -538,7 +291,7 @@ class LeRobotDataset(EpisodeSource):
         fields = self._template_fields(e)
         fields["video_key"] = video_key
         if self.version == "v3.0":
-            templates = [self.info.get("video_path"), self.mapping.paths.video, _V3_VIDEO]
+            templates = [self.info.get("video_path"), self.mapping.paths.video, V3_VIDEO_PATH]
             loc = e.videos.get(video_key)
             if loc is None:
                 raise DatasetError(
@@ -550,7 +303,7 @@ class LeRobotDataset(EpisodeSource):
             fields.update(chunk_index=loc.chunk_index, file_index=loc.file_index)
             offset, duration = loc.from_s, (loc.to_s - loc.from_s if loc.to_s is not None else None)
         else:
-            templates = [self.info.get("video_path"), self.mapping.paths.video, _V2_VIDEO]
+            templates = [self.info.get("video_path"), self.mapping.paths.video, V2_VIDEO_PATH]
             fields["chunk_index"] = fields["episode_chunk"]
             offset, duration = 0.0, None
         if duration is None and e.length:
@@ -699,8 +452,8 @@ class LeRobotDataset(EpisodeSource):
         reference = self._column_references(table, ref_specs, frame_times)
         objects = list(self.mapping.objects.names)
         for spec_ref in self.mapping.reference:
-            if spec_ref.source == "behavior_json":
-                refs, objs = self._json_references(index, spec_ref, frame_times)
+            if spec_ref.source != "column":
+                refs, objs = self._file_references(index, spec_ref, frame_times)
                 reference.extend(refs)
                 if self.mapping.objects.from_annotation:
                     objects.extend(objs)
@@ -741,7 +494,7 @@ class LeRobotDataset(EpisodeSource):
         if value is None:
             return None
         if spec.lookup == "tasks":
-            key = _int_or_none(value)
+            key = int_or_none(value)
             if key is None or key not in self._tasks:
                 log.warning("%s: %s value %r is not a task index of the task table", self.name, spec.column, value)
                 text = f"{spec.column} {value}"
@@ -750,7 +503,7 @@ class LeRobotDataset(EpisodeSource):
         else:
             text = str(value)
         if spec.split:
-            text = split_bilingual(text, spec.split)[1]
+            text = text.rpartition(spec.split)[2]  # the part after the last separator (all of it without one)
         ignored = {i.strip().lower() for i in spec.ignore}
         return None if text.strip().lower() in ignored else text.strip()
 
@@ -762,7 +515,10 @@ class LeRobotDataset(EpisodeSource):
         end_time = float(times[-1] + 1.0 / self.fps) if n else 0.0
         for spec in specs:
             runs: list[tuple[int, int, str]] = []
-            for start, end, value in _value_runs(_scalars(table[str(spec.column)])):
+            values = _scalars(table[str(spec.column)])
+            starts, ends = value_runs(np.fromiter(values, dtype=object, count=len(values)))
+            for start, end in zip(starts.tolist(), ends.tolist(), strict=True):
+                value = values[start]
                 text = self._text(value, spec)
                 if text is None:
                     continue
@@ -781,20 +537,27 @@ class LeRobotDataset(EpisodeSource):
                 )
         return out
 
-    def _json_references(
+    def _file_references(
         self, index: int, spec: ReferenceSpec, times: FloatArray
     ) -> tuple[list[ReferenceAnnotation], list[str]]:
+        """The references and object ids of the episode's annotation file, read by the reader of ``spec.source``."""
+        reader = self.reference_readers.get(spec.source)
+        if reader is None:
+            note = self._unread.pop(spec.source, None)
+            if note is not None:
+                log.warning("%s: %s", self.name, note)
+            return [], []
         path = self.annotation_path(index)
         if path is None:
             log.warning(
-                "%s: a behavior_json reference needs paths.annotation (or info.json annotation_path)", self.name
+                "%s: a %s reference needs paths.annotation (or info.json annotation_path)", self.name, spec.source
             )
             return [], []
         if not path.is_file():
             log.info("%s episode %d: no annotation file %s", self.name, index, path)
             return [], []
         try:
-            parsed = load_annotation_file(path, keys=spec.keys)
+            parsed = reader(path, spec)
         except DatasetError as exc:
             log.warning("%s episode %d: annotations not used: %s", self.name, index, exc)
             return [], []
@@ -826,11 +589,6 @@ class LeRobotDataset(EpisodeSource):
             if isinstance(self._features.get(key), Mapping) and self._features[key].get("dtype") == "video"
         ]
         if not pairs:
-            return {}
-        try:
-            from phaselabel.video import VideoFrameSource
-        except ImportError as exc:
-            log.warning("%s: cameras not available (%s)", self.name, exc)
             return {}
         cams: dict[str, FrameSource] = {}
         for cam, key in pairs:
@@ -888,6 +646,7 @@ def open_lerobot(
     mapping: FieldMapping | None = None,
     profile: str | None = None,
     config: EpisodeConfig | None = None,
+    reference_readers: Mapping[str, ReferenceReader] | None = None,
 ) -> LeRobotDataset:
     """Open a LeRobot dataset folder (v2.0, v2.1 or v3.0).
 
@@ -897,6 +656,10 @@ def open_lerobot(
         profile: a built-in profile name instead (``galaxea``, ``behavior1k``, ``generic``).
             Without either, the ``generic`` profile guesses the mapping from feature names.
         config: episode validation settings.
+        reference_readers: per ``[[reference]]`` source other than ``column`` (``behavior_json``), the
+            reader of its per-episode annotation files; a source without one is not read (a note says so).
+            :func:`~phaselabel.datasets.source.open_source` and
+            :func:`~phaselabel.datasets.behavior.open_behavior1k` pass the known readers.
 
     Raises:
         DatasetError: no ``meta/info.json``, an unsupported ``codebase_version``, no episode list,
@@ -907,7 +670,7 @@ def open_lerobot(
     name = path.resolve().name or str(path)
     if not path.is_dir():
         raise DatasetError(f"{path} is not a folder", dataset=name)
-    info = _read_info(path, name)
+    info = read_info(path, name)
     version = str(info.get("codebase_version") or "")
     if version not in SUPPORTED_VERSIONS:
         raise DatasetError(
@@ -924,7 +687,7 @@ def open_lerobot(
     if mapping is None:
         if profile is None or profile == "generic":
             try:
-                mapping, notes = guess_mapping(info, stats=_LazyStats(path))
+                mapping, notes = guess_mapping(info, stats=LazyStats(path))
             except DatasetError as exc:
                 raise DatasetError(
                     exc.problem,
@@ -934,8 +697,8 @@ def open_lerobot(
                 ) from None
         else:
             mapping = builtin_profile(profile)
-    episodes = _read_v3_episodes(path, name) if version == "v3.0" else _read_v2_episodes(path, name)
-    tasks = _read_tasks(path, name, version)
+    episodes = read_episodes(path, name, version)
+    tasks = read_tasks(path, name, version)
     dataset = LeRobotDataset(
         root=path,
         name=name,
@@ -947,50 +710,7 @@ def open_lerobot(
         episodes=episodes,
         tasks=tasks,
         config=config,
+        reference_readers=reference_readers,
     )
     log.info("opened %s", dataset.describe())
     return dataset
-
-
-def text_index_table(texts: Mapping[int, str], column: str) -> Any:
-    """A table like LeRobot's ``meta/tasks.parquet``: an int64 ``column`` with the text as the pandas index.
-
-    Args:
-        texts: index value -> text, e.g. ``{0: "pick up the cup"}``.
-        column: the index column's name (``task_index``, ``subtask_index``).
-
-    Returns:
-        A ``pyarrow.Table`` whose pandas metadata makes ``pandas.read_parquet`` give the text as the index.
-    """
-    pandas_meta = {
-        "index_columns": ["__index_level_0__"],
-        "column_indexes": [
-            {
-                "name": None,
-                "field_name": None,
-                "pandas_type": "unicode",
-                "numpy_type": "object",
-                "metadata": {"encoding": "UTF-8"},
-            }
-        ],
-        "columns": [
-            {"name": column, "field_name": column, "pandas_type": "int64", "numpy_type": "int64", "metadata": None},
-            {
-                "name": None,
-                "field_name": "__index_level_0__",
-                "pandas_type": "unicode",
-                "numpy_type": "object",
-                "metadata": None,
-            },
-        ],
-        "attributes": {},
-        "creator": {"library": "pyarrow", "version": pa.__version__},
-        "pandas_version": "2.3.3",
-    }
-    schema = pa.schema(
-        [pa.field(column, pa.int64()), pa.field("__index_level_0__", pa.string())],
-        metadata={b"pandas": json.dumps(pandas_meta).encode()},
-    )
-    return pa.Table.from_arrays(
-        [pa.array(list(texts), type=pa.int64()), pa.array(list(texts.values()), type=pa.string())], schema=schema
-    )

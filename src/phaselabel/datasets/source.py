@@ -7,38 +7,32 @@ Sources:
 - ``sample``: the bundled demo dataset;
 - ``synthetic:SCENARIO[:SEED][@FPS]``: one scripted episode with ground truth, e.g. ``synthetic:handover:3@30``;
 - ``synthetic:suite[@FPS]``: the benchmark suite (every scenario × seeds 0–2 × 15 and 30 Hz, or one rate).
+
+The interface every source implements is :class:`~phaselabel.datasets.base.EpisodeSource`. This module
+resolves the dataset-specific hooks of the generic readers: LeRobot folders are opened with every known
+reference reader (:data:`REFERENCE_READERS`, e.g. BEHAVIOR-1K's annotation files).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from phaselabel.config import EpisodeConfig
-from phaselabel.datasets import synthetic
+from phaselabel.datasets import behavior, synthetic
+from phaselabel.datasets.base import EpisodeSource
+from phaselabel.datasets.lerobot import ReferenceReader, open_lerobot
+from phaselabel.datasets.lerobot_meta import INFO_PATH
+from phaselabel.datasets.mapping import load_mapping
+from phaselabel.datasets.rlds import open_rlds
 from phaselabel.episode import Episode
 from phaselabel.errors import DatasetError
 
-__all__ = ["EpisodeSource", "SyntheticSource", "open_sample", "open_source", "sample_path"]
+__all__ = ["REFERENCE_READERS", "SyntheticSource", "open_sample", "open_source", "sample_path"]
 
-
-class EpisodeSource:
-    """A dataset: a list of episode indices and a loader for each."""
-
-    name: str
-
-    def indices(self) -> list[int]:
-        """Episode indices available."""
-        raise NotImplementedError
-
-    def load(self, index: int) -> Episode:
-        """Load one episode."""
-        raise NotImplementedError
-
-    def truth(self, index: int) -> synthetic.GroundTruth | None:
-        """Exact ground truth, where the source has it (synthetic episodes)."""
-        return None
+REFERENCE_READERS: Mapping[str, ReferenceReader] = {**behavior.READERS}
+"""Every dataset-specific reader of LeRobot reference annotations, by mapping ``[[reference]]`` source."""
 
 
 @dataclass
@@ -122,12 +116,9 @@ def open_source(
             "no such dataset folder (give a LeRobot or RLDS folder, 'sample', or 'synthetic:SCENARIO[:SEED][@FPS]')",
             dataset=spec,
         )
-    if (root / "meta" / "info.json").exists() or (root / "meta").is_dir():
-        from phaselabel.datasets.lerobot import open_lerobot
-        from phaselabel.datasets.mapping import load_mapping
-
+    if (root / INFO_PATH).exists() or (root / INFO_PATH).parent.is_dir():
         fm = load_mapping(mapping) if mapping is not None else None
-        return open_lerobot(root, mapping=fm, profile=profile, config=config)
+        return open_lerobot(root, mapping=fm, profile=profile, config=config, reference_readers=REFERENCE_READERS)
     builds = _rlds_builds(root)
     if builds:
         if profile is not None or mapping is not None:
@@ -137,13 +128,11 @@ def open_source(
         if len(builds) > 1:
             shown = ", ".join(str(b.relative_to(root)) for b in builds[:6])
             raise DatasetError(f"several RLDS builds below this folder ({shown}); name one of them", dataset=spec)
-        from phaselabel.datasets.rlds import open_rlds
-
         return open_rlds(builds[0], config=config)
     raise DatasetError(
         "not a dataset folder: no meta/info.json (LeRobot) and no dataset_info.json or *.tfrecord* files (RLDS)",
         dataset=spec,
-        field="meta/info.json",
+        field=INFO_PATH,
     )
 
 
@@ -169,13 +158,11 @@ def sample_path() -> Path:
 def open_sample(*, config: EpisodeConfig | None = None) -> EpisodeSource:
     """The bundled demo dataset, read with the ``galaxea`` profile."""
     root = sample_path()
-    if not (root / "meta" / "info.json").exists():
+    if not (root / INFO_PATH).exists():
         raise DatasetError(
             "the bundled sample is missing from this installation; reinstall phaselabel", dataset=str(root)
         )
-    from phaselabel.datasets.lerobot import open_lerobot
-
-    return open_lerobot(root, profile="galaxea", config=config)
+    return open_lerobot(root, profile="galaxea", config=config, reference_readers=REFERENCE_READERS)
 
 
 def describe(items: Sequence[tuple[str, int, float]]) -> list[str]:

@@ -43,7 +43,7 @@ from phaselabel.export.streams import StreamsFile, read_streams
 from phaselabel.export.tables import format_table
 
 if TYPE_CHECKING:
-    from phaselabel.datasets.source import EpisodeSource
+    from phaselabel.datasets.base import EpisodeSource
 
 __all__ = [
     "BASE_KIND_TO_TRUTH",

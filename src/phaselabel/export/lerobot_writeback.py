@@ -81,9 +81,21 @@ import pyarrow as pa  # type: ignore[import-untyped, unused-ignore]
 import pyarrow.parquet as pq  # type: ignore[import-untyped, unused-ignore]
 from numpy.typing import NDArray
 
-from phaselabel._shared.atomic import atomic_write_text
 from phaselabel.aggregate.rows import STREAMS, Stream, StreamRow
-from phaselabel.datasets.lerobot import LeRobotDataset, open_lerobot, text_index_table
+from phaselabel.datasets.lerobot import LeRobotDataset, open_lerobot
+from phaselabel.datasets.lerobot_meta import (
+    INFO_PATH,
+    SUBTASKS_PATH,
+    V2_EPISODES_PATH,
+    V2_SUBTASKS_PATH,
+    jsonl_rows,
+    read_info,
+    text_index_table,
+    v3_episode_files,
+    write_json,
+    write_jsonl,
+    write_parquet,
+)
 from phaselabel.errors import DatasetError
 
 __all__ = [
@@ -101,10 +113,6 @@ SUBTASK_INDEX = "subtask_index"
 ANNOTATION_COLUMNS: dict[Stream, str] = {s: f"annotation.{s}" for s in STREAMS}
 #: Per-stream index columns (into ``meta/subtasks``; -1: no row).
 INDEX_COLUMNS: dict[Stream, str] = {s: f"subtask_index.{s}" for s in STREAMS}
-
-_SUBTASKS_PARQUET = "meta/subtasks.parquet"  # lerobot ``DEFAULT_SUBTASKS_PATH``
-_V2_SUBTASKS = "meta/subtasks.jsonl"
-_V2_EPISODES = "meta/episodes.jsonl"
 
 
 def row_label(row: StreamRow) -> str:
@@ -208,15 +216,6 @@ def _new_columns() -> dict[str, str]:
     return cols
 
 
-def _write_parquet(table: pa.Table, path: Path) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    try:
-        pq.write_table(table, tmp)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
 def _annotate_data_file(
     ds: LeRobotDataset,
     path: Path,
@@ -266,7 +265,7 @@ def _annotate_data_file(
     for s in STREAMS:
         out = out.append_column(INDEX_COLUMNS[s], pa.array(index[s], type=pa.int64()))
     out = out.replace_schema_metadata(_hf_metadata(table.schema.metadata, new))
-    _write_parquet(out, path)
+    write_parquet(path, out)
 
 
 def _episode_lists(rows: Mapping[Stream, Sequence[StreamRow]]) -> dict[str, list[Any]]:
@@ -288,7 +287,7 @@ def _write_episode_meta(
     ds: LeRobotDataset, root: Path, rows: Mapping[int, Mapping[Stream, Sequence[StreamRow]]]
 ) -> None:
     if ds.version == "v3.0":
-        for f in sorted((root / "meta" / "episodes").glob("*/*.parquet")):
+        for f in v3_episode_files(root):
             table = pq.read_table(f)
             eps = [int(e) for e in table["episode_index"].to_pylist()]
             lists = [_episode_lists(rows.get(e, {})) for e in eps]
@@ -299,17 +298,14 @@ def _write_episode_meta(
                 typ = pa.list_(pa.int64()) if key.endswith("_frame") else pa.list_(pa.string())
                 out = out.append_column(key, pa.array([item[key] for item in lists], type=typ))
             out = out.replace_schema_metadata(table.schema.metadata)
-            _write_parquet(out, f)
+            write_parquet(f, out)
         return
-    path = root / _V2_EPISODES
-    lines = []
-    for line in path.read_text(encoding="utf-8").splitlines():
-        if not line.strip():
-            continue
-        obj = json.loads(line)
+    path = root / V2_EPISODES_PATH
+    episodes = []
+    for _, obj in jsonl_rows(path, V2_EPISODES_PATH, ds.name):
         obj.update(_episode_lists(rows.get(int(obj["episode_index"]), {})))
-        lines.append(json.dumps(obj, ensure_ascii=False))
-    atomic_write_text(path, "\n".join(lines) + "\n")
+        episodes.append(obj)
+    write_jsonl(path, episodes)
 
 
 def _copy_tree(src: Path, dst: Path) -> None:
@@ -385,17 +381,14 @@ def write_back(
             _annotate_data_file(ds, copy / rel, rel.as_posix(), episodes, rows, labels)
         texts = list(labels.texts)
         # lerobot looks a subtask up by position (``meta.subtasks.iloc[subtask_index]``): row i is subtask i.
-        _write_parquet(_subtasks_table(texts), copy / _SUBTASKS_PARQUET)
+        write_parquet(copy / SUBTASKS_PATH, _subtasks_table(texts))
         if ds.version != "v3.0":
-            body = "".join(
-                json.dumps({SUBTASK_INDEX: i, "subtask": t}, ensure_ascii=False) + "\n" for i, t in enumerate(texts)
-            )
-            atomic_write_text(copy / _V2_SUBTASKS, body)
-        info = json.loads((copy / "meta" / "info.json").read_text(encoding="utf-8"))
+            write_jsonl(copy / V2_SUBTASKS_PATH, ({SUBTASK_INDEX: i, "subtask": t} for i, t in enumerate(texts)))
+        info = read_info(copy, ds.name)
         features = info.setdefault("features", {})
         for name, dtype in _new_columns().items():
             features[name] = {"dtype": dtype, "shape": [1], "names": None}
-        atomic_write_text(copy / "meta" / "info.json", json.dumps(info, indent=4, ensure_ascii=False) + "\n")
+        write_json(copy / INFO_PATH, info)
         _write_episode_meta(ds, copy, rows)
         if dest.exists():
             if dest.is_dir() and not dest.is_symlink():

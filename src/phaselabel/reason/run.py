@@ -29,12 +29,12 @@ from phaselabel.reason.backends.base import Backend, BackendError, BackendReply,
 from phaselabel.reason.backends.kinematic import kinematic_answer
 from phaselabel.reason.cache import ResponseCache
 from phaselabel.reason.evidence import PhaseEvidence, build_evidence
+from phaselabel.reason.images import phase_triptychs
 from phaselabel.reason.limits import RequestLimiter
 from phaselabel.reason.prompt import build_request
 from phaselabel.reason.retry import call_with_retries
 from phaselabel.reason.schema import AnswerError, PhaseAnswer, parse_answer
 from phaselabel.segment.pipeline import Segmentation
-from phaselabel.video import phase_triptychs
 
 __all__ = [
     "FALLBACK_REASONS",

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from phaselabel.datasets.source import EpisodeSource
+from phaselabel.datasets.base import EpisodeSource
 from phaselabel.layout import episode_dir
 from phaselabel.review.study import ReviewError
 

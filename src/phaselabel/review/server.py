@@ -42,7 +42,7 @@ from starlette.responses import FileResponse, JSONResponse, Response
 from starlette.routing import Mount, Route
 from starlette.staticfiles import StaticFiles
 
-from phaselabel.datasets.source import EpisodeSource
+from phaselabel.datasets.base import EpisodeSource
 from phaselabel.errors import ConfigError
 from phaselabel.layout import episode_dir
 from phaselabel.review.export import answers_csv, answers_json

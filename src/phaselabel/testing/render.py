@@ -23,7 +23,7 @@ numbers) and fast: 1400–2500 frames/s at 160x120 on one core.
 
 Example:
     >>> from phaselabel.datasets.synthetic import generate
-    >>> from phaselabel.datasets.render import render_frames
+    >>> from phaselabel.testing.render import render_frames
     >>> item = generate("pick_place", seed=0, fps=15.0)
     >>> frame = next(render_frames(item, "left_wrist", width=96, height=96))
     >>> frame.shape, frame.dtype.name
@@ -42,13 +42,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from phaselabel._shared.arrays import FloatArray
+from phaselabel.datasets.synthetic import SyntheticEpisode
 from phaselabel.episode import ARMS, Arm
 from phaselabel.errors import ConfigError, MissingExtraError
 
 if TYPE_CHECKING:
     from PIL import ImageDraw
-
-    from phaselabel.datasets.synthetic import SyntheticEpisode
 
 __all__ = ["CAMERAS", "Camera", "render_frames", "shoulder_centre"]
 

@@ -2,9 +2,10 @@
 
 :func:`write_lerobot` turns :func:`phaselabel.datasets.synthetic.generate` episodes into a
 dataset on disk that looks like what the official LeRobot writer produces — parquet files
-written with pyarrow, real mp4 videos (drawn by :func:`phaselabel.datasets.render.render_frames`,
+written with pyarrow, real mp4 videos (drawn by :func:`phaselabel.testing.render.render_frames`,
 encoded by :func:`phaselabel.video.write_video`) and the metadata files — so that readers are
-tested on the real thing:
+tested on the real thing. File names and path templates are those of
+:mod:`phaselabel.datasets.lerobot_meta` (BEHAVIOR-1K's: the ``behavior1k`` profile's ``[paths]``):
 
 * **v2.1**: one parquet per episode and one mp4 per camera per episode at the ``data_path`` /
   ``video_path`` templates of ``meta/info.json``; ``meta/episodes.jsonl``, ``meta/tasks.jsonl``,
@@ -39,32 +40,47 @@ import io
 import json
 import logging
 import math
-import os
-import tempfile
 import zlib
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import cache
 from itertools import chain
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import Any, Literal
 
 import numpy as np
 import pyarrow as pa  # type: ignore[import-untyped]
 import pyarrow.parquet as pq  # type: ignore[import-untyped]
 from numpy.typing import NDArray
 
-from phaselabel._shared.arrays import FloatArray
-from phaselabel._shared.atomic import atomic_write_text
-from phaselabel.datasets.lerobot import text_index_table
-from phaselabel.datasets.render import render_frames, shoulder_centre
+from phaselabel._shared.arrays import FloatArray, IntArray
+from phaselabel._shared.runs import true_runs
+from phaselabel.datasets.lerobot_meta import (
+    DEFAULT_CHUNKS_SIZE,
+    INFO_PATH,
+    STATS_PATH,
+    V2_DATA_PATH,
+    V2_EPISODES_PATH,
+    V2_EPISODES_STATS_PATH,
+    V2_TASKS_PATH,
+    V2_VIDEO_PATH,
+    V3_DATA_PATH,
+    V3_EPISODES_PATH,
+    V3_TASKS_PATH,
+    V3_VIDEO_PATH,
+    text_index_table,
+    write_json,
+    write_jsonl,
+    write_parquet,
+)
+from phaselabel.datasets.mapping import PathSpec, builtin_profile
+from phaselabel.datasets.synthetic import SCENARIOS, SyntheticEpisode, generate
 from phaselabel.episode import ARMS, Arm, Episode
 from phaselabel.errors import ConfigError, DatasetError, MissingExtraError
-
-if TYPE_CHECKING:
-    from phaselabel.datasets.synthetic import SyntheticEpisode
+from phaselabel.testing.render import render_frames, shoulder_centre
+from phaselabel.video import write_video
 
 __all__ = [
-    "BEHAVIOR_ANNOTATION_PATH",
     "CODEBASE_VERSIONS",
     "LAYOUTS",
     "write_lerobot",
@@ -76,25 +92,12 @@ log = logging.getLogger(__name__)
 Version = Literal["v2.1", "v3.0"]
 Layout = Literal["galaxea", "behavior1k"]
 Robot = Literal["r1lite", "r1pro"]
-IntArray = NDArray[np.int64]
 
 CODEBASE_VERSIONS: tuple[Version, ...] = ("v2.1", "v3.0")
 """Dataset format versions :func:`write_lerobot` writes."""
 LAYOUTS: tuple[Layout, ...] = ("galaxea", "behavior1k")
 """Dataset layouts :func:`write_lerobot` writes."""
 
-V21_DATA_PATH = "data/chunk-{episode_chunk:03d}/episode_{episode_index:06d}.parquet"
-V21_VIDEO_PATH = "videos/chunk-{episode_chunk:03d}/{video_key}/episode_{episode_index:06d}.mp4"
-V30_DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
-V30_VIDEO_PATH = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
-V30_EPISODES_PATH = "meta/episodes/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
-BEHAVIOR_DATA_PATH = "data/task-{episode_chunk:04d}/episode_{episode_index:08d}.parquet"
-BEHAVIOR_VIDEO_PATH = "videos/task-{episode_chunk:04d}/{video_key}/episode_{episode_index:08d}.mp4"
-BEHAVIOR_ANNOTATION_PATH = "annotations/task-{episode_chunk:04d}/episode_{episode_index:08d}.json"
-"""Per-episode BEHAVIOR-1K annotation file, relative to the dataset root (both versions)."""
-
-_DEFAULT_CHUNKS_SIZE = 1000  # LeRobot: episodes per chunk (v2.1), files per chunk (v3.0)
-_BEHAVIOR_CHUNKS_SIZE = 10000  # a BEHAVIOR-1K chunk is a task
 _DATA_FILES_SIZE_MB = 100.0  # LeRobot v3.0 defaults
 _VIDEO_FILES_SIZE_MB = 500.0
 _CODECS = ("h264", "hevc", "av1")
@@ -298,9 +301,10 @@ def write_lerobot(
     ):
         if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
             raise ConfigError(f"write_lerobot {name} must be an integer >= 1 or None, got {value!r}")
-    if layout == "behavior1k" and version == "v2.1" and chunks_size not in (None, _BEHAVIOR_CHUNKS_SIZE):
+    task_chunks = _behavior_chunks_size()
+    if layout == "behavior1k" and version == "v2.1" and chunks_size not in (None, task_chunks):
         raise ConfigError(
-            f"write_lerobot: behavior1k v2.1 chunks are tasks (chunks_size {_BEHAVIOR_CHUNKS_SIZE}), got {chunks_size}"
+            f"write_lerobot: behavior1k v2.1 chunks are tasks (chunks_size {task_chunks}), got {chunks_size}"
         )
     if not (isinstance(data_files_size_in_mb, (int, float)) and data_files_size_in_mb > 0):
         raise ConfigError(f"write_lerobot data_files_size_in_mb must be > 0 MB, got {data_files_size_in_mb!r}")
@@ -313,7 +317,7 @@ def write_lerobot(
             "the output folder exists and is not empty", dataset=str(target), fix="choose a new or empty folder"
         )
     if layout == "galaxea":
-        plan = _galaxea_plan(items, fps, robot or "r1lite", video_size, chunks_size or _DEFAULT_CHUNKS_SIZE)
+        plan = _galaxea_plan(items, fps, robot or "r1lite", video_size, chunks_size or DEFAULT_CHUNKS_SIZE)
     else:
         plan = _behavior_plan(items, fps, video_size, version, chunks_size)
     if not videos:
@@ -327,7 +331,7 @@ def write_lerobot(
             plan,
             target,
             options,
-            chunks_size=chunks_size or _DEFAULT_CHUNKS_SIZE,
+            chunks_size=chunks_size or DEFAULT_CHUNKS_SIZE,
             episodes_per_file=episodes_per_file,
             episodes_per_video_file=episodes_per_video_file or episodes_per_file,
             data_files_size_in_mb=float(data_files_size_in_mb),
@@ -348,8 +352,6 @@ def write_sample(root: str | Path) -> Path:
     Returns:
         The dataset root.
     """
-    from phaselabel.datasets.synthetic import generate
-
     return write_lerobot([generate("kitchen", seed=0, fps=15.0)], root, version="v2.1", layout="galaxea")
 
 
@@ -595,9 +597,9 @@ def _owners(spans: Sequence[tuple[int, int]], n: int) -> IntArray:
 
 
 def _runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
-    """Half-open ``[start, end)`` runs of True."""
-    d = np.diff(np.concatenate(([0], mask.astype(np.int8), [0])))
-    return [(int(a), int(b)) for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True)]
+    """Half-open ``[start, end)`` runs of True, as a list."""
+    starts, ends = true_runs(mask)
+    return list(zip(starts.tolist(), ends.tolist(), strict=True))
 
 
 # ---------------------------------------------------------------- galaxea layout
@@ -751,13 +753,24 @@ def _galaxea_plan(
         cameras=cameras,
         tasks={v: t for t, v in registry.items()},
         episodes=episodes,
-        data_path=V21_DATA_PATH,
-        video_path=V21_VIDEO_PATH,
+        data_path=V2_DATA_PATH,
+        video_path=V2_VIDEO_PATH,
         chunks_size=chunks_size,
     )
 
 
 # ---------------------------------------------------------------- behavior1k layout
+@cache
+def _behavior_paths() -> PathSpec:
+    """BEHAVIOR-1K's path templates and chunk size: the ``[paths]`` of the ``behavior1k`` profile."""
+    return builtin_profile("behavior1k").paths
+
+
+def _behavior_chunks_size() -> int:
+    """Episodes per BEHAVIOR-1K chunk: a chunk is a task, ``episode_index = task_id * chunks_size + n``."""
+    return int(_behavior_paths().chunks_size or DEFAULT_CHUNKS_SIZE)
+
+
 def _behavior_state(ep: Episode) -> NDArray[np.float32]:
     n = ep.n_frames
     ts = ep.timestamps
@@ -937,8 +950,7 @@ def _behavior_plan(
     version: Version,
     chunks_size: int | None,
 ) -> _Plan:
-    from phaselabel.datasets.synthetic import SCENARIOS
-
+    task_chunks = _behavior_chunks_size()
     head = video_size or (144, 144)
     wrist = video_size or (96, 96)
     cameras = [
@@ -952,7 +964,7 @@ def _behavior_plan(
         scenario = item.truth.scenario
         tid = SCENARIOS.index(scenario) if scenario in SCENARIOS else 50 + zlib.crc32(scenario.encode()) % 950
         per_task[tid] = per_task.get(tid, 0) + 1
-        numbered.append((tid * _BEHAVIOR_CHUNKS_SIZE + 10 * per_task[tid], tid, item))
+        numbered.append((tid * task_chunks + 10 * per_task[tid], tid, item))
     numbered.sort(key=lambda x: x[0])
     tasks: dict[int, str] = {}
     episodes = []
@@ -978,9 +990,9 @@ def _behavior_plan(
         cameras=cameras,
         tasks=dict(sorted(tasks.items())),
         episodes=episodes,
-        data_path=BEHAVIOR_DATA_PATH,
-        video_path=BEHAVIOR_VIDEO_PATH,
-        chunks_size=_BEHAVIOR_CHUNKS_SIZE if version == "v2.1" else (chunks_size or _DEFAULT_CHUNKS_SIZE),
+        data_path=str(_behavior_paths().data),
+        video_path=str(_behavior_paths().video),
+        chunks_size=task_chunks if version == "v2.1" else (chunks_size or DEFAULT_CHUNKS_SIZE),
     )
 
 
@@ -1154,31 +1166,6 @@ class _VideoOptions:
     gop_s: float | None
 
 
-def _tmp_path(path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}", dir=path.parent)
-    os.close(fd)
-    return Path(name)
-
-
-def _write_parquet(table: pa.Table, path: Path) -> None:
-    """Write one table atomically (temporary file in the same folder, then rename)."""
-    tmp = _tmp_path(path)
-    try:
-        pq.write_table(table, tmp)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
-def _write_json(path: Path, obj: object) -> None:
-    atomic_write_text(path, json.dumps(obj, indent=4, ensure_ascii=False) + "\n")
-
-
-def _write_jsonl(path: Path, rows: Iterable[Mapping[str, Any]]) -> None:
-    atomic_write_text(path, "".join(json.dumps(r, ensure_ascii=False) + "\n" for r in rows))
-
-
 def _tap(
     frames: Iterator[NDArray[np.uint8]], keep: Sequence[int], out: list[NDArray[np.uint8]]
 ) -> Iterator[NDArray[np.uint8]]:
@@ -1191,8 +1178,6 @@ def _tap(
 
 
 def _encode(path: Path, frames: Iterable[NDArray[np.uint8]], fps: float, options: _VideoOptions) -> None:
-    from phaselabel.video import write_video
-
     write_video(path, frames, fps=fps, codec=options.codec, crf=options.crf, gop_s=options.gop_s)
 
 
@@ -1224,8 +1209,9 @@ def _fps_json(fps: float) -> int | float:
 
 def _write_annotation(root: Path, ep: _EpisodeData) -> None:
     if ep.annotation is not None:
-        rel = BEHAVIOR_ANNOTATION_PATH.format(episode_chunk=ep.index // _BEHAVIOR_CHUNKS_SIZE, episode_index=ep.index)
-        _write_json(root / rel, ep.annotation)
+        template = str(_behavior_paths().annotation)
+        rel = template.format(episode_chunk=ep.index // _behavior_chunks_size(), episode_index=ep.index)
+        write_json(root / rel, ep.annotation)
 
 
 def _write_v21(plan: _Plan, root: Path, options: _VideoOptions) -> None:
@@ -1236,9 +1222,9 @@ def _write_v21(plan: _Plan, root: Path, options: _VideoOptions) -> None:
     stats_rows: list[dict[str, Any]] = []
     index = 0
     for ep in plan.episodes:
-        _write_parquet(
-            _episode_table(plan, ep, schema, index),
+        write_parquet(
             root / plan.data_path.format(episode_chunk=ep.chunk, episode_index=ep.index),
+            _episode_table(plan, ep, schema, index),
         )
         stats = _episode_stats(plan, ep, index, quantiles=False)
         for cam in plan.cameras:
@@ -1270,11 +1256,10 @@ def _write_v21(plan: _Plan, root: Path, options: _VideoOptions) -> None:
         "video_path": plan.video_path if plan.cameras else None,
         "features": features,
     }
-    meta = root / "meta"
-    _write_jsonl(meta / "tasks.jsonl", ({"task_index": k, "task": t} for k, t in plan.tasks.items()))
-    _write_jsonl(meta / "episodes.jsonl", episode_rows)
-    _write_jsonl(meta / "episodes_stats.jsonl", stats_rows)
-    _write_json(meta / "info.json", info)
+    write_jsonl(root / V2_TASKS_PATH, ({"task_index": k, "task": t} for k, t in plan.tasks.items()))
+    write_jsonl(root / V2_EPISODES_PATH, episode_rows)
+    write_jsonl(root / V2_EPISODES_STATS_PATH, stats_rows)
+    write_json(root / INFO_PATH, info)
 
 
 def _pack(sizes: Sequence[int], *, per_file: int | None, limit_bytes: float | None) -> list[list[int]]:
@@ -1332,15 +1317,7 @@ def _write_v30(
     )
     for f, members in enumerate(data_files):
         chunk, file = divmod(f, chunks_size)
-        path = root / V30_DATA_PATH.format(chunk_index=chunk, file_index=file)
-        tmp = _tmp_path(path)
-        try:
-            with pq.ParquetWriter(tmp, schema) as writer:
-                for k in members:
-                    writer.write_table(tables[k])
-            os.replace(tmp, path)
-        finally:
-            tmp.unlink(missing_ok=True)
+        write_parquet(root / V3_DATA_PATH.format(chunk_index=chunk, file_index=file), *(tables[k] for k in members))
         for k in members:
             rows[k]["data/chunk_index"], rows[k]["data/file_index"] = chunk, file
 
@@ -1349,7 +1326,7 @@ def _write_v30(
         first_path: Path | None = None
         for f, members in enumerate(video_files):
             chunk, file = divmod(f, chunks_size)
-            path = root / V30_VIDEO_PATH.format(video_key=cam.key, chunk_index=chunk, file_index=file)
+            path = root / V3_VIDEO_PATH.format(video_key=cam.key, chunk_index=chunk, file_index=file)
             sampled: dict[int, list[NDArray[np.uint8]]] = {k: [] for k in members}
             offset = 0
             for k in members:
@@ -1382,10 +1359,10 @@ def _write_v30(
         rows[k]["meta/episodes/chunk_index"] = 0
         rows[k]["meta/episodes/file_index"] = 0
         _write_annotation(root, ep)
-    _write_parquet(_episodes_table(rows), root / V30_EPISODES_PATH.format(chunk_index=0, file_index=0))
-    _write_parquet(_tasks_table(plan.tasks), root / "meta" / "tasks.parquet")
+    write_parquet(root / V3_EPISODES_PATH.format(chunk_index=0, file_index=0), _episodes_table(rows))
+    write_parquet(root / V3_TASKS_PATH, _tasks_table(plan.tasks))
     dataset_stats = {key: _aggregate([s[key] for s in stats]) for key in stats[0]}
-    _write_json(root / "meta" / "stats.json", _jsonable(_ordered_stats(plan, dataset_stats)))
+    write_json(root / STATS_PATH, _jsonable(_ordered_stats(plan, dataset_stats)))
     info = {
         "codebase_version": "v3.0",
         "robot_type": plan.robot_type,
@@ -1397,11 +1374,11 @@ def _write_v30(
         "video_files_size_in_mb": _fps_json(_VIDEO_FILES_SIZE_MB),
         "fps": _fps_json(plan.fps),
         "splits": {"train": f"0:{len(plan.episodes)}"},
-        "data_path": V30_DATA_PATH,
-        "video_path": V30_VIDEO_PATH if plan.cameras else None,
+        "data_path": V3_DATA_PATH,
+        "video_path": V3_VIDEO_PATH if plan.cameras else None,
         "features": features,
     }
-    _write_json(root / "meta" / "info.json", info)
+    write_json(root / INFO_PATH, info)
 
 
 def _episodes_table(rows: Sequence[Mapping[str, Any]]) -> pa.Table:
