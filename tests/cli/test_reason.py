@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -23,8 +24,24 @@ def test_reason_the_sample_offline(tmp_path: Path, capsys: pytest.CaptureFixture
     assert not (tmp_path / "vl_cache.sqlite").exists()
     out = capsys.readouterr().out
     assert f"reasoned 1 episode(s), {len(doc.phases)} phases with kinematic" in out and "not visual" in out
+    lines = out.splitlines()
+    assert lines[0] == (
+        f"reasoned 1 episode(s), {len(doc.phases)} phases with kinematic (kinematic-v1), "
+        "kinematic evidence only, not visual; 0 failed"
+    )
+    assert re.fullmatch(
+        r"  VL calls 0, cached hits 0, fallbacks none; tokens in 0, out 0; estimated cost 0\.0000 "
+        r"\(at 0 in / 0 out per million tokens\); wall \d+\.\d s",
+        lines[1],
+    )
+    assert lines[2:] == [
+        f"outputs: {tmp_path}/episode_XXXXXX/ (first: {folder / 'reasoning.json'})",
+        f"summary: {tmp_path / 'reason_summary.json'}",
+    ]
     summary = json.loads((tmp_path / "reason_summary.json").read_text())
-    assert summary["vl_calls"] == 0 and summary["episodes_done"] == 1 and summary["backend"] == "kinematic"
+    reasoning = summary["reasoning"]
+    assert reasoning["vl_calls"] == 0 and summary["episodes_done"] == 1 and reasoning["backend"] == "kinematic"
+    assert summary["stage"] == "reason" and summary["phases"] == reasoning["phases"] == len(doc.phases)
     assert main(["reason", "sample", "--out", str(tmp_path), "--backend", "kinematic", "-q"]) == 0
 
 
@@ -67,7 +84,7 @@ def test_reason_with_an_openai_endpoint_caches_and_prices(
         printed = capsys.readouterr().out
         doc = read_reasoning(out / "episode_000000" / "reasoning.json")
         assert doc.backend == "openai" and doc.model == "test-vl" and doc.visual and len(doc.phases) == n
-        summary = json.loads((out / "reason_summary.json").read_text())
+        summary = json.loads((out / "reason_summary.json").read_text())["reasoning"]
         assert summary["vl_calls"] == n and summary["cached_hits"] == 0
         cost = (summary["tokens_in"] * 2.5 + summary["tokens_out"] * 10) / 1e6
         assert summary["estimated_cost"] == pytest.approx(cost, abs=1e-6) and cost > 0
@@ -81,8 +98,8 @@ def test_reason_with_an_openai_endpoint_caches_and_prices(
         assert main([*args, "--repeat", "1"]) == 0  # a repeat index asks again, into its own file
         assert len(srv.requests) == 2 * n
         assert read_reasoning(out / "episode_000000" / "reasoning_repeat1.json").repeat == 1
-        assert json.loads((out / "reason_summary_repeat1.json").read_text())["repeat"] == 1
-        assert json.loads((out / "reason_summary.json").read_text())["repeat"] == 0  # not overwritten
+        assert json.loads((out / "reason_summary_repeat1.json").read_text())["reasoning"]["repeat"] == 1
+        assert json.loads((out / "reason_summary.json").read_text())["reasoning"]["repeat"] == 0  # not overwritten
 
         assert main([*args, "--no-cache"]) == 0
         assert len(srv.requests) == 3 * n

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any, TypeAlias
 
 from tqdm import tqdm
 
+from phaselabel.batch.runner import RunSummary
 from phaselabel.batch.tasks import BackendSpec, EpisodeResult, StageEvent
 from phaselabel.config import AggregateConfig, FramesConfig, ReasonConfig, SegmentConfig
 from phaselabel.datasets.base import EpisodeSource
@@ -26,7 +27,7 @@ from phaselabel.datasets.source import open_source
 from phaselabel.errors import ConfigError, PhaselabelError
 from phaselabel.reason.backends.base import Backend
 from phaselabel.reason.cache import ResponseCache
-from phaselabel.reason.run import PhaseReasoning, ReasonOutcome
+from phaselabel.reason.run import ReasonTotals
 
 if TYPE_CHECKING:
     #: The object ``ArgumentParser.add_subparsers`` returns; each command module's ``register`` takes it.
@@ -43,11 +44,12 @@ __all__ = [
     "add_source_args",
     "aggregate_config",
     "backend_spec",
-    "close_backend",
+    "checked_backend",
     "error_exit",
     "frames_config",
     "open_dataset",
     "reason_config",
+    "reason_totals",
     "run_command",
     "segment_config",
     "setup_logging",
@@ -198,11 +200,17 @@ def backend_spec(args: argparse.Namespace) -> BackendSpec:
     )
 
 
-def close_backend(backend: Backend) -> None:
-    """Close ``backend`` where it holds resources (an HTTP client)."""
+def checked_backend(spec: BackendSpec, config: ReasonConfig) -> Backend:
+    """Build the backend of ``spec`` and close it again: this checks the settings before a run starts.
+
+    The runs build their own backends from the spec (one per worker); the one returned here still tells
+    its ``name``, ``model`` and ``visual``.
+    """
+    backend = spec.build(config)
     close = getattr(backend, "close", None)
     if callable(close):
         close()
+    return backend
 
 
 # --- datasets -------------------------------------------------------------------------------------
@@ -219,6 +227,32 @@ def open_dataset(args: argparse.Namespace, dataset: str, *, name: str | None = N
     return source, select(source.indices(), args.episodes)
 
 
+# --- summaries ------------------------------------------------------------------------------------
+
+
+def reason_totals(summary: RunSummary) -> ReasonTotals:
+    """The reasoning counts of a run's summary (``summary.reasoning``); zeros when no episode was reasoned."""
+    r = summary.reasoning or {}
+
+    def count(key: str) -> int:
+        value = r.get(key, 0)
+        if not isinstance(value, int):
+            raise TypeError(f"run summary reasoning {key!r} must be an integer, got {value!r}")
+        return value
+
+    fallbacks = r.get("fallbacks", {})
+    if not isinstance(fallbacks, dict):
+        raise TypeError(f"run summary reasoning 'fallbacks' must be a mapping, got {fallbacks!r}")
+    return ReasonTotals(
+        phases=count("phases"),
+        requests=count("requests"),
+        cached_hits=count("cached_hits"),
+        fallbacks={str(k): int(v) for k, v in fallbacks.items()},
+        tokens_in=count("tokens_in"),
+        tokens_out=count("tokens_out"),
+    )
+
+
 # --- progress -------------------------------------------------------------------------------------
 
 
@@ -230,16 +264,17 @@ class ReasonBars:
         self.episodes = tqdm(total=n_episodes, desc="episodes", unit="episode", position=0, disable=disable or None)
         self.phases = tqdm(total=0, desc="phases", unit="phase", position=1, disable=disable or None)
 
-    def episode_started(self, index: int, n_phases: int) -> None:
+    def staged(self, event: StageEvent) -> None:
+        """An episode is segmented (its phases are about to be reasoned), or one more phase has its answer."""
         with self._lock:
-            self.phases.total = (self.phases.total or 0) + n_phases
-            self.phases.refresh()
+            if event.stage == "segment":
+                self.phases.total = (self.phases.total or 0) + event.count
+                self.phases.refresh()
+            elif event.stage == "phase":
+                self.phases.update(event.count)
 
-    def phase_done(self, index: int, record: PhaseReasoning) -> None:
-        with self._lock:
-            self.phases.update(1)
-
-    def episode_done(self, outcome: ReasonOutcome) -> None:
+    def finished(self, result: EpisodeResult) -> None:
+        """An episode finished (or failed)."""
         with self._lock:
             self.episodes.update(1)
 
@@ -296,11 +331,16 @@ class BatchBars:
 
 
 class ReasonSession:
-    """What ``reason`` and ``stability`` both set up from the flags: config, backend, source, cache, progress bars."""
+    """What ``reason`` and ``stability`` both set up from the flags: config, backend, source, cache, progress bars.
+
+    The run is given :attr:`spec` and builds its own backend; :attr:`backend` is built (and closed) here
+    only to check the settings before any episode is read and to name who answers.
+    """
 
     def __init__(self, args: argparse.Namespace) -> None:
         self.config = reason_config(args)
-        self.backend = backend_spec(args).build(self.config)
+        self.spec = backend_spec(args)
+        self.backend = checked_backend(self.spec, self.config)
         self.source, self.indices = open_dataset(args, args.dataset)
         self.out = Path(args.out)
         self.cache: ResponseCache | None = None
@@ -312,7 +352,6 @@ class ReasonSession:
         self.bars.close()
         if self.cache is not None:
             self.cache.close()
-        close_backend(self.backend)
 
 
 # --- running a command ----------------------------------------------------------------------------

@@ -11,12 +11,13 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from phaselabel.cli.common import ReasonSession, add_reason_args, frames_config, segment_config
+from phaselabel.cli.common import ReasonSession, add_reason_args, frames_config, reason_totals, segment_config
 from phaselabel.datasets.selection import parse_selection
 from phaselabel.errors import ConfigError
 from phaselabel.evaluate.compare import CompareConfig, compare_labels, write_compare
 from phaselabel.evaluate.review_stats import BootstrapConfig, load_review, review_stats, write_review_stats
-from phaselabel.evaluate.stability import StabilityConfig, run_stability, stability_from_dir, write_stability
+from phaselabel.evaluate.stability import StabilityConfig, stability_from_dir, write_stability
+from phaselabel.run import run_stability
 
 if TYPE_CHECKING:
     from phaselabel.cli.common import Subparsers
@@ -114,18 +115,19 @@ def stability(args: argparse.Namespace) -> int:
                 run.source,
                 out,
                 indices=run.indices,
-                backend=run.backend,
+                backend=run.spec,
                 config=config,
                 reason_config=run.config,
                 frames=frames_config(args),
                 seg_config=segment_config(args),
                 cache=run.cache,
-                progress=run.bars,
+                on_stage=run.bars.staged,
             )
         finally:
             run.close()
-        calls = sum(s.totals.requests for s in summaries)
-        hits = sum(s.totals.cached_hits for s in summaries)
+        totals = [reason_totals(s) for s in summaries]
+        calls = sum(t.requests for t in totals)
+        hits = sum(t.cached_hits for t in totals)
         print(
             f"reasoned {len(report.episodes)} episode(s) {config.repeats} times with {run.backend.name} "
             f"({run.backend.model}); backend calls {calls}, cached hits {hits}"

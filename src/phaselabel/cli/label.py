@@ -16,7 +16,7 @@ from phaselabel.cli.common import (
     add_reason_args,
     aggregate_config,
     backend_spec,
-    close_backend,
+    checked_backend,
     frames_config,
     open_dataset,
     reason_config,
@@ -127,8 +127,7 @@ def label(args: argparse.Namespace) -> int:
     """Label the selected episodes of every named dataset; exit code 1 when an episode failed."""
     config = reason_config(args)
     spec = backend_spec(args)
-    backend = spec.build(config)  # checks the settings before any dataset is opened; the workers build their own
-    close_backend(backend)
+    backend = checked_backend(spec, config)
     executor = make_executor(args.executor, workers=args.workers, address=args.address)
     out: str = args.out
     named = _label_datasets(args)

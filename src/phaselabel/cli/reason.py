@@ -6,9 +6,9 @@ import argparse
 import sys
 from typing import TYPE_CHECKING
 
-from phaselabel.cli.common import ReasonSession, add_reason_args, frames_config, segment_config
-from phaselabel.layout import reason_summary_file_name
-from phaselabel.reason.run import reason_dataset
+from phaselabel.cli.common import ReasonSession, add_reason_args, frames_config, reason_totals, segment_config
+from phaselabel.layout import episode_dir, reason_summary_file_name, reasoning_file_name
+from phaselabel.run import reason_dataset
 
 if TYPE_CHECKING:
     from phaselabel.cli.common import Subparsers
@@ -37,30 +37,35 @@ def reason(args: argparse.Namespace) -> int:
             run.source,
             out,
             indices=run.indices,
-            backend=run.backend,
+            backend=run.spec,
             config=config,
             frames=frames_config(args),
             seg_config=segment_config(args),
             cache=run.cache,
             repeat=args.repeat,
-            progress=run.bars,
+            on_episode=run.bars.finished,
+            on_stage=run.bars.staged,
         )
     finally:
         run.close()
     d = summary.to_dict()
-    fallbacks = ", ".join(f"{n} {why}" for why, n in sorted(summary.totals.fallbacks.items())) or "none"
-    who = f"{summary.backend} ({summary.model})" + ("" if summary.visual else ", kinematic evidence only, not visual")
+    totals = reason_totals(summary)
+    backend = run.backend
+    vl_calls = totals.requests if backend.visual else 0
+    fallbacks = ", ".join(f"{n} {why}" for why, n in sorted(totals.fallbacks.items())) or "none"
+    who = f"{backend.name} ({backend.model})" + ("" if backend.visual else ", kinematic evidence only, not visual")
     print(f"reasoned {d['episodes_done']} episode(s), {d['phases']} phases with {who}; {d['episodes_failed']} failed")
     print(
-        f"  VL calls {d['vl_calls']}, cached hits {d['cached_hits']}, fallbacks {fallbacks}; "
-        f"tokens in {d['tokens_in']}, out {d['tokens_out']}; "
-        f"estimated cost {summary.estimated_cost:.4f} (at {config.price_in_per_mtok:g} in / "
+        f"  VL calls {vl_calls}, cached hits {totals.cached_hits}, fallbacks {fallbacks}; "
+        f"tokens in {totals.tokens_in}, out {totals.tokens_out}; "
+        f"estimated cost {totals.cost(config):.4f} (at {config.price_in_per_mtok:g} in / "
         f"{config.price_out_per_mtok:g} out per million tokens); wall {summary.wall_s:.1f} s"
     )
-    for f in summary.failed:
-        print(f"  episode {f.index}: {f.error}", file=sys.stderr)
-    first = next((o for o in summary.outcomes if o.ok and o.files), None)
+    for index, error in summary.failed:
+        print(f"  episode {index}: {error}", file=sys.stderr)
+    done = set(summary.done)
+    first = next((i for i in run.indices if i in done), None)
     if first is not None:
-        print(f"outputs: {out}/episode_XXXXXX/ (first: {out / first.files[-1]})")
+        print(f"outputs: {out}/episode_XXXXXX/ (first: {episode_dir(out, first) / reasoning_file_name(args.repeat)})")
     print(f"summary: {out / reason_summary_file_name(args.repeat)}")
     return 1 if summary.failed else 0
