@@ -1,4 +1,9 @@
-"""Segmentation figures (phaselabel.plots): files are written, valid PNGs, sized by duration, named as promised."""
+"""Segmentation figures (phaselabel.plots): what each rail draws on a known episode, and the files written.
+
+The content tests read the figures :func:`phaselabel.plots.build_arm_segmentation` and friends return
+(the very figures the ``plot_*`` functions save): titles, row names, every bar's extent and colour,
+legends, markers and tick labels, pinned for the 30 s episode below.
+"""
 
 from __future__ import annotations
 
@@ -12,7 +17,9 @@ import pytest
 from numpy.typing import NDArray
 
 from phaselabel import Episode, ReferenceAnnotation, plots, segment_episode
+from phaselabel.plots import LABEL_COLORS
 from phaselabel.segment import Segmentation
+from support.figures import Rail, figure_legend, rails, time_ticks, title
 
 pytest.importorskip("matplotlib")
 
@@ -132,34 +139,157 @@ def test_arm_figure_rejects_a_missing_arm(tmp_path: Path) -> None:
     assert not (tmp_path / "x.png").exists()
 
 
+# what the short episode's segmentation is: every figure below draws it
+SHORT_PHASES = ["STABLE", "LEFT", "STABLE", "LEFT", "STABLE", "RIGHT", "STABLE", "TORSO", "STABLE", "TORSO",
+                "STABLE", "NAV", "BOTH"]  # fmt: skip
+LEFT_ACTIVE = [(2.133333, 4.0), (5.133333, 7.0), (26.066667, 27.533333), (28.066667, 29.533333)]
+TORSO_CARRIED = [(13.2, 14.933333), (16.2, 17.933333)]  # both hands, while the torso bends
+TORSO_ONLY = [(13.133333, 15.0), (16.133333, 18.0)]
+NAV = [(19.266667, 22.8), (23.666667, 25.4), (26.333333, 28.733333)]
+TICKS = ["0", "5", "10", "15", "20", "25", "30"]
+BLUE, ORANGE, PURPLE, GREEN, WHITE = "#1f77b4", "#ff7f0e", "#9467bd", "#2ca02c", "#ffffff"
+
+
+def _by_name(fig: object) -> dict[str, Rail]:
+    return {r.name: r for r in rails(fig)}
+
+
+def _close_events(seg: Segmentation, arm: str) -> list[tuple[str, list[float]]]:
+    """The ▼ close and ▲ open marker series of ``arm``, as drawn."""
+    out = []
+    for kind, marker in (("close", "v"), ("open", "^")):
+        times = [e.t_s for e in seg.events if e.arm == arm and e.kind == kind]
+        if times:
+            out.append((marker, times))
+    return out
+
+
+def test_the_short_episode_is_what_the_figures_draw(short_seg: Segmentation) -> None:
+    assert [p.label for p in short_seg.phases] == SHORT_PHASES
+    assert [(e.arm, e.kind, round(e.t_s, 6)) for e in short_seg.events] == [
+        ("left", "close", 4.266667),
+        ("left", "open", 6.866667),
+    ]
+
+
+def test_arm_figure_content(short_seg: Segmentation) -> None:
+    fig = plots.build_arm_segmentation(short_seg, "left")
+    assert title(fig) == "Episode short: left arm segmentation (signal: end-effector position x, y, z)"
+    assert list(fig.get_size_inches()) == pytest.approx([plots.figure_width_in(30.0), 5.99])
+    pos, vel, signs, runs, segments, activity = rails(fig)
+    assert [r.name for r in (pos, vel, signs, runs, segments, activity)] == [
+        "smoothed\nposition (m)",
+        "filtered\nvelocity (m/s)",
+        "signed labels",
+        "signature runs\n(before bridging)",
+        "final segments\n(bridged, refined)",
+        "activity after\ntorso filter",
+    ]
+    assert pos.lines == pos.legend == ["x", "y", "z"]
+    assert vel.lines == ["vx", "vy", "vz"] and vel.legend == ["vx", "vy", "vz", "±θ = 0.03 m/s"]
+    # one lane per axis: +, 0 and − runs that tile the episode
+    assert signs.yticks == ["x", "y", "z"] and signs.legend == ["+  (v > θ)", "0  (|v| ≤ θ)", "−  (v < −θ)"]
+    assert len(signs.bars) == 23 and {c for c in signs.bar_colors()} == {"#b2182b", "#ececec", "#2166ac"}
+    assert sum(b - a for a, b, _ in signs.bars) == pytest.approx(3 * 30.0)
+    assert len(runs.bars) == 14 and runs.legend[:2] == ["x0 y0 z-", "x0 y0 z+"] and runs.legend[-1] == "+3 rarer"
+    assert segments.legend == ["refined extent", "pieces (by signature)", "bridged gap"]
+    assert activity.spans() == LEFT_ACTIVE + TORSO_CARRIED
+    assert activity.bar_colors() == [BLUE] * 4 + [WHITE] * 2
+    assert activity.markers == _close_events(short_seg, "left")
+    assert activity.legend == ["left arm active", "torso-carried (removed)", "left close", "left open"]
+    assert time_ticks(fig) == TICKS and fig.axes[-1].get_xlabel() == "time (s)"
+
+
 def test_arm_figure_on_joint_signals(tmp_path: Path) -> None:
     q = _episode(30.0, base=False, torso=False)
     ep = Episode.build(episode_id="joints", fps=FPS, left_arm_q=q.left_arm_q, right_ee=q.right_ee)
     seg = segment_episode(ep)
     assert seg.arm_signal["left"] == "joints"
+    fig = plots.build_arm_segmentation(seg, "left")
+    assert title(fig) == "Episode joints: left arm segmentation (signal: joint positions q0…q5 (no end-effector pose))"
+    pos, vel, signs, *_ = rails(fig)
+    joints = [f"q{j}" for j in range(6)]
+    assert (pos.name, pos.lines, signs.yticks) == ("joint\nposition (rad)", joints, joints)
+    assert vel.name == "filtered\nvelocity (rad/s)" and vel.legend[-1] == "±θ = 0.05 rad/s"
+    assert vel.lines == [f"d{j}/dt" for j in joints]
     _png_size(plots.plot_arm_segmentation(seg, "left", tmp_path / "joints.png"))
 
 
-def test_base_torso_figure(short_seg: Segmentation, long_seg: Segmentation, tmp_path: Path) -> None:
-    ws, hs = _png_size(plots.plot_base_torso(short_seg, tmp_path / "short.png"))
-    wl, hl = _png_size(plots.plot_base_torso(long_seg, tmp_path / "long.png"))
-    assert wl > ws and hl == hs
+def test_base_torso_figure_content(short_seg: Segmentation) -> None:
+    fig = plots.build_base_torso(short_seg)
+    assert title(fig) == "Episode short: base and torso segmentation"
+    r = _by_name(fig)
+    assert list(r) == [
+        "base velocity\n(m/s)",
+        "yaw rate\n(rad/s)",
+        "signed labels",
+        "NAV segments",
+        "torso speed\n(rad/s)",
+        "arm joint speed\n(rad/s)",
+        "torso runs",
+    ]
+    assert r["base velocity\n(m/s)"].legend == ["forward", "lateral", "±θ = 0.05 m/s"]
+    assert r["yaw rate\n(rad/s)"].legend == ["yaw rate", "±θ = 0.1 rad/s"]
+    assert r["signed labels"].yticks == ["fwd", "lat", "yaw"] and len(r["signed labels"].bars) == 9
+    nav = r["NAV segments"]
+    assert nav.spans()[:3] == NAV and nav.bar_colors() == [GREEN] * 6  # refined extents, then unrefined
+    assert nav.texts == ["NAV forward", "↺ left", "NAV left"]
+    assert nav.legend == ["refined extent", "unrefined extent", "bridged gap"]
+    assert r["torso speed\n(rad/s)"].legend == ["torso speed", "θ = 0.05 rad/s", "TORSO frames"]
+    assert r["arm joint speed\n(rad/s)"].lines == ["left arm", "right arm"]
+    torso = r["torso runs"]
+    assert torso.spans() == TORSO_ONLY * 2 and torso.bar_colors() == [PURPLE] * 4 and torso.texts == ["T", "T"]
+    assert torso.legend == ["torso active", "TORSO (arms still)"]
+    assert time_ticks(fig) == TICKS
+
+
+def test_base_torso_figure_notes_what_is_missing(short_seg: Segmentation, long_seg: Segmentation) -> None:
     no_base = segment_episode(_episode(30.0, base=False))
     no_torso = segment_episode(_episode(30.0, torso=False))
     assert no_base.base is None and no_torso.torso.left_speed is None
-    w_nb, h_nb = _png_size(plots.plot_base_torso(no_base, tmp_path / "no_base.png"))
-    w_nt, h_nt = _png_size(plots.plot_base_torso(no_torso, tmp_path / "no_torso.png"))
-    assert w_nb == w_nt == ws
-    assert h_nb < hs and h_nt < hs  # the absent rows shrink to a one-line note
+    nb, nt = plots.build_base_torso(no_base), plots.build_base_torso(no_torso)
+    first = rails(nb)[0]
+    assert (first.name, first.texts, first.bars) == ("base", ["no base recorded: no NAV segments"], [])
+    assert [r.name for r in rails(nb)[1:]] == ["torso speed\n(rad/s)", "arm joint speed\n(rad/s)", "torso runs"]
+    last = rails(nt)[-1]
+    assert (last.name, last.texts, last.bars) == ("torso", ["no torso recorded: no TORSO segments"], [])
+    assert len(rails(nt)) == 5
+    full_h = plots.build_base_torso(short_seg).get_size_inches()[1]
+    assert nb.get_size_inches()[1] < full_h and nt.get_size_inches()[1] < full_h  # a note is one short row
+    assert plots.build_base_torso(long_seg).get_size_inches()[0] == pytest.approx(plots.figure_width_in(300.0))
 
 
-def test_phases_figure(short_seg: Segmentation, long_seg: Segmentation, tmp_path: Path) -> None:
-    ws, hs = _png_size(plots.plot_phases(short_seg, tmp_path / "short.png", title="custom"))
-    wl, hl = _png_size(plots.plot_phases(long_seg, tmp_path / "long.png"))
-    assert wl > ws and hl == hs
+def test_phases_figure_content(short_seg: Segmentation) -> None:
+    fig = plots.build_phases(short_seg)
+    assert title(fig) == "Episode short: cross-stream phase construction — 13 phases, 2 gripper events, 30.0 s"
+    left, right, torso, nav, initial, final, events = rails(fig)
+    assert [r.name for r in rails(fig)] == [
+        "left arm",
+        "right arm",
+        "torso filter\n(TORSO only)",
+        "base NAV",
+        "initial phases",
+        "final phases",
+        "gripper events",
+    ]
+    assert left.spans() == LEFT_ACTIVE + TORSO_CARRIED and left.bar_colors() == [BLUE] * 4 + [WHITE] * 2
+    assert right.spans()[4:] == TORSO_CARRIED and right.bar_colors() == [ORANGE] * 4 + [WHITE] * 2
+    assert torso.spans() == TORSO_ONLY * 2 and torso.bar_colors() == [PURPLE] * 4  # active (pale), torso-only
+    assert nav.spans() == NAV and nav.texts == ["forward", "↺ left", "left"]
+    assert len(initial.bars) == len(short_seg.initial_phases) == 21
+    assert final.spans() == [(round(p.start_s, 6), round(p.end_s, 6)) for p in short_seg.phases]
+    assert final.bar_colors() == [LABEL_COLORS[lab] for lab in SHORT_PHASES]
+    assert final.texts[-2:] == ["NAV", "BOTH +NAV"]  # the last phase carries its NAV context
+    assert final.markers == events.markers == _close_events(short_seg, "left")
+    assert events.yticks == ["left", "right"]
+    assert figure_legend(fig) == [
+        "STABLE", "torso-carried (removed)", "NAV", "left close", "TORSO", "left open",
+        "LEFT", "right close", "RIGHT", "right open", "BOTH", "",
+    ]  # fmt: skip
+    assert time_ticks(fig) == TICKS
 
 
-def test_phases_figure_with_reference_and_truth(short_seg: Segmentation, tmp_path: Path) -> None:
+def test_phases_figure_with_reference_and_truth(short_seg: Segmentation) -> None:
     reference = [
         ReferenceAnnotation(start_s=0.0, end_s=8.0, text="pick up the doll from the table with the left hand"),
         ReferenceAnnotation(start_s=8.0, end_s=19.0, text="adjust"),
@@ -168,10 +298,30 @@ def test_phases_figure_with_reference_and_truth(short_seg: Segmentation, tmp_pat
     ]
     truth = [(0.0, 2.0, "STABLE"), (2.0, 7.0, "LEFT"), (7.0, 13.0, "RIGHT"), (13.0, 19.0, "TORSO"),
              (19.0, 26.0, "NAV"), (26.0, 30.0, "BOTH")]  # fmt: skip
-    rich = plots.plot_phases(short_seg, tmp_path / "rich.png", reference=reference, truth_phases=truth)
-    truth_only = plots.plot_phases(short_seg, tmp_path / "truth_only.png", truth_phases=[])
-    (wr, hr), (wt, ht) = _png_size(rich), _png_size(truth_only)
-    assert wr == wt and hr > ht  # the reference rail (two annotation levels) comes on top of the truth rail
+    fig = plots.build_phases(short_seg, reference=reference, truth_phases=truth, title="custom")
+    assert title(fig) == "custom"
+    *_, gt, ref = rails(fig)
+    assert gt.name == "ground truth" and gt.bars == [(a, b, LABEL_COLORS[lab]) for a, b, lab in truth]
+    assert gt.texts == ["STABLE", "LEFT", "RIGHT", "TORSO", "NAV", "BOTH"]
+    assert ref.name == "reference" and ref.yticks == ["subtask", "task"]  # one lane per annotation level
+    assert ref.spans() == [(0.0, 8.0), (8.0, 19.0), (19.0, 30.0), (0.0, 30.0)]
+    assert ref.texts[0].endswith("…") and ref.texts[1:] == [
+        "adjust",
+        "drive to the shelf and put the doll in the box",
+        "store the doll",
+    ]  # a text too long for its bar is cut short
+    empty = rails(plots.build_phases(short_seg, truth_phases=[]))
+    assert (empty[-1].name, empty[-1].bars, empty[-1].texts) == ("ground truth", [], ["no ground-truth phases"])
+    assert len(empty) == 8
+
+
+def test_plot_functions_write_the_built_figure(short_seg: Segmentation, tmp_path: Path) -> None:
+    fig = plots.build_phases(short_seg)
+    width_px, height_px = _png_size(plots.plot_phases(short_seg, tmp_path / "phases.png"))
+    width_in, height_in = fig.get_size_inches()
+    assert abs(width_px - width_in * plots.DPI) <= 1 and abs(height_px - height_in * plots.DPI) <= 1
+    with pytest.raises(ValueError, match="no 'left' arm"):
+        plots.build_arm_segmentation(segment_episode(_episode(30.0, arms=("right",))), "left")
 
 
 def test_write_figures_draws_every_figure(short_seg: Segmentation, tmp_path: Path) -> None:
@@ -256,8 +406,7 @@ def test_figures_can_be_drawn_from_threads(short_seg: Segmentation, tmp_path: Pa
     for th in threads:
         th.join()
     assert not errors
-    sizes = {_png_size(tmp_path / f"t{i}" / "phases.png") for i in range(2)}
-    assert len(sizes) == 1
+    assert (tmp_path / "t0" / "phases.png").read_bytes() == (tmp_path / "t1" / "phases.png").read_bytes()
 
 
 def test_missing_matplotlib_raises_missing_extra(

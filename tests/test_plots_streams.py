@@ -1,4 +1,9 @@
-"""The stream-aggregation figure (phaselabel.plots.plot_streams): valid PNGs, sized by duration, robust to gaps."""
+"""The stream-aggregation figure (phaselabel.plots.build_streams / plot_streams): what every rail draws.
+
+Pinned on the bundled synthetic ``mobile_manipulation`` episode (seed 0, 30 Hz) labelled offline with
+:func:`phaselabel.label`: titles, row names, every bar's extent and class colour, repair marks,
+legends and time ticks; the PNG writing itself is checked once.
+"""
 
 from __future__ import annotations
 
@@ -8,21 +13,31 @@ from pathlib import Path
 
 import pytest
 
-from phaselabel import plots
-from phaselabel.aggregate import aggregate
-from phaselabel.aggregate.rows import StreamRow
+from phaselabel import label, plots
+from phaselabel.aggregate.rows import Stream, StreamRow
+from phaselabel.aggregate.streams import raw_class
 from phaselabel.datasets.synthetic import generate
 from phaselabel.episode import Episode
-from phaselabel.reason.backends.kinematic import kinematic_answer
-from phaselabel.reason.evidence import build_evidence
+from phaselabel.plots import CLASS_COLORS, LABEL_COLORS
 from phaselabel.reason.schema import PhaseAnswer
-from phaselabel.segment import segment_episode
 from phaselabel.segment.pipeline import Phase
-from support.answered import answered
+from support.figures import Rail, figure_legend, rails, time_ticks, title
 
 pytest.importorskip("matplotlib")
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+RAILS = [
+    "phases",
+    "left arm\nraw per phase",
+    "left arm\naggregated",
+    "right arm\nraw per phase",
+    "right arm\naggregated",
+    "base\nraw per phase",
+    "base\naggregated",
+]
+REFERENCE_RAILS = ["reference\nleft", "reference\nright", "reference\nbase"]  # stream levels in stream order
+CLASS_LEGEND = [*CLASS_COLORS, "aggregated row"]
+STREAMS: tuple[Stream, ...] = ("left", "right", "base")
 
 
 @dataclass(frozen=True)
@@ -37,16 +52,9 @@ class _Labelled:
 
 def _labelled(scenario: str) -> _Labelled:
     ep = generate(scenario).episode
-    seg = segment_episode(ep)
-    answers: list[PhaseAnswer] = []
-    prev: PhaseAnswer | None = None
-    for ev in build_evidence(ep, seg):
-        prev = kinematic_answer(replace(ev, previous=prev))
-        answers.append(prev)
-    streams = aggregate(
-        answered(seg.phases, answers, [["kinematic"]] * len(answers)), seg.events, timestamps=ep.timestamps, fps=ep.fps
-    )
-    return _Labelled(ep, list(seg.phases), answers, streams)
+    labels = label(ep)
+    answers = [p.answer for p in labels.reasoning.phases]
+    return _Labelled(ep, list(labels.segmentation.phases), answers, {k: list(v) for k, v in labels.streams.items()})
 
 
 def _png_size(path: Path) -> tuple[int, int]:
@@ -56,6 +64,14 @@ def _png_size(path: Path) -> tuple[int, int]:
     assert data[12:16] == b"IHDR"
     width, height = struct.unpack(">II", data[16:24])
     return int(width), int(height)
+
+
+def _spans(rows: list[StreamRow] | list[Phase]) -> list[tuple[float, float]]:
+    return [(round(r.start_s, 6), round(r.end_s, 6)) for r in rows]
+
+
+def _by_name(fig: object) -> dict[str, Rail]:
+    return {r.name: r for r in rails(fig)}
 
 
 @pytest.fixture(scope="module")
@@ -68,46 +84,102 @@ def long() -> _Labelled:
     return _labelled("kitchen")
 
 
-def test_writes_valid_png(short: _Labelled, tmp_path: Path) -> None:
+def test_the_episode_is_what_the_figure_draws(short: _Labelled) -> None:
+    assert len(short.phases) == 15 and short.episode.duration_s == pytest.approx(38.4)
+    kinds = {s: [r.kind for r in rows] for s, rows in short.streams.items()}
+    assert kinds == {
+        "left": ["idle", "grasp", "hold", "release", "idle"],
+        "right": ["idle", "grasp", "hold", "release", "idle"],
+        "base": ["idle", "navigate", "idle", "turn", "idle"],
+    }
+
+
+def test_every_rail_draws_its_rows(short: _Labelled) -> None:
+    fig = plots.build_streams(short.phases, short.answers, short.streams, reference=short.episode.reference)
+    assert title(fig) == (
+        "Phase-localised descriptions and within-stream aggregation — 15 phases, 15 stream rows, 38.4 s"
+    )
+    r = _by_name(fig)
+    assert list(r) == RAILS + REFERENCE_RAILS
+    phases = r["phases"]
+    assert phases.spans() == _spans(short.phases)
+    assert phases.bar_colors() == [LABEL_COLORS[p.label] for p in short.phases]
+    assert phases.legend == ["STABLE", "NAV", "LEFT", "RIGHT"]  # the labels this episode has, in label order
+    for stream in STREAMS:
+        name = f"{stream} arm" if stream != "base" else "base"
+        raw = r[f"{name}\nraw per phase"]
+        assert raw.spans() == _spans(short.phases)
+        expected = [raw_class(stream, p, a)[0] for p, a in zip(short.phases, short.answers, strict=True)]
+        assert raw.bar_colors() == [CLASS_COLORS[k] for k in expected]
+        agg = r[f"{name}\naggregated"]
+        assert agg.spans() == _spans(short.streams[stream])
+        assert agg.bar_colors() == [CLASS_COLORS[row.kind] for row in short.streams[stream]]
+        assert agg.markers == []  # no repair rule shaped these rows
+    assert r["left arm\naggregated"].texts == ["idle", "grasp", "hold: carry (unnamed object)", "release", "idle"]
+    assert r["base\naggregated"].texts == ["idle", "navigate fwd", "turn ↺ left", "idle"]
+    assert r["base\nraw per phase"].bar_colors().count(CLASS_COLORS["navigate"]) == 3
+    for level in ("left", "right", "base"):
+        lane = r[f"reference\n{level}"]
+        items = sorted((a for a in short.episode.reference if a.level == level), key=lambda a: a.start_s)
+        assert lane.spans() == [(round(a.start_s, 6), round(a.end_s, 6)) for a in items]
+        assert lane.bar_colors() == ["#e3e3e3", "#c6c6c6"] * (len(items) // 2) + ["#e3e3e3"] * (len(items) % 2)
+    assert [len(r[f"reference\n{lev}"].bars) for lev in ("left", "right", "base")] == [5, 5, 2]
+    assert figure_legend(fig) == CLASS_LEGEND
+    assert time_ticks(fig) == ["0", "5", "10", "15", "20", "25", "30", "35", "40"]
+
+
+def test_plot_streams_writes_the_built_figure(short: _Labelled, tmp_path: Path) -> None:
+    fig = plots.build_streams(short.phases, short.answers, short.streams, reference=short.episode.reference)
     out = plots.plot_streams(
         short.phases, short.answers, short.streams, tmp_path / "sub" / "streams.png", reference=short.episode.reference
     )
     assert out == tmp_path / "sub" / "streams.png"
-    assert out.is_file()
-    width, height = _png_size(out)
-    assert width > 0 and height > 0
+    width_px, height_px = _png_size(out)
+    width_in, height_in = fig.get_size_inches()
+    assert abs(width_px - width_in * plots.DPI) <= 1 and abs(height_px - height_in * plots.DPI) <= 1
     assert not list(out.parent.glob(".*.tmp"))  # atomic write leaves no temporary behind
 
 
-def test_wider_for_longer_episode(short: _Labelled, long: _Labelled, tmp_path: Path) -> None:
+def test_wider_for_longer_episode(short: _Labelled, long: _Labelled) -> None:
     assert long.episode.duration_s > 2 * short.episode.duration_s
-    w_short, _ = _png_size(plots.plot_streams(short.phases, short.answers, short.streams, tmp_path / "short.png"))
-    w_long, _ = _png_size(plots.plot_streams(long.phases, long.answers, long.streams, tmp_path / "long.png"))
-    assert w_long > w_short
+    w_short = plots.build_streams(short.phases, short.answers, short.streams).get_size_inches()[0]
+    w_long = plots.build_streams(long.phases, long.answers, long.streams).get_size_inches()[0]
+    assert w_short == pytest.approx(plots.figure_width_in(short.episode.duration_s))
+    assert w_long == pytest.approx(plots.figure_width_in(long.episode.duration_s)) and w_long > w_short
 
 
-def test_reference_adds_rails(short: _Labelled, tmp_path: Path) -> None:
-    ref = short.episode.reference
-    assert ref
-    _, h_none = _png_size(plots.plot_streams(short.phases, short.answers, short.streams, tmp_path / "a.png"))
-    _, h_ref = _png_size(
-        plots.plot_streams(short.phases, short.answers, short.streams, tmp_path / "b.png", reference=ref)
-    )
-    assert h_ref > h_none
+def test_reference_adds_one_rail_per_level(short: _Labelled) -> None:
+    bare = plots.build_streams(short.phases, short.answers, short.streams)
+    assert [r.name for r in rails(bare)] == RAILS
+    ref = plots.build_streams(short.phases, short.answers, short.streams, reference=short.episode.reference)
+    assert ref.get_size_inches()[1] > bare.get_size_inches()[1]
+    assert figure_legend(bare) == figure_legend(ref) == CLASS_LEGEND
 
 
-def test_empty_reference_and_missing_arm(short: _Labelled, tmp_path: Path) -> None:
+def test_empty_reference_and_missing_arm(short: _Labelled) -> None:
     streams = {**short.streams, "right": []}
-    out = plots.plot_streams(short.phases, short.answers, streams, tmp_path / "empty.png", reference=(), title="t")
-    _png_size(out)
+    fig = plots.build_streams(short.phases, short.answers, streams, reference=(), title="t")
+    assert title(fig) == "t"
+    right = _by_name(fig)["right arm\naggregated"]
+    assert (right.bars, right.texts) == ([], ["no right arm rows"])
     del streams["right"]
-    _png_size(plots.plot_streams(short.phases, short.answers, streams, tmp_path / "absent.png"))
+    absent = _by_name(plots.build_streams(short.phases, short.answers, streams))
+    assert absent["right arm\naggregated"].texts == ["no right arm rows"]
+    assert len(absent["right arm\nraw per phase"].bars) == 15  # the raw answers are still drawn
+    assert title(plots.build_streams(short.phases, short.answers, streams)).endswith(
+        "— 15 phases, 10 stream rows, 38.4 s"
+    )
 
 
-def test_repaired_rows_are_drawn(short: _Labelled, tmp_path: Path) -> None:
+def test_repaired_rows_are_marked(short: _Labelled) -> None:
     left = [replace(r, provenance=(*r.provenance, "R2")) if r.kind == "hold" else r for r in short.streams["left"]]
-    assert any("R2" in r.provenance for r in left)
-    _png_size(plots.plot_streams(short.phases, short.answers, {**short.streams, "left": left}, tmp_path / "r.png"))
+    hold = next(r for r in left if r.kind == "hold")
+    fig = plots.build_streams(short.phases, short.answers, {**short.streams, "left": left})
+    agg = _by_name(fig)["left arm\naggregated"]
+    assert agg.markers == [("D", [(hold.start_s + hold.end_s) / 2.0])]  # one ◆ above the repaired row
+    assert agg.texts[2] == "hold: carry (unnamed object) [R2]"
+    assert figure_legend(fig) == [*CLASS_LEGEND, "repaired (R1–R4)"]
+    assert _by_name(fig)["right arm\naggregated"].markers == []
 
 
 def test_answer_count_must_match(short: _Labelled, tmp_path: Path) -> None:
@@ -119,19 +191,22 @@ def test_answer_count_must_match(short: _Labelled, tmp_path: Path) -> None:
 def test_row_texts_name_kind_verb_object_and_rules(short: _Labelled) -> None:
     hold = next(r for r in short.streams["right"] if r.kind == "hold")
     texts = plots._row_texts(replace(hold, provenance=("kinematic", "R4:retract")))
-    assert texts[0].startswith("hold: ") and "(unnamed object)" in texts[0] and texts[0].endswith("[R4:retract]")
+    assert texts[0] == "hold: carry (unnamed object) [R4:retract]"
     assert "hold" in texts
     idle = next(r for r in short.streams["left"] if r.kind == "idle")
     assert plots._row_texts(idle)[0] == "idle"
 
 
-def test_long_episode_wraps_into_stacked_blocks(short: _Labelled, tmp_path: Path) -> None:
-    # the same rows drawn with 60 s per line: as many blocks as needed, each as tall as one figure
+def test_long_episode_wraps_into_stacked_blocks(short: _Labelled) -> None:
+    # the same rows drawn a third of the episode per line: three blocks of every rail, one after the other
     duration = short.episode.n_frames / short.episode.fps
-    one = _png_size(plots.plot_streams(short.phases, short.answers, short.streams, tmp_path / "one.png"))
-    wrap_s = duration / 3.0 + 1e-6
-    three = _png_size(
-        plots.plot_streams(short.phases, short.answers, short.streams, tmp_path / "three.png", wrap_s=wrap_s)
-    )
-    assert three[0] == round(18.0 * plots.DPI)  # wrapped figures have a fixed width
-    assert 2.6 * one[1] < three[1] < 3.2 * one[1]
+    one = plots.build_streams(short.phases, short.answers, short.streams)
+    three = plots.build_streams(short.phases, short.answers, short.streams, wrap_s=duration / 3.0 + 1e-6)
+    assert three.get_size_inches()[0] == pytest.approx(18.0)  # wrapped figures have a fixed width
+    assert 2.6 * one.get_size_inches()[1] < three.get_size_inches()[1] < 3.2 * one.get_size_inches()[1]
+    blocks = [three.axes[i : i + len(RAILS)] for i in range(0, len(three.axes), len(RAILS))]
+    assert len(blocks) == 3 and all([ax.get_ylabel() for ax in block] == RAILS for block in blocks)
+    windows = [block[0].get_xlim() for block in blocks]
+    assert [round(x, 6) for w in windows for x in w] == [round(i * duration / 3, 6) for i in (0, 1, 1, 2, 2, 3)]
+    assert [ax.get_legend() is not None for ax in three.axes[:: len(RAILS)]] == [True, False, False]
+    assert figure_legend(three) == CLASS_LEGEND

@@ -46,6 +46,10 @@ __all__ = [
     "CLASS_COLORS",
     "DPI",
     "LABEL_COLORS",
+    "build_arm_segmentation",
+    "build_base_torso",
+    "build_phases",
+    "build_streams",
     "figure_width_in",
     "plot_arm_segmentation",
     "plot_base_torso",
@@ -316,14 +320,20 @@ def _truncations(text: str) -> tuple[str, ...]:
     return tuple(out)
 
 
-def _save(fig: Figure, path: str | Path, fitter: _TextFitter | None = None) -> Path:
-    """Lay the figure out once, fit the bar texts to the final geometry, then render to ``path`` atomically."""
+def _finish(fig: Figure, fitter: _TextFitter | None = None) -> Figure:
+    """Lay the figure out once and fit the bar texts to the final geometry (again: a no-op)."""
     engine = fig.get_layout_engine()
     if engine is not None:
         engine.execute(fig)
         fig.set_layout_engine("none")  # keep this layout: the text fitting below relies on it
     if fitter is not None:
         fitter.fit(fig)
+    return fig
+
+
+def _save(fig: Figure, path: str | Path, fitter: _TextFitter | None = None) -> Path:
+    """:func:`_finish` the figure, then render it to ``path`` as a PNG atomically."""
+    _finish(fig, fitter)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=DPI)
     return atomic_write_bytes(Path(path), buf.getvalue())
@@ -550,7 +560,7 @@ def _motion_segments(
 # --------------------------------------------------------------------------- arm figure
 
 
-def plot_arm_segmentation(seg: Segmentation, arm: str, path: str | Path) -> Path:
+def build_arm_segmentation(seg: Segmentation, arm: str) -> Figure:
     """Direction-aware segmentation of one arm (the paper's arm-segmentation figure).
 
     Rows: smoothed positions per axis; filtered velocities with the ±θ thresholds;
@@ -561,10 +571,9 @@ def plot_arm_segmentation(seg: Segmentation, arm: str, path: str | Path) -> Path
     Args:
         seg: a segmentation from :func:`~phaselabel.segment.segment_episode`.
         arm: ``"left"`` or ``"right"``; must be in ``seg.arms``.
-        path: PNG file to write (folders are created).
 
     Returns:
-        The written path.
+        The laid-out figure (Agg canvas, bar texts fitted) that :func:`plot_arm_segmentation` writes.
 
     Raises:
         ValueError: ``arm`` has no motion signal in ``seg``.
@@ -645,7 +654,20 @@ def plot_arm_segmentation(seg: Segmentation, arm: str, path: str | Path) -> Path
             *_event_handles([arm]),
         ],
     )
-    return _save(fig, path, fitter)
+    return _finish(fig, fitter)
+
+
+def plot_arm_segmentation(seg: Segmentation, arm: str, path: str | Path) -> Path:
+    """Write :func:`build_arm_segmentation` of ``seg`` and ``arm`` to the PNG file ``path`` (folders are created).
+
+    Returns:
+        The written path.
+
+    Raises:
+        ValueError: ``arm`` has no motion signal in ``seg``.
+        MissingExtraError: matplotlib is not installed.
+    """
+    return _save(build_arm_segmentation(seg, arm), path)
 
 
 # --------------------------------------------------------------------------- base / torso figure
@@ -656,7 +678,7 @@ def _has_torso(seg: Segmentation) -> bool:
     return t.left_speed is not None or t.right_speed is not None or bool(t.active.any()) or bool(t.speed.any())
 
 
-def plot_base_torso(seg: Segmentation, path: str | Path) -> Path:
+def build_base_torso(seg: Segmentation) -> Figure:
     """Base and torso segmentation (the paper's platform/torso figure).
 
     Base rows: forward and lateral velocity with ±θ, yaw rate with ±θ, signed labels,
@@ -666,10 +688,9 @@ def plot_base_torso(seg: Segmentation, path: str | Path) -> Path:
 
     Args:
         seg: a segmentation from :func:`~phaselabel.segment.segment_episode`.
-        path: PNG file to write (folders are created).
 
     Returns:
-        The written path.
+        The laid-out figure (Agg canvas, bar texts fitted) that :func:`plot_base_torso` writes.
 
     Raises:
         MissingExtraError: matplotlib is not installed.
@@ -774,7 +795,19 @@ def plot_base_torso(seg: Segmentation, path: str | Path) -> Path:
         )
     else:
         _note(next(rows), "torso", "no torso recorded: no TORSO segments")
-    return _save(fig, path, fitter)
+    return _finish(fig, fitter)
+
+
+def plot_base_torso(seg: Segmentation, path: str | Path) -> Path:
+    """Write :func:`build_base_torso` of ``seg`` to the PNG file ``path`` (folders are created).
+
+    Returns:
+        The written path.
+
+    Raises:
+        MissingExtraError: matplotlib is not installed.
+    """
+    return _save(build_base_torso(seg), path)
 
 
 # --------------------------------------------------------------------------- phases figure
@@ -814,14 +847,13 @@ def _activity_rail(ax: Axes, seg: Segmentation, arm: str, edges: FloatArray) -> 
     _rail(ax, name)
 
 
-def plot_phases(
+def build_phases(
     seg: Segmentation,
-    path: str | Path,
     *,
     reference: Sequence[ReferenceAnnotation] = (),
     truth_phases: Sequence[tuple[float, float, str]] | None = None,
     title: str | None = None,
-) -> Path:
+) -> Figure:
     """Cross-stream construction of the phases (the paper's cross-stream figure).
 
     Rails: left and right arm activity after the torso filter, the torso filter
@@ -831,13 +863,12 @@ def plot_phases(
 
     Args:
         seg: a segmentation from :func:`~phaselabel.segment.segment_episode`.
-        path: PNG file to write (folders are created).
         reference: the dataset's own annotations, one lane per annotation level.
         truth_phases: ``(start_s, end_s, label)`` ground-truth phases, drawn in the label colours.
         title: figure title; default names the episode and counts phases and events.
 
     Returns:
-        The written path.
+        The laid-out figure (Agg canvas, bar texts fitted) that :func:`plot_phases` writes.
 
     Raises:
         MissingExtraError: matplotlib is not installed.
@@ -965,7 +996,26 @@ def plot_phases(
     second += [_patch("white", "", alpha=0.0) for _ in range(len(first) - len(second))]
     handles = [h for pair in zip(first, second, strict=True) for h in pair]  # legends fill column by column
     _bottom_legend(fig, handles, ncol=len(first))
-    return _save(fig, path, fitter)
+    return _finish(fig, fitter)
+
+
+def plot_phases(
+    seg: Segmentation,
+    path: str | Path,
+    *,
+    reference: Sequence[ReferenceAnnotation] = (),
+    truth_phases: Sequence[tuple[float, float, str]] | None = None,
+    title: str | None = None,
+) -> Path:
+    """Write :func:`build_phases` (same arguments) to the PNG file ``path`` (folders are created).
+
+    Returns:
+        The written path.
+
+    Raises:
+        MissingExtraError: matplotlib is not installed.
+    """
+    return _save(build_phases(seg, reference=reference, truth_phases=truth_phases, title=title), path)
 
 
 def _bottom_legend(fig: Figure, handles: Sequence[Artist], *, ncol: int) -> None:
@@ -1317,16 +1367,15 @@ def _stream_block(
     return repaired
 
 
-def plot_streams(
+def build_streams(
     phases: Sequence[Phase],
     answers: Sequence[PhaseAnswer],
     streams: Mapping[str, Sequence[StreamRow]],
-    path: str | Path,
     *,
     reference: Sequence[ReferenceAnnotation] = (),
     title: str | None = None,
     wrap_s: float = STREAM_WRAP_S,
-) -> Path:
+) -> Figure:
     """Phase-localised descriptions and within-stream aggregation (the paper's aggregation figure).
 
     Rails, on one time axis in seconds: the phases (label colour, short summary); then for the
@@ -1341,21 +1390,20 @@ def plot_streams(
         answers: one answer per phase, in phase order.
         streams: stream name (``left``, ``right``, ``base``) to its aggregated rows
             (:func:`~phaselabel.aggregate.aggregate_streams`); a missing or empty stream gets a note.
-        path: PNG file to write (folders are created).
         reference: the dataset's own annotations, one rail per annotation level.
         title: figure title; default counts phases and rows.
         wrap_s: longest stretch of time on one line, seconds; a longer episode is drawn as several
             stacked blocks of equal length (all rails each), so a 10-minute episode stays legible.
 
     Returns:
-        The written path.
+        The laid-out figure (Agg canvas, bar texts fitted) that :func:`plot_streams` writes.
 
     Raises:
         ValueError: ``answers`` does not have one answer per phase.
         MissingExtraError: matplotlib is not installed.
     """
     if len(answers) != len(phases):
-        raise ValueError(f"plot_streams needs one answer per phase: {len(phases)} phases, {len(answers)} answers")
+        raise ValueError(f"the streams figure needs one answer per phase: {len(phases)} phases, {len(answers)} answers")
     levels: list[str] = []
     for r in reference:
         if r.level not in levels:
@@ -1399,4 +1447,26 @@ def plot_streams(
     if repaired:
         handles.append(_marker("black", "D", "repaired (R1–R4)"))
     _bottom_legend(fig, handles, ncol=len(handles))
-    return _save(fig, path, fitter)
+    return _finish(fig, fitter)
+
+
+def plot_streams(
+    phases: Sequence[Phase],
+    answers: Sequence[PhaseAnswer],
+    streams: Mapping[str, Sequence[StreamRow]],
+    path: str | Path,
+    *,
+    reference: Sequence[ReferenceAnnotation] = (),
+    title: str | None = None,
+    wrap_s: float = STREAM_WRAP_S,
+) -> Path:
+    """Write :func:`build_streams` (same arguments) to the PNG file ``path`` (folders are created).
+
+    Returns:
+        The written path.
+
+    Raises:
+        ValueError: ``answers`` does not have one answer per phase.
+        MissingExtraError: matplotlib is not installed.
+    """
+    return _save(build_streams(phases, answers, streams, reference=reference, title=title, wrap_s=wrap_s), path)
