@@ -117,7 +117,7 @@ def label(
         PhaselabelError: bad episode data, or a request cannot be built.
     """
     cfg = config or LabelConfig()
-    answerer = backend if backend is not None else KinematicBackend()
+    answerer = backend if backend is not None else KinematicBackend(config=cfg.reason.kinematic)
     seg = segment_episode(episode, cfg.segment)
     if on_stage is not None:
         on_stage("segment", len(seg.phases))

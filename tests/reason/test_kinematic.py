@@ -499,3 +499,17 @@ def test_kinematic_answers_agree_with_ground_truth_on_every_phase_of_the_suite()
     false_alarms = tally["shared False said True"]
     assert hits >= 0.85 * (hits + misses), tally
     assert false_alarms <= 0.05 * (hits + false_alarms), tally
+
+
+def test_the_label_pipeline_passes_the_reasoner_thresholds_on() -> None:
+    from phaselabel import LabelConfig, label
+
+    episode = generate("pick_place", seed=0, fps=15.0).episode
+
+    def verbs(config: LabelConfig) -> set[str]:
+        answers = [p.answer for p in label(episode, config=config).reasoning.phases]
+        return {a.left.verb for a in answers} | {a.right.verb for a in answers}
+
+    assert "retract" in verbs(LabelConfig())
+    blunt = LabelConfig(reason=ReasonConfig(kinematic=KinematicReasonerConfig(motion_evidence_m=10.0)))
+    assert not {"approach", "retract"} & verbs(blunt)  # no hand moves 10 m toward a grasp

@@ -150,7 +150,7 @@ class BackendSpec:
     def build(self, config: ReasonConfig) -> Backend:
         """Build the backend (in the calling process)."""
         if self.kind == "kinematic":
-            return KinematicBackend()
+            return KinematicBackend(config=config.kinematic)
         assert self.model is not None
         return OpenAICompatBackend(
             model=self.model,

@@ -327,7 +327,7 @@ def _reason_phase(
         log.warning("episode %s phase %d: no images (%s); kinematic answer", episode.episode_id, phase.index, exc)
         return PhaseReasoning(
             **fields,
-            answer=kinematic_answer(evidence),
+            answer=kinematic_answer(evidence, config=config.kinematic),
             provenance=("vl_failed", "kinematic"),
             visual=False,
             fallback="images",
@@ -381,7 +381,7 @@ def _reason_phase(
         PhaseReasoning(
             **fields,
             **shown,
-            answer=kinematic_answer(evidence),
+            answer=kinematic_answer(evidence, config=config.kinematic),
             provenance=("vl_failed", "kinematic"),
             visual=False,
             fallback=fallback,
@@ -444,7 +444,7 @@ def reason_episode(
         limiter = RequestLimiter(config.max_in_flight, config.requests_per_minute)
     previous: PhaseAnswer | None = None
     records: list[PhaseReasoning] = []
-    for evidence in build_evidence(episode, seg):
+    for evidence in build_evidence(episode, seg, config=config.evidence):
         ev = replace(evidence, previous=previous)
         if backend.visual:
             assert limiter is not None
