@@ -73,3 +73,26 @@ def test_a_label_task_writes_streams_json_last_and_clears_a_stale_one(tmp_path: 
     files = write_labels(episode_dir(tmp_path, 0), label(episode), episode, source_name=source.name, figures=True)
     names = [p.name for p in files]
     assert names[-1] == "streams.json" and {"labels.eaf", "streams.png", "phases.json", "reasoning.json"} <= set(names)
+
+
+def test_a_backend_and_source_the_caller_passes_stay_open_across_runs(tmp_path: Path) -> None:
+    from phaselabel.config import ReasonConfig
+    from phaselabel.evaluate.stability import StabilityConfig
+    from phaselabel.reason.backends.openai_compat import OpenAICompatBackend
+    from phaselabel.run import reason_dataset, run_stability
+    from support.oai_server import OpenAITestServer
+
+    source = SyntheticSource("test", [("pick_place", 0, 15.0)])
+    with (
+        OpenAITestServer() as srv,
+        OpenAICompatBackend(model="test-vl", base_url=srv.url, api_key="sk-test", config=ReasonConfig()) as backend,
+    ):
+        first = reason_dataset(source, tmp_path, indices=[0], backend=backend)
+        report, summaries = run_stability(source, tmp_path, indices=[0], backend=backend, config=StabilityConfig())
+        assert srv.errors == []
+    assert first.failed == [] and [s.failed for s in summaries] == [[], [], []]
+    assert [s.reasoning["repeat"] for s in summaries if s.reasoning] == [1, 2, 3]
+    assert report.failed == {} and sorted(report.episodes) == [0]
+    names = sorted(p.name for p in (tmp_path / "episode_000000").iterdir())
+    assert names == ["phases.json", "reasoning.json", "reasoning_repeat1.json", "reasoning_repeat2.json",
+                     "reasoning_repeat3.json"]  # fmt: skip

@@ -351,6 +351,8 @@ class _WorkerState:
         self.run_id = run_id
         self.sources: OrderedDict[int, EpisodeSource] = OrderedDict()
         self.backend: Backend | None = None
+        self._owns_backend = False  # a backend object the caller passed is the caller's to close
+        self._owned_sources: set[int] = set()
         self.cache: ResponseCache | None = None
         # tasks of the thread executor share this state; dataset readers are not promised to be thread-safe
         self._lock = threading.RLock()
@@ -361,12 +363,20 @@ class _WorkerState:
             if dataset in self.sources:
                 self.sources.move_to_end(dataset)
                 return self.sources[dataset]
-            opened = context.datasets[dataset].source.open()
+            spec = context.datasets[dataset].source
+            opened = spec.open()
             self.sources[dataset] = opened
+            if spec.source is None:  # a source object the caller passed is the caller's to close
+                self._owned_sources.add(id(opened))
             while len(self.sources) > SOURCES_PER_WORKER:
                 _, old = self.sources.popitem(last=False)
-                _close(old)
+                self._close_source(old)
             return opened
+
+    def _close_source(self, source: EpisodeSource) -> None:
+        if id(source) in self._owned_sources:
+            self._owned_sources.discard(id(source))
+            _close(source)
 
     def load(self, source: EpisodeSource, index: int) -> Episode:
         """Load one episode (one load at a time per process)."""
@@ -377,6 +387,7 @@ class _WorkerState:
         with self._lock:
             if self.backend is None:
                 spec = config.backend
+                self._owns_backend = isinstance(spec, BackendSpec)
                 self.backend = spec.build(config.reason_config) if isinstance(spec, BackendSpec) else spec
             return self.backend
 
@@ -390,13 +401,14 @@ class _WorkerState:
 
     def close(self) -> None:
         for opened in self.sources.values():
-            _close(opened)
+            self._close_source(opened)
         self.sources.clear()
         if self.cache is not None:
             self.cache.close()
             self.cache = None
         if self.backend is not None:
-            _close(self.backend)
+            if self._owns_backend:
+                _close(self.backend)
             self.backend = None
 
 
