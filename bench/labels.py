@@ -1,11 +1,11 @@
-"""Label streams against ground truth: raw per-phase rows versus aggregated rows (SPEC §4).
+"""Label streams against ground truth: raw per-phase rows versus aggregated rows (design §4).
 
 Over the synthetic benchmark suite, with the offline kinematic reasoner, prints per stream the
 row-boundary precision/recall/F1 at ±1 s and the time-weighted class accuracy for
 
 - ``raw``: one row per phase, class from the lexicon (what the reasoner said, unmerged);
-- ``SPEC rules``: SPEC §4 merges and repairs only (no gripper-event cut);
-- ``aggregated``: the default aggregation (gripper-event cut, then the SPEC §4 rules).
+- ``SPEC rules``: design §4 merges and repairs only (no gripper-event cut);
+- ``aggregated``: the default aggregation (gripper-event cut, then the design §4 rules).
 
 The scores come from :func:`phaselabel.evaluate.suite.score_labels` (each episode labelled by
 :func:`phaselabel.label`). The ground truth is :func:`phaselabel.evaluate.truth.truth_stream_labels`:

@@ -69,7 +69,7 @@ class EpisodeConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class SegmentConfig:
-    """Kinematic segmentation (SPEC §2).
+    """Kinematic segmentation (design §2).
 
     Attributes:
         sg_window_s: Savitzky–Golay smoothing window, seconds (rounded up to an odd frame count).
@@ -83,7 +83,7 @@ class SegmentConfig:
         bridge_max_gap_s: inactive interruptions strictly shorter than this between two
             compatible active segments are bridged, seconds.
         refine_boundaries: grow active segments outward while the smoothed speed stays above
-            ``refine_ratio`` times the threshold (SPEC §2.1 boundary refinement).
+            ``refine_ratio`` times the threshold (design §2.1 boundary refinement).
         refine_ratio: lower hysteresis threshold as a fraction of the activity threshold.
         torso_theta_radps: torso joint-speed norm above which the torso is active, rad/s.
         arm_still_theta_radps: arm joint-speed norm below which an arm is not moving by
@@ -155,7 +155,7 @@ class SegmentConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class FramesConfig:
-    """Camera frames for the reasoner (SPEC §3): time points per phase and the triptych images.
+    """Camera frames for the reasoner (design §3): time points per phase and the triptych images.
 
     Attributes:
         step_s: one time point per this many seconds of phase.
@@ -189,7 +189,7 @@ class FramesConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class EvidenceConfig:
-    """Kinematic evidence per phase (SPEC §3), for the prompt and for the offline reasoner.
+    """Kinematic evidence per phase (design §3), for the prompt and for the offline reasoner.
 
     Attributes:
         gripper_closed_below: a normalised gripper command (0 = closed … 1 = open) below this counts
@@ -206,7 +206,7 @@ class EvidenceConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class KinematicReasonerConfig:
-    """Thresholds of the offline kinematic reasoner (SPEC §3 backend 2).
+    """Thresholds of the offline kinematic reasoner (design §3 backend 2).
 
     Attributes:
         motion_evidence_m: smallest change of the distance to where the gripper next closes (or last
@@ -231,7 +231,7 @@ class KinematicReasonerConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class ReasonConfig:
-    """Phase-localised reasoning (SPEC §3): generation, reliability, concurrency and cost.
+    """Phase-localised reasoning (design §3): generation, reliability, concurrency and cost.
 
     Attributes:
         temperature: sampling temperature sent to the model.
@@ -289,10 +289,10 @@ class ReasonConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class AggregateConfig:
-    """Within-stream aggregation (SPEC §4) and the one step we add before it.
+    """Within-stream aggregation (design §4) and the one step we add before it.
 
     A kinematic phase of a moving arm often spans a whole pick or place: the arm pauses for less
-    than the minimum phase duration while the gripper closes or opens, so shaping (SPEC §2.5)
+    than the minimum phase duration while the gripper closes or opens, so shaping (design §2.5)
     folds the pause into the motion around it, and one answer would have to describe reaching,
     grasping and carrying at once. The gripper events inside such a phase are kinematic facts, so
     by default the arm's row is cut at them before merging: the piece before a close event is an

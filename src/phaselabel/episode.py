@@ -1,4 +1,4 @@
-"""The Episode record (SPEC §1): the one in-memory type every dataset adapter produces.
+"""The Episode record (design §1): the one in-memory type every dataset adapter produces.
 
 Build episodes with :meth:`Episode.build`, which validates every stream and
 repairs what may be repaired (short NaN gaps, gripper values marginally

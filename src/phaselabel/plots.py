@@ -1,4 +1,4 @@
-"""Every segmentation figure in one place (SPEC §2; the paper's arm, platform/torso and cross-stream figures).
+"""Every segmentation figure in one place (design §2; the paper's arm, platform/torso and cross-stream figures).
 
 Figures are drawn with matplotlib's object API on an Agg canvas (no pyplot, no
 global state), so they may be drawn from several threads at once. matplotlib is

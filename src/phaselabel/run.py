@@ -90,7 +90,7 @@ def label_dataset(
     executor: Executor | None = None,
     aggregate_config: AggregateConfig | None = None,
 ) -> RunSummary:
-    """segment → reason → aggregate → write, for the selected episodes (SPEC §7 ``label``).
+    """segment → reason → aggregate → write, for the selected episodes (design §7 ``label``).
 
     Each episode is one task (:func:`phaselabel.pipeline.label`, then its files) run by ``executor``;
     episodes whose ``streams.json`` exists are skipped unless ``force`` (so a crashed run resumes), and

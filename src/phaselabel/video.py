@@ -1,4 +1,4 @@
-"""Camera frames by timestamp (PyAV) (SPEC §1 cameras).
+"""Camera frames by timestamp (PyAV) (design §1 cameras).
 
 * :class:`VideoFrameSource` is the lazy, seekable :class:`~phaselabel.episode.FrameSource` of one
   camera of one episode, also inside a packed LeRobot v3.0 file (``offset_s``). A batch of times is

@@ -1,6 +1,6 @@
 """Repairs R1–R4, exactly, through the whole aggregation of hand-built phases and answers.
 
-These are the SPEC §4 rules alone, so the gripper-event cut (tested in ``test_split.py``) is off.
+These are the design §4 rules alone, so the gripper-event cut (tested in ``test_split.py``) is off.
 """
 
 from __future__ import annotations

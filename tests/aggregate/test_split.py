@@ -1,4 +1,4 @@
-"""The gripper-event cut before the SPEC §4 rules: exact pieces, the rows they become, and its invariants."""
+"""The gripper-event cut before the design §4 rules: exact pieces, the rows they become, and its invariants."""
 
 from __future__ import annotations
 

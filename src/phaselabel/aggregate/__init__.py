@@ -1,4 +1,4 @@
-"""Within-stream aggregation (SPEC §4): lexicon, merges and repairs, independently per stream."""
+"""Within-stream aggregation (design §4): lexicon, merges and repairs, independently per stream."""
 
 from __future__ import annotations
 

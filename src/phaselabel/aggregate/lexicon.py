@@ -1,4 +1,4 @@
-"""Verb lexicon (SPEC §4): free-form arm verbs to canonical classes, base targets to navigation kinds.
+"""Verb lexicon (design §4): free-form arm verbs to canonical classes, base targets to navigation kinds.
 
 Normalisation of a verb phrase, in order:
 

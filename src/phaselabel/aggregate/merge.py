@@ -1,4 +1,4 @@
-"""Merges of adjacent stream rows (SPEC §4).
+"""Merges of adjacent stream rows (design §4).
 
 Rules (each application is recorded in the merged row's provenance and counted):
 

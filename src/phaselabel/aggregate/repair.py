@@ -1,4 +1,4 @@
-"""Conservative repairs of arm rows (SPEC §4, R1–R4), each recorded in the row's provenance and counted.
+"""Conservative repairs of arm rows (design §4, R1–R4), each recorded in the row's provenance and counted.
 
 * ``R1:approach`` / ``R1:retract``: a run of ambiguous contact rows (verb ``press``, ``touch`` or
   ``adjust``, no ``ACQUIRE``/``RELEASE`` event) becomes approach when the row right after the run is an

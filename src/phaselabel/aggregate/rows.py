@@ -1,4 +1,4 @@
-"""Stream rows (SPEC §4, §7): the merged, repaired output of within-stream aggregation."""
+"""Stream rows (design §4, §7): the merged, repaired output of within-stream aggregation."""
 
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """Cut an arm's rows at its gripper events (a step beyond the paper; see :class:`AggregateConfig`).
 
-Shaping (SPEC §2.5) folds the short pause in which a gripper closes or opens into the motion around
+Shaping (design §2.5) folds the short pause in which a gripper closes or opens into the motion around
 it, so one phase of a moving arm can hold a reach, a grasp, a carry and a release. The events inside
 it are kinematic facts, so the row is cut at them and each piece gets the class the events imply:
 
@@ -13,7 +13,7 @@ it are kinematic facts, so the row is cut at them and each piece gets the class 
 
 No cut leaves a piece shorter than ``min_piece_s``. Pieces keep the phase id, object and
 description; their verb is the answer's verb when it names the piece's class, else the class's
-plain verb. The later SPEC §4 rules then merge them like any other rows (the approach piece and the
+plain verb. The later design §4 rules then merge them like any other rows (the approach piece and the
 grasp piece become one grasp row; the release piece absorbs the retract).
 """
 

@@ -1,4 +1,4 @@
-"""Within-stream aggregation of one episode (SPEC §4): per-phase answers to base, left and right rows.
+"""Within-stream aggregation of one episode (design §4): per-phase answers to base, left and right rows.
 
 Each stream is aggregated independently. Arm streams (``left``, ``right``):
 
@@ -268,7 +268,7 @@ def aggregate(
     fps: float,
     config: AggregateConfig | None = None,
 ) -> Aggregation:
-    """Aggregate one episode's answered phases into base, left and right rows (SPEC §4).
+    """Aggregate one episode's answered phases into base, left and right rows (design §4).
 
     Args:
         answered: the episode's phases P with their answers, contiguous from frame 0 to ``T``.

@@ -1,4 +1,4 @@
-"""Batch runs that scale (SPEC §7 ``label --executor local|ray``): one task per episode, resumable.
+"""Batch runs that scale (design §7 ``label --executor local|ray``): one task per episode, resumable.
 
 * :mod:`~phaselabel.batch.tasks`: the picklable task and run context, and what a worker runs.
 * :mod:`~phaselabel.batch.executors`: :class:`InlineExecutor`, :class:`LocalExecutor` (process pool),

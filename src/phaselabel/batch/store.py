@@ -64,7 +64,7 @@ class OutputStore:
         return f"{self._root}/{rel}"
 
     def episode_name(self, index: int) -> str:
-        """The episode's folder name, ``episode_{index:06d}`` (SPEC §7, :func:`phaselabel.run.episode_dir`)."""
+        """The episode's folder name, ``episode_{index:06d}`` (design §7, :func:`phaselabel.run.episode_dir`)."""
         return episode_dir_name(index)
 
     def _listed(self) -> Iterator[int]:

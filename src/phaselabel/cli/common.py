@@ -76,7 +76,7 @@ def add_source_args(p: argparse.ArgumentParser, *, dataset_help: str) -> None:
 
 def add_segment_args(p: argparse.ArgumentParser) -> None:
     """The segmentation flags (read by :func:`segment_config`)."""
-    p.add_argument("--no-refine", action="store_true", help="switch off boundary refinement (SPEC §2.1)")
+    p.add_argument("--no-refine", action="store_true", help="switch off boundary refinement (design §2.1)")
     p.add_argument("--min-phase-s", type=float, default=None, help="minimum phase duration, seconds (default 1.0)")
 
 

@@ -1,4 +1,4 @@
-"""The evaluation commands (SPEC §5): ``stability``, ``review-stats`` and ``compare``.
+"""The evaluation commands (design §5): ``stability``, ``review-stats`` and ``compare``.
 
 Each parses, calls one library function, prints the tables and says which files it wrote.
 """

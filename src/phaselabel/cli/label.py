@@ -1,4 +1,4 @@
-"""The ``label`` command (the whole pipeline, SPEC §2-§4, as a resumable batch run) and ``demo``."""
+"""The ``label`` command (the whole pipeline, design §2-§4, as a resumable batch run) and ``demo``."""
 
 from __future__ import annotations
 
@@ -37,7 +37,7 @@ def register(sub: Subparsers) -> None:
     lab = sub.add_parser(
         "label",
         help="segment, reason and aggregate: write streams.json (and phases, reasoning, ELAN, tables) per episode",
-        description="The whole pipeline (SPEC §2-§4): kinematic phases, one description per phase, merged and "
+        description="The whole pipeline (design §2-§4): kinematic phases, one description per phase, merged and "
         "repaired base/left/right label streams. Finished episodes are skipped unless --force.",
     )
     _add_label_args(lab)
@@ -83,7 +83,7 @@ def _add_label_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--no-event-cut",
         action="store_true",
-        help="aggregate by the SPEC §4 rules alone: do not cut a moving arm's rows at its gripper events",
+        help="aggregate by the design §4 rules alone: do not cut a moving arm's rows at its gripper events",
     )
     p.add_argument(
         "--write-back",

@@ -1,4 +1,4 @@
-"""The ``reason`` command: one answer per kinematic phase (SPEC §3), written as reasoning.json per episode."""
+"""The ``reason`` command: one answer per kinematic phase (design §3), written as reasoning.json per episode."""
 
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ def register(sub: Subparsers) -> None:
         "reason",
         help="phase-localised reasoning: write reasoning.json (raw phase answers) per episode",
         description="Segment episodes and describe each phase in order with a vision-language model or the "
-        "offline kinematic reasoner (SPEC §3); writes DIR/episode_XXXXXX/reasoning.json next to phases.json.",
+        "offline kinematic reasoner (design §3); writes DIR/episode_XXXXXX/reasoning.json next to phases.json.",
     )
     add_reason_args(rea)
     rea.set_defaults(func=reason)

@@ -1,4 +1,4 @@
-"""The ``segment`` command: kinematic phases (SPEC §2) per episode, with figures."""
+"""The ``segment`` command: kinematic phases (design §2) per episode, with figures."""
 
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ def register(sub: Subparsers) -> None:
     seg = sub.add_parser(
         "segment",
         help="kinematic segmentation: write phases.json and figures per episode",
-        description="Segment episodes into activity phases (SPEC §2) and write DIR/episode_XXXXXX/phases.json.",
+        description="Segment episodes into activity phases (design §2) and write DIR/episode_XXXXXX/phases.json.",
     )
     add_source_args(
         seg,

@@ -1,4 +1,4 @@
-"""The dataset interface: what every source of episodes provides (SPEC §1, §6).
+"""The dataset interface: what every source of episodes provides (design §1, §6).
 
 Readers (:mod:`~phaselabel.datasets.lerobot`, :mod:`~phaselabel.datasets.rlds`) and the scripted
 source of :mod:`~phaselabel.datasets.source` implement :class:`EpisodeSource`; the runners, the

@@ -1,4 +1,4 @@
-"""LeRobot datasets (v2.0/v2.1 and v3.0) as Episode records, through a field mapping (SPEC §1, §6).
+"""LeRobot datasets (v2.0/v2.1 and v3.0) as Episode records, through a field mapping (design §1, §6).
 
 Layouts, as the LeRobot writer produces them (the metadata files and path templates are in
 :mod:`phaselabel.datasets.lerobot_meta`):

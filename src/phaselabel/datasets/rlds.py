@@ -1,4 +1,4 @@
-"""Galaxea Open-World RLDS builds: TFDS ``tfrecord`` shards read without TensorFlow (SPEC §1, §6).
+"""Galaxea Open-World RLDS builds: TFDS ``tfrecord`` shards read without TensorFlow (design §1, §6).
 
 An RLDS dataset is a TensorFlow Datasets (TFDS) build. Its *version folder*
 (``NAME/1.0.0/``) holds:

@@ -1,4 +1,4 @@
-"""Evaluation tools (SPEC §5): boundary agreement with references and ground truth, same-input stability
+"""Evaluation tools (design §5): boundary agreement with references and ground truth, same-input stability
 of the reasoner, and statistics of the human review."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Agreement of written phases and stream rows with a reference (SPEC §5, beyond the paper).
+"""Agreement of written phases and stream rows with a reference (design §5, beyond the paper).
 
 The reference of an episode is either the exact ground truth of a synthetic episode or the dataset's
 own subtask annotations (:attr:`Episode.reference`). Reported per episode and over the run:

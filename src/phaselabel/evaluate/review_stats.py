@@ -1,4 +1,4 @@
-"""Statistics of a review database (SPEC §5, paper §V-B): fair rates, consensus, reviewer profiles, tasks.
+"""Statistics of a review database (design §5, paper §V-B): fair rates, consensus, reviewer profiles, tasks.
 
 Definitions (one place, used by every table):
 

@@ -1,4 +1,4 @@
-"""Same-input stability of the reasoner (SPEC §5, paper §V-A, Table I).
+"""Same-input stability of the reasoner (design §5, paper §V-A, Table I).
 
 The same phases of the same episodes are reasoned R times; repeats are numbered 1..R (repeat 0 is the
 normal ``reasoning.json`` run, so a stability run never reuses it). The repeat index is part of the

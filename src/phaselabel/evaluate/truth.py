@@ -39,7 +39,7 @@ def truth_events(truth: GroundTruth) -> list[GripperEvent]:
 
 
 def truth_phases(truth: GroundTruth, episode: Episode, config: SegmentConfig | None = None) -> list[RawPhase]:
-    """The phases SPEC §2.4–§2.5 give for the exact activity and events of a synthetic episode."""
+    """The phases design §2.4–§2.5 give for the exact activity and events of a synthetic episode."""
     cfg = config or SegmentConfig()
     m = truth_masks(truth, episode.timestamps)
     _, shaped = build_phases(
@@ -97,10 +97,10 @@ def truth_stream_labels(truth: GroundTruth) -> dict[str, list[LabelInterval]]:
 
 
 def stream_label_rows(labels: Mapping[str, Sequence[LabelInterval]]) -> dict[str, list[LabelInterval]]:
-    """Ground-truth label streams in the vocabulary of the aggregated rows (SPEC §4).
+    """Ground-truth label streams in the vocabulary of the aggregated rows (design §4).
 
     The synthetic :attr:`GroundTruth.labels` mark motion primitives (approach, grasp, hold, release, retract,
-    idle). Aggregated rows follow SPEC §4, where a same-target approach that ends in an acquire
+    idle). Aggregated rows follow design §4, where a same-target approach that ends in an acquire
     *is* the grasp and a release takes in the withdrawal after it, so the truth is read the same
     way: approach followed by a grasp of the same object becomes one ``grasp`` row; a release
     followed by a retract one ``release`` row. Base ``NAV`` rows become ``turn`` when their

@@ -1,4 +1,4 @@
-"""``phases.json`` (SPEC §7): the schema, its writer and a validating reader."""
+"""``phases.json`` (design §7): the schema, its writer and a validating reader."""
 
 from __future__ import annotations
 
@@ -89,7 +89,7 @@ def activity_runs(seg: Segmentation) -> dict[str, list[list[int]]]:
 
 
 def phases_document(seg: Segmentation, *, extra: dict[str, object] | None = None) -> dict[str, object]:
-    """The JSON document for one segmentation (SPEC §7 keys plus provenance)."""
+    """The JSON document for one segmentation (design §7 keys plus provenance)."""
     doc: dict[str, object] = {
         "schema_version": PHASES_SCHEMA_VERSION,
         "episode_index": seg.episode_index,

@@ -1,4 +1,4 @@
-"""``reasoning.json``: the raw per-phase answers of one episode (SPEC §3), its writer and a validating reader.
+"""``reasoning.json``: the raw per-phase answers of one episode (design §3), its writer and a validating reader.
 
 The document has ``schema_version`` (this layout), ``answer_schema_version`` (the answer layout of
 :mod:`phaselabel.reason.schema`), ``episode_index``, ``episode_id``, ``backend``, ``model``, ``visual``

@@ -1,4 +1,4 @@
-"""``streams.json`` (SPEC §7): the schema of the labelled streams, its writer and a validating reader."""
+"""``streams.json`` (design §7): the schema of the labelled streams, its writer and a validating reader."""
 
 from __future__ import annotations
 
@@ -31,7 +31,7 @@ STREAMS_SCHEMA_VERSION = 1
 
 
 class RowRecord(BaseModel):
-    """One stream row as stored: the SPEC §7 keys (``verbs``, ``direction`` and others are extra fields)."""
+    """One stream row as stored: the design §7 keys (``verbs``, ``direction`` and others are extra fields)."""
 
     model_config = ConfigDict(extra="allow")
     start_frame: int = Field(ge=0)
@@ -65,7 +65,7 @@ class StreamsFile(BaseModel):
 
 
 def row_dict(row: StreamRow) -> dict[str, Any]:
-    """The JSON-ready dict of one row: the SPEC §7 keys plus ``stream``, ``verbs`` and (base rows) ``direction``.
+    """The JSON-ready dict of one row: the design §7 keys plus ``stream``, ``verbs`` and (base rows) ``direction``.
 
     Args:
         row: the row to serialise.
@@ -106,7 +106,7 @@ def streams_document(
     *,
     extra: Mapping[str, object] | None = None,
 ) -> dict[str, object]:
-    """The JSON document for one labelled episode (SPEC §7 keys plus provenance).
+    """The JSON document for one labelled episode (design §7 keys plus provenance).
 
     Args:
         episode_index: index of the episode in the dataset.

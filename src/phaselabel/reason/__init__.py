@@ -1,3 +1,3 @@
-"""Phase-localised vision-language reasoning (SPEC §3)."""
+"""Phase-localised vision-language reasoning (design §3)."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The response cache (SPEC §3): SQLite, keyed by the request hash, so reruns cost nothing and resume.
+"""The response cache (design §3): SQLite, keyed by the request hash, so reruns cost nothing and resume.
 
 One row per request hash (:meth:`~phaselabel.reason.backends.base.PhaseRequest.cache_key`: backend,
 model, prompts, images, generation parameters and repeat index) holds the reply text, its token usage

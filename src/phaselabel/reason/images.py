@@ -1,4 +1,4 @@
-"""The pictures of a phase shown to the reasoner (SPEC §3 frames): time points, triptychs, JPEG.
+"""The pictures of a phase shown to the reasoner (design §3 frames): time points, triptychs, JPEG.
 
 :func:`phase_time_points` picks the times at which a phase is shown; :func:`triptych` composes one
 time point's [left wrist | head | right wrist] image, labelled with its time; :func:`encode_jpeg`
@@ -41,7 +41,7 @@ def _require_pil() -> None:
 
 # ---------------------------------------------------------------------------------------------- time points
 def phase_time_points(start_s: float, end_s: float, *, fps: float, config: FramesConfig) -> list[float]:
-    """The times at which a phase is shown to the reasoner (SPEC §3).
+    """The times at which a phase is shown to the reasoner (design §3).
 
     ``n = clamp(floor((end_s - start_s) / step_s) + 1, min_points, max_points)`` points, evenly
     spaced from the phase's first frame ``start_s`` to its last frame ``end_s - 1/fps``; inner points

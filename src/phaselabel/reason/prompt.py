@@ -1,4 +1,4 @@
-"""Prompts for phase-localised reasoning (SPEC §3): the system prompt and one request per phase.
+"""Prompts for phase-localised reasoning (design §3): the system prompt and one request per phase.
 
 The wording lives in text files beside this module (``prompts/system.txt``, ``prompts/phase.txt``,
 ``prompts/stable.txt``). The user prompt is plain, deterministic text: keys in a fixed order,

@@ -1,4 +1,4 @@
-"""Phase-localised reasoning of one episode (SPEC §3): order, cache, limits, retries, fallback.
+"""Phase-localised reasoning of one episode (design §3): order, cache, limits, retries, fallback.
 
 * :func:`reason_episode` describes the phases of one episode strictly in chronological order; each
   request carries the previous phase's final answer. A visual backend gets the phase's JPEG

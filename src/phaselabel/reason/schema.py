@@ -1,4 +1,4 @@
-"""The per-phase answer schema (SPEC §3): pydantic models, the JSON schema sent to models, lenient parsing."""
+"""The per-phase answer schema (design §3): pydantic models, the JSON schema sent to models, lenient parsing."""
 
 from __future__ import annotations
 
@@ -59,7 +59,7 @@ class Holding(BaseModel):
 
 
 class PhaseAnswer(BaseModel):
-    """One phase's description (SPEC §3)."""
+    """One phase's description (design §3)."""
 
     model_config = ConfigDict(extra="forbid")
     summary: str = Field(description="one sentence describing what happens in the phase")

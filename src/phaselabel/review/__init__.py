@@ -1,1 +1,1 @@
-"""The review web app (SPEC §5): study set-up, server, page and the answers database."""
+"""The review web app (design §5): study set-up, server, page and the answers database."""

@@ -1,4 +1,4 @@
-"""The review database layout (SPEC §5): one SQLite file shared by the review app and ``review-stats``.
+"""The review database layout (design §5): one SQLite file shared by the review app and ``review-stats``.
 
 Tables:
 

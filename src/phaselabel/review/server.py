@@ -1,4 +1,4 @@
-"""The review web app (SPEC §5): a Starlette application serving the page, labels, videos and answers.
+"""The review web app (design §5): a Starlette application serving the page, labels, videos and answers.
 
 Routes (every error is JSON ``{"error": message, "status": code}``):
 

@@ -1,4 +1,4 @@
-"""Kinematic segmentation (SPEC §2): one module per step, :func:`segment_episode` runs them all."""
+"""Kinematic segmentation (design §2): one module per step, :func:`segment_episode` runs them all."""
 
 from __future__ import annotations
 

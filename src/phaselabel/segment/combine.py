@@ -1,4 +1,4 @@
-"""Cross-stream combination (SPEC §2.4): per-frame primary label by priority, context sets, initial phases."""
+"""Cross-stream combination (design §2.4): per-frame primary label by priority, context sets, initial phases."""
 
 from __future__ import annotations
 

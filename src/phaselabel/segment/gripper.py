@@ -1,4 +1,4 @@
-"""Gripper close/open events from the normalised command (SPEC §2.3)."""
+"""Gripper close/open events from the normalised command (design §2.3)."""
 
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ class GripperEvent:
     t_s: float
 
     def to_dict(self) -> dict[str, object]:
-        """JSON-ready dict with the SPEC §7 keys."""
+        """JSON-ready dict with the design §7 keys."""
         return {"arm": self.arm, "kind": self.kind, "frame": self.frame, "t_s": round(self.t_s, 6)}
 
 

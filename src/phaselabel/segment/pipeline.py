@@ -1,4 +1,4 @@
-"""The whole kinematic segmentation of one episode (SPEC §2): streams → initial phases → shaped phases P."""
+"""The whole kinematic segmentation of one episode (design §2): streams → initial phases → shaped phases P."""
 
 from __future__ import annotations
 
@@ -53,7 +53,7 @@ NAV_DIRECTIONS = {
 
 @dataclass(frozen=True, kw_only=True)
 class Phase:
-    """One activity phase of P (SPEC §2.5).
+    """One activity phase of P (design §2.5).
 
     Attributes:
         index: position in the episode's phase list.
@@ -92,7 +92,7 @@ class Phase:
         return self.end_s - self.start_s
 
     def to_dict(self) -> dict[str, object]:
-        """JSON-ready dict with the SPEC §7 keys (and the extra fields)."""
+        """JSON-ready dict with the design §7 keys (and the extra fields)."""
         return {
             "index": self.index,
             "start_frame": self.start_frame,
@@ -316,7 +316,7 @@ def segment_episode(episode: Episode, config: SegmentConfig | None = None) -> Se
 
     Args:
         episode: a validated episode.
-        config: segmentation settings (defaults from SPEC §2).
+        config: segmentation settings (defaults from design §2).
 
     Returns:
         The phases P with every intermediate result.

@@ -1,4 +1,4 @@
-"""Duration-aware shaping (SPEC §2.5): cluster short event-free runs, then absorb remaining short phases."""
+"""Duration-aware shaping (design §2.5): cluster short event-free runs, then absorb remaining short phases."""
 
 from __future__ import annotations
 

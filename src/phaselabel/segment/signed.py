@@ -1,4 +1,4 @@
-"""Per-signal signed segmentation (SPEC §2.1), one pure function per step.
+"""Per-signal signed segmentation (design §2.1), one pure function per step.
 
 filter chain → signed labels → constant-signature runs → bridging → boundary refinement.
 The same procedure serves the arms (x, y, z end-effector positions, or joint
@@ -347,7 +347,7 @@ def segment_signal(
     config: SegmentConfig,
     is_velocity: bool = False,
 ) -> SignalSegmentation:
-    """Run the whole SPEC §2.1 chain on one (T, k) signal.
+    """Run the whole design §2.1 chain on one (T, k) signal.
 
     Args:
         signal: (T, k) positions (or velocities when ``is_velocity``).

@@ -1,4 +1,4 @@
-"""Torso-only motion (SPEC §2.2) and removal of torso-carried hand motion from the arm streams."""
+"""Torso-only motion (design §2.2) and removal of torso-carried hand motion from the arm streams."""
 
 from __future__ import annotations
 

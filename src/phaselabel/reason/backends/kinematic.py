@@ -1,4 +1,4 @@
-"""The offline reasoner (SPEC §3 backend 2): fills the answer schema from kinematic evidence alone.
+"""The offline reasoner (design §3 backend 2): fills the answer schema from kinematic evidence alone.
 
 It never looks at images and never names an object it cannot know: a held object keeps the name an
 earlier answer gave it, or is :data:`~phaselabel.reason.schema.UNNAMED_OBJECT`. Every summary ends

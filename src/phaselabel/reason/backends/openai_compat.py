@@ -1,4 +1,4 @@
-"""Backend for any OpenAI-compatible chat-completions endpoint (SPEC §3).
+"""Backend for any OpenAI-compatible chat-completions endpoint (design §3).
 
 Hosted models, vLLM, SGLang, Ollama, llama.cpp server, LM Studio. Images travel as JPEG data URLs; the answer
 schema as structured output. Servers differ in how (or whether) they accept a schema, so ``structured="auto"``
