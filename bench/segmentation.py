@@ -40,9 +40,6 @@ PENALTY_GRID = (1.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1000.0)
 TUNE_SEEDS = (100, 101)
 TREMOR_SWEEP_M = (0.002, 0.004, 0.006, 0.008, 0.010)
 
-#: phaselabel's own scores come from the package (tests pin the same numbers)
-score_phaselabel = score_segmentation
-
 
 def _stacked_velocity(ep: Episode, cfg: SegmentConfig) -> NDArray[np.float64]:
     """All streams' filtered velocities, each divided by its activity threshold: (T, k)."""

@@ -46,6 +46,7 @@ __all__ = [
     "CLASS_COLORS",
     "DPI",
     "LABEL_COLORS",
+    "blank_figure",
     "build_arm_segmentation",
     "build_base_torso",
     "build_phases",
@@ -55,6 +56,7 @@ __all__ = [
     "plot_base_torso",
     "plot_phases",
     "plot_streams",
+    "save_figure",
     "write_figures",
 ]
 
@@ -331,7 +333,7 @@ def _finish(fig: Figure, fitter: _TextFitter | None = None) -> Figure:
     return fig
 
 
-def _save(fig: Figure, path: str | Path, fitter: _TextFitter | None = None) -> Path:
+def save_figure(fig: Figure, path: str | Path, fitter: _TextFitter | None = None) -> Path:
     """:func:`_finish` the figure, then render it to ``path`` as a PNG atomically."""
     _finish(fig, fitter)
     buf = io.BytesIO()
@@ -667,7 +669,7 @@ def plot_arm_segmentation(seg: Segmentation, arm: str, path: str | Path) -> Path
         ValueError: ``arm`` has no motion signal in ``seg``.
         MissingExtraError: matplotlib is not installed.
     """
-    return _save(build_arm_segmentation(seg, arm), path)
+    return save_figure(build_arm_segmentation(seg, arm), path)
 
 
 # --------------------------------------------------------------------------- base / torso figure
@@ -807,7 +809,7 @@ def plot_base_torso(seg: Segmentation, path: str | Path) -> Path:
     Raises:
         MissingExtraError: matplotlib is not installed.
     """
-    return _save(build_base_torso(seg), path)
+    return save_figure(build_base_torso(seg), path)
 
 
 # --------------------------------------------------------------------------- phases figure
@@ -1015,7 +1017,7 @@ def plot_phases(
     Raises:
         MissingExtraError: matplotlib is not installed.
     """
-    return _save(build_phases(seg, reference=reference, truth_phases=truth_phases, title=title), path)
+    return save_figure(build_phases(seg, reference=reference, truth_phases=truth_phases, title=title), path)
 
 
 def _bottom_legend(fig: Figure, handles: Sequence[Artist], *, ncol: int) -> None:
@@ -1122,13 +1124,13 @@ def _stream_figure(
         MissingExtraError: matplotlib is not installed.
     """
     width = figure_width_in(x1 - x0)
-    fig = _blank_figure(width, float(sum(heights_in)) + 0.75 + extra_in)
+    fig = blank_figure(width, float(sum(heights_in)) + 0.75 + extra_in)
     axes = _rails(fig, x0, x1, heights_in, width)
     fig.suptitle(title, fontsize=_TITLE_FONT)
     return fig, axes
 
 
-def _blank_figure(width_in: float, height_in: float) -> Figure:
+def blank_figure(width_in: float, height_in: float) -> Figure:
     """An empty constrained-layout figure on an Agg canvas, inches."""
     try:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -1425,7 +1427,7 @@ def build_streams(
             f"{n_rows} stream rows, {x1 - x0:.1f} s"
         )
     block_h = float(sum(heights)) + 0.55
-    fig = _blank_figure(width, block_h * n_blocks + 0.55)
+    fig = blank_figure(width, block_h * n_blocks + 0.55)
     fig.suptitle(title, fontsize=_TITLE_FONT)
     subfigures: Any = fig.subfigures(n_blocks, 1) if n_blocks > 1 else None
     containers: list[Any] = [fig] if subfigures is None else list(subfigures)
@@ -1469,4 +1471,4 @@ def plot_streams(
         ValueError: ``answers`` does not have one answer per phase.
         MissingExtraError: matplotlib is not installed.
     """
-    return _save(build_streams(phases, answers, streams, reference=reference, title=title, wrap_s=wrap_s), path)
+    return save_figure(build_streams(phases, answers, streams, reference=reference, title=title, wrap_s=wrap_s), path)

@@ -1,11 +1,8 @@
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
-import sys
 from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -27,6 +24,7 @@ from phaselabel.evaluate.compare import (
     reference_from_annotations,
     write_compare,
 )
+from phaselabel.evaluate.suite import score_segmentation
 from phaselabel.export.phases import PhasesFile
 from phaselabel.export.streams import StreamsFile
 from phaselabel.layout import episode_dir
@@ -176,21 +174,12 @@ def test_class_accuracy_is_a_fraction_and_one_on_itself(pred: list[str], true: l
     assert class_accuracy(cover(true, "kind"), cover(true, "label"), TS) == 1.0
 
 
-def _bench() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("bench_segmentation", REPO / "bench" / "segmentation.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_synthetic_suite_equals_the_benchmark(tmp_path: Path) -> None:
     source = open_source("synthetic:suite")
     segment_dataset(source, tmp_path, indices=source.indices(), figures=False)
     report = compare_labels(tmp_path, "synthetic:suite")
     items = [generate(s, seed=seed, fps=fps) for s, seed, fps in benchmark_suite()]
-    bench = _bench().score_phaselabel(items, SegmentConfig())
+    bench = score_segmentation(items, SegmentConfig())
     for margin in (0.5, 1.0):
         assert report.phase_total(margin) == bench.boundaries[margin]
     # phases.json carries the segmenter's own activity runs, so the IoU is the bench's too

@@ -40,6 +40,7 @@ from numpy.typing import NDArray
 from phaselabel._shared.atomic import atomic_write_json, atomic_write_text
 from phaselabel.errors import ConfigError, PhaselabelError
 from phaselabel.export.tables import format_table
+from phaselabel.plots import blank_figure, save_figure
 from phaselabel.review.schema import QUESTIONS, connect
 
 __all__ = [
@@ -747,9 +748,7 @@ def _bar_chart(
     series: Sequence[tuple[str, Sequence[float | None], Sequence[tuple[float, float] | None]]],
 ) -> Path:
     """Grouped bars (percent) with bootstrap intervals as error bars, saved as PNG atomically."""
-    from phaselabel.plots import _blank_figure, _save
-
-    fig = _blank_figure(min(16.0, 3.0 + 0.55 * len(categories) * max(1, len(series))), 3.6)
+    fig = blank_figure(min(16.0, 3.0 + 0.55 * len(categories) * max(1, len(series))), 3.6)
     ax = fig.add_subplot(1, 1, 1)
     x = np.arange(len(categories), dtype=np.float64)
     w = 0.8 / max(1, len(series))
@@ -774,7 +773,7 @@ def _bar_chart(
     ax.set_axisbelow(True)
     if len(series) > 1:
         ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=min(len(series), 6), frameon=False)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def write_review_figures(stats: ReviewStats, out_dir: str | os.PathLike[str]) -> list[Path]:
