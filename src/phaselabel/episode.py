@@ -33,6 +33,9 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 Arm = Literal["left", "right"]
+#: What closes at the end of an arm.
+Effector = Literal["gripper", "hand"]
+EFFECTORS: tuple[Effector, ...] = ("gripper", "hand")
 ARMS: tuple[Arm, Arm] = ("left", "right")
 
 
@@ -79,7 +82,10 @@ class Episode:
         left_ee_quat, right_ee_quat: (T, 4) end-effector orientation quaternions (x, y, z, w).
         left_arm_q, right_arm_q: (T, k) arm joint positions, rad.
         left_gripper, right_gripper: (T,) normalised gripper commands.
-        left_gripper_state, right_gripper_state: (T,) measured gripper state, raw units.
+        left_gripper_state, right_gripper_state: (T,) measured gripper state; normalised like the command
+            (0 = closed … 1 = open) when the dataset's closed/open values are known, else raw units.
+        left_effector, right_effector: what closes at the end of each arm: a parallel ``gripper`` or a
+            dexterous ``hand`` (whose closure was reduced from several finger joints).
         base_velocity: (T, 3) robot-frame forward m/s, lateral m/s, yaw rate rad/s.
         base_pose: (T, 3) planar pose x m, y m, yaw rad (yaw unwrapped).
         base_measured: which base stream was recorded (the other is derived).
@@ -106,6 +112,8 @@ class Episode:
     right_gripper: FloatArray | None = None
     left_gripper_state: FloatArray | None = None
     right_gripper_state: FloatArray | None = None
+    left_effector: Effector = "gripper"
+    right_effector: Effector = "gripper"
     base_velocity: FloatArray | None = None
     base_pose: FloatArray | None = None
     base_measured: Literal["velocity", "pose"] | None = None
@@ -185,6 +193,8 @@ class Episode:
         right_gripper: ArrayLike | None = None,
         left_gripper_state: ArrayLike | None = None,
         right_gripper_state: ArrayLike | None = None,
+        left_effector: Effector = "gripper",
+        right_effector: Effector = "gripper",
         base_velocity: ArrayLike | None = None,
         base_pose: ArrayLike | None = None,
         torso: ArrayLike | None = None,
@@ -292,8 +302,16 @@ class Episode:
             reference=tuple(reference),
             repairs=tuple(repairs),
             source=source,
+            left_effector=_effector(eid, "left_effector", left_effector),
+            right_effector=_effector(eid, "right_effector", right_effector),
             **arrays,
         )
+
+
+def _effector(eid: str, name: str, value: object) -> Effector:
+    if value not in EFFECTORS:
+        raise EpisodeError(eid, name, f"must be one of {', '.join(EFFECTORS)}, got {value!r}")
+    return value
 
 
 def _timestamps(eid: str, value: ArrayLike, fps: float, cfg: EpisodeConfig) -> FloatArray:

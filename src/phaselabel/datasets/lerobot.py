@@ -428,7 +428,7 @@ class LeRobotDataset(EpisodeSource):
         table = self._read_rows(path, rel, e, columns, names)
         timestamps = self._timestamps(table, index, rel)
         matrices: dict[str, FloatArray] = {}
-        streams: dict[str, FloatArray] = {}
+        streams: dict[str, Any] = {}
         for stream, (col, spec) in chosen.items():
             if col not in matrices:
                 try:
