@@ -484,6 +484,16 @@ def _segment_task(
     )
 
 
+def _stage_sink(report: StageSink | None, task: EpisodeTask) -> Callable[[str, int], None]:
+    """``(stage, count)`` progress of ``task``, sent to ``report`` as :class:`StageEvent` objects (if any)."""
+
+    def sink(stage: str, n: int) -> None:
+        if report is not None:
+            report(StageEvent(task.dataset, task.index, stage, n))
+
+    return sink
+
+
 def _phases_match(path: Path, seg: Segmentation) -> bool:
     """Whether the ``phases.json`` at ``path`` describes the phases of ``seg``."""
     try:
@@ -508,10 +518,7 @@ def _reason_task(
     folder = episode_dir(out_dir, task.index)
     backend = state.backend_for(cfg)
     config = cfg.label_config
-
-    def sink(stage: str, n: int) -> None:
-        if report is not None:
-            report(StageEvent(task.dataset, task.index, stage, n))
+    sink = _stage_sink(report, task)
 
     episode = state.load(source, task.index)
     try:
@@ -562,10 +569,7 @@ def _label_task(
     (folder / STREAMS_FILE).unlink(missing_ok=True)
     backend = state.backend_for(cfg)
     config = cfg.label_config
-
-    def sink(stage: str, n: int) -> None:
-        if report is not None:
-            report(StageEvent(task.dataset, task.index, stage, n))
+    sink = _stage_sink(report, task)
 
     episode = state.load(source, task.index)
     try:
