@@ -20,7 +20,7 @@ from .conftest import INDICES, SUITE, CountingServer, read_tree, run_killing_epi
 
 ray = pytest.importorskip("ray")
 
-pytestmark = [pytest.mark.ray]
+pytestmark = [pytest.mark.ray, pytest.mark.slow]
 
 
 @pytest.fixture(scope="module", autouse=True)

@@ -15,6 +15,9 @@ from phaselabel.segment import segment_episode
 from phaselabel.testing.lerobot_writer import write_lerobot
 from phaselabel.testing.render import render_frames
 
+#: real datasets with encoded videos, written and read back (about 40 s on 2 cores)
+pytestmark = pytest.mark.slow
+
 pytest.importorskip("av")
 
 CASES = [
