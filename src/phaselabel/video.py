@@ -34,6 +34,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from phaselabel._shared.atomic import new_file_mode
 from phaselabel.errors import MissingExtraError, VideoError
 
 if TYPE_CHECKING:
@@ -187,6 +188,7 @@ def write_video(
     time_base = 1 / rate
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp_name = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=f".tmp{target.suffix}", dir=target.parent)
+    os.fchmod(fd, new_file_mode())
     os.close(fd)
     tmp = Path(tmp_name)
     container = None

@@ -19,6 +19,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import IO
 
+from phaselabel._shared.atomic import new_file_mode
 from phaselabel.batch.store import OutputStore
 from phaselabel.export.streams import StreamsFile
 from phaselabel.export.tables import CSV_COLUMNS, csv_cell, table_rows
@@ -90,7 +91,9 @@ class TableSpool:
 
 
 def _named_temp(folder: Path, name: str) -> IO[str]:
-    return tempfile.NamedTemporaryFile("w", encoding="utf-8", dir=folder, prefix=f".{name}.", delete=False, newline="")
+    fh = tempfile.NamedTemporaryFile("w", encoding="utf-8", dir=folder, prefix=f".{name}.", delete=False, newline="")
+    os.fchmod(fh.fileno(), new_file_mode())  # renamed into place later: readable as the umask says
+    return fh
 
 
 def write_tables(out_dir: str, indices: Sequence[int], spool: TableSpool | None = None) -> tuple[str, str] | None:
