@@ -306,7 +306,17 @@ class _Handler(BaseHTTPRequestHandler):
     def log_message(self, format: str, *args: Any) -> None:
         """Silence the per-request log lines."""
 
+    def _refused(self) -> bool:
+        """Answer 401 (and say so) when the server wants a key this request does not carry."""
+        key = self.server.owner.api_key
+        if key is None or self.headers.get("Authorization") == f"Bearer {key}":
+            return False
+        self.send_json(401, {"error": {"message": "Incorrect API key provided", "type": "invalid_request_error"}})
+        return True
+
     def do_GET(self) -> None:
+        if self._refused():
+            return
         if self.path.rstrip("/") == "/v1/models":
             model = self.server.owner.model
             payload = {"object": "list", "data": [{"id": model, "object": "model", "created": 0, "owned_by": "test"}]}
@@ -315,6 +325,8 @@ class _Handler(BaseHTTPRequestHandler):
             self.send_json(404, {"error": {"message": f"no route GET {self.path}", "type": "not_found"}})
 
     def do_POST(self) -> None:
+        if self._refused():
+            return
         if self.path.rstrip("/") != "/v1/chat/completions":
             self.send_json(404, {"error": {"message": f"no route POST {self.path}", "type": "not_found"}})
             return
@@ -358,6 +370,7 @@ class OpenAITestServer:
         reject_structured: structured modes answered with 400 (``json_schema``, ``json_object``,
             ``guided_json``, ``none``).
         check: run the request checks (problems go to :attr:`RecordedRequest.problems`).
+        api_key: when set, every request without ``Authorization: Bearer <api_key>`` gets 401.
 
     Attributes:
         url: ``http://127.0.0.1:PORT/v1`` once started.
@@ -376,6 +389,7 @@ class OpenAITestServer:
         model: str = "test-vl",
         reject_structured: Sequence[str] = (),
         check: bool = True,
+        api_key: str | None = None,
     ) -> None:
         unknown = [mode for mode in reject_structured if mode not in _MODES]
         if unknown:
@@ -385,6 +399,7 @@ class OpenAITestServer:
         self.model = model
         self.reject_structured = frozenset(reject_structured)
         self.check = check
+        self.api_key = api_key
         self.url = ""
         self.requests: list[RecordedRequest] = []
         self.errors: list[str] = []

@@ -243,6 +243,62 @@ class OpenAICompatBackend:
             return reply
         raise AssertionError("unreachable: the last mode either returns or raises")  # pragma: no cover
 
+    def preflight(self) -> None:
+        """Check before any episode that the server answers, accepts the key and serves the model.
+
+        Asks ``GET /models`` (cheap, no tokens); a server without that route is asked one tiny text
+        completion instead.
+
+        Raises:
+            BackendError: the server cannot be reached, refuses the key, or does not serve the model;
+                the message says which and what to check.
+        """
+        oai = self._openai
+        where = self._where()
+        try:
+            served = [m.id for m in self._client.models.list()]
+        except oai.APIConnectionError as exc:
+            cause = exc.__cause__ or exc.__context__
+            detail = f": {type(cause).__name__}: {cause}" if cause is not None else ""
+            raise BackendError(
+                f"cannot reach the model server at {self.base_url or 'the OpenAI API'}{detail} "
+                "(is it running, and is --base-url right?)",
+                retryable=False,
+            ) from exc
+        except oai.APIStatusError as exc:
+            status = int(exc.status_code)
+            if status in (401, 403):
+                raise BackendError(
+                    f"{where}: the server refused the API key ({_server_text(status, exc.message, exc.body)}); "
+                    "check --api-key-env and the key it names",
+                    retryable=False,
+                    status=status,
+                ) from exc
+            if status not in (404, 405, 501):
+                raise BackendError(
+                    f"{where}: {_server_text(status, exc.message, exc.body)}", retryable=False, status=status
+                ) from exc
+            self._ping()
+            return
+        except oai.OpenAIError as exc:
+            raise BackendError(f"{where}: {type(exc).__name__}: {exc}", retryable=False) from exc
+        if served and self.model not in served:
+            shown = ", ".join(served[:10]) + (" …" if len(served) > 10 else "")
+            raise BackendError(
+                f"{where}: the server does not serve this model (it serves: {shown}); check --model",
+                retryable=False,
+                status=404,
+            )
+
+    def _ping(self) -> None:
+        """One tiny text completion: the check for servers without ``GET /models``."""
+        try:
+            self._client.chat.completions.create(
+                model=self.model, messages=[{"role": "user", "content": "ping"}], max_tokens=1
+            )
+        except self._openai.OpenAIError as exc:
+            raise self._backend_error(exc, None) from exc
+
     # ------------------------------------------------------------------ lifetime
     def close(self) -> None:
         """Close the HTTP connections."""
@@ -346,9 +402,9 @@ class OpenAICompatBackend:
     def _phase(request: PhaseRequest) -> str:
         return f"episode {request.episode_id!r} phase {request.phase_index}"
 
-    def _backend_error(self, exc: Exception, request: PhaseRequest) -> BackendError:
+    def _backend_error(self, exc: Exception, request: PhaseRequest | None) -> BackendError:
         oai = self._openai
-        where = f"{self._where()}: {self._phase(request)}"
+        where = self._where() if request is None else f"{self._where()}: {self._phase(request)}"
         if isinstance(exc, oai.APITimeoutError):
             return BackendError(f"{where}: no answer within {self.config.timeout_s:g} s (timeout)", retryable=True)
         if isinstance(exc, oai.APIConnectionError):
