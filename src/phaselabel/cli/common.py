@@ -200,22 +200,22 @@ def backend_spec(args: argparse.Namespace) -> BackendSpec:
     )
 
 
-def checked_backend(spec: BackendSpec, config: ReasonConfig) -> Backend:
+def checked_backend(spec: BackendSpec, config: ReasonConfig, *, preflight: bool = True) -> Backend:
     """Build the backend of ``spec``, check it, and close it again: before a run starts, never during it.
 
     A backend with a ``preflight()`` (the OpenAI-compatible one) is asked once whether its server answers,
     takes the key and serves the model; a failure stops the command with exit code 2 before any episode.
     The runs build their own backends from the spec (one per worker); the one returned here still tells
-    its ``name``, ``model`` and ``visual``.
+    its ``name``, ``model`` and ``visual``. ``preflight=False`` checks the settings only (no request).
 
     Raises:
         PhaselabelError: the check failed (a :class:`~phaselabel.reason.backends.base.BackendError`).
     """
     backend = spec.build(config)
     try:
-        preflight = getattr(backend, "preflight", None)
-        if callable(preflight):
-            preflight()
+        check = getattr(backend, "preflight", None)
+        if preflight and callable(check):
+            check()
     finally:
         close = getattr(backend, "close", None)
         if callable(close):

@@ -127,7 +127,7 @@ def label(args: argparse.Namespace) -> int:
     """Label the selected episodes of every named dataset; exit code 1 when an episode failed."""
     config = reason_config(args)
     spec = backend_spec(args)
-    backend = checked_backend(spec, config)
+    backend = checked_backend(spec, config, preflight=False)  # the server is asked once the flags are checked
     executor = make_executor(args.executor, workers=args.workers, address=args.address)
     out: str = args.out
     named = _label_datasets(args)
@@ -176,6 +176,7 @@ def label(args: argparse.Namespace) -> int:
     if args.dry_run:
         show_plan(plan_run(jobs, force=args.force))
         return 0
+    checked_backend(spec, config)
     bars = BatchBars(disable=args.quiet)
 
     def planned(plans: Sequence[DatasetPlan]) -> None:
