@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -50,3 +51,36 @@ def test_a_refused_key_is_exit_2_before_any_episode(
         code, _ = _run([*LABEL, "--model", "test-vl", "--base-url", srv.url], tmp_path / "ok", capsys)
         assert len(srv.requests) > 0
     assert code == 0 and (tmp_path / "ok" / "episode_000000" / "streams.json").is_file()
+
+
+def test_phases_that_fell_back_are_named_fail_the_run_and_are_redone(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "out"
+    with OpenAITestServer(faults=[("400", "the model is overloaded")]) as srv:
+        args = [*LABEL, "--model", "test-vl", "--base-url", srv.url, "--max-retries", "0", "--no-cache"]
+        code, err = _run(args, out, capsys)
+        assert code == 1
+        assert "1 phase(s) of 1 episode(s) fell back to the offline answer because the model failed" in err
+        assert "  episode 0: phases 0\n" in err
+        summary = json.loads((out / "run_summary.json").read_text())
+        assert summary["fallback_phases"] == 1 and summary["fallbacks"] == [{"episode_index": 0, "phases": [0]}]
+        assert summary["reasoning"]["fallbacks"] == {"backend_error": 1}
+        assert json.loads((out / "episode_000000" / "streams.json").read_text())["fallback_phases"] == [0]
+        # the rerun asks the model again for that episode (the server answers now), and the run is clean
+        code, err = _run(args, out, capsys)
+        assert code == 0 and "fell back" not in err
+        summary = json.loads((out / "run_summary.json").read_text())
+        assert (summary["episodes_done"], summary["episodes_skipped"], summary["fallback_phases"]) == (1, 0, 0)
+
+
+def test_allow_fallback_exits_0_and_counts_the_episode_done(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "out"
+    with OpenAITestServer(faults=[("400", "broken")]) as srv:
+        args = [*LABEL, "--model", "test-vl", "--base-url", srv.url, "--max-retries", "0", "--allow-fallback"]
+        code, err = _run(args, out, capsys)
+        assert code == 0 and "--allow-fallback: counted as done" in err
+        n = len(srv.requests)
+        code, _ = _run(args, out, capsys)
+        assert code == 0 and len(srv.requests) == n  # nothing asked again
+    assert json.loads((out / "run_summary.json").read_text())["episodes_skipped"] == 1

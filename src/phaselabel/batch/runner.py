@@ -53,6 +53,7 @@ class RunSummary:
         rows: rows written per stream (``label``).
         rules: aggregation rule -> number of applications (``label``).
         unknown_verbs: verb -> number of arm answers whose verb the lexicon does not know (``label``).
+        fallbacks: episode -> the phases whose model answer failed, so the offline answer stands in.
         reasoning: the reasoning stage's totals (calls, cache hits, tokens, cost), when it ran.
         wall_s: wall time of the run, seconds.
     """
@@ -68,8 +69,14 @@ class RunSummary:
     rows: dict[str, int] = field(default_factory=lambda: {"base": 0, "left": 0, "right": 0})
     rules: dict[str, int] = field(default_factory=dict)
     unknown_verbs: dict[str, int] = field(default_factory=dict)
+    fallbacks: dict[int, list[int]] = field(default_factory=dict)
     reasoning: dict[str, object] | None = None
     wall_s: float = 0.0
+
+    @property
+    def n_fallback_phases(self) -> int:
+        """Phases, over every episode, whose model answer failed."""
+        return sum(len(v) for v in self.fallbacks.values())
 
     def to_dict(self) -> dict[str, object]:
         """JSON-ready summary (``run_summary.json``)."""
@@ -88,6 +95,8 @@ class RunSummary:
             "rules": dict(sorted(self.rules.items())),
             "unknown_verbs": dict(sorted(self.unknown_verbs.items())),
             "failures": [{"episode_index": i, "error": e} for i, e in sorted(self.failed)],
+            "fallback_phases": self.n_fallback_phases,
+            "fallbacks": [{"episode_index": i, "phases": self.fallbacks[i]} for i in sorted(self.fallbacks)],
             "reasoning": self.reasoning,
             "wall_s": round(self.wall_s, 3),
         }
@@ -136,15 +145,19 @@ class DatasetPlan:
         }
 
 
-def plan_run(jobs: Sequence[DatasetJob], *, force: bool = False, stage: str = "label") -> list[DatasetPlan]:
+def plan_run(
+    jobs: Sequence[DatasetJob], *, force: bool = False, stage: str = "label", allow_fallback: bool = False
+) -> list[DatasetPlan]:
     """Read each dataset's finished episodes from its output folder and list what is left.
 
-    An episode is finished when its ``streams.json`` is valid (``label``) — with ``force`` nothing is.
+    An episode is finished when its ``streams.json`` is valid (``label``) and none of its phases fell back
+    to the offline answer (unless ``allow_fallback``) — with ``force`` nothing is.
     The ``segment`` and ``reason`` stages always redo every episode (model answers come from the cache).
     """
     plans = []
     for job in jobs:
-        done = set() if force or stage != "label" else OutputStore(job.out_dir).done(job.indices)
+        store = OutputStore(job.out_dir)
+        done = set() if force or stage != "label" else store.done(job.indices, allow_fallback=allow_fallback)
         plans.append(
             DatasetPlan(
                 job=job,
@@ -226,6 +239,8 @@ class _Tally:
             s.failed.append((result.index, result.error or "failed"))
             return
         s.done.append(result.index)
+        if result.fallback_phases:
+            s.fallbacks[result.index] = list(result.fallback_phases)
         s.phases += result.phases
         s.events += result.events
         _add_counts(s.rows, result.rows)
@@ -268,6 +283,7 @@ def run_batch(
     config: BatchTaskConfig,
     executor: Executor | None = None,
     force: bool = False,
+    allow_fallback: bool = False,
     out_dir: str | None = None,
     on_plan: Callable[[Sequence[DatasetPlan]], None] | None = None,
     on_result: Callable[[EpisodeResult], None] | None = None,
@@ -284,6 +300,8 @@ def run_batch(
         config: what each task does.
         executor: who runs the tasks (default :class:`~phaselabel.batch.executors.LocalExecutor`).
         force: redo finished episodes.
+        allow_fallback: count an episode as finished even when some of its phases fell back to the offline
+            answer (by default a rerun asks the model again for them).
         out_dir: the run's root folder (manifest, root summary); default the only job's output folder.
         on_plan: told the plans once, before any task runs.
         on_result: told each episode's result as it arrives (in completion order).
@@ -303,7 +321,7 @@ def run_batch(
             raise ConfigError("run_batch over several datasets needs out_dir (the run's root folder)")
         out_dir = jobs[0].out_dir
     started = time.perf_counter()
-    plans = plan_run(jobs, force=force, stage=config.stage)
+    plans = plan_run(jobs, force=force, stage=config.stage, allow_fallback=allow_fallback)
     remaining = [len(p.todo) for p in plans]
     n_tasks = sum(remaining)
     root = OutputStore(out_dir)

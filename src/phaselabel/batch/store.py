@@ -16,8 +16,9 @@ from typing import Any
 
 from phaselabel._shared.atomic import atomic_write_text
 from phaselabel.errors import MissingExtraError, PhaselabelError
+from phaselabel.export.document import parse_document
 from phaselabel.export.streams import STREAMS_SCHEMA_VERSION, StreamsFile, read_streams
-from phaselabel.layout import episode_dir_name, episode_index_of
+from phaselabel.layout import STREAMS_FILE, episode_dir_name, episode_index_of
 
 __all__ = ["OutputStore", "is_url"]
 
@@ -87,32 +88,34 @@ class OutputStore:
             PhaselabelError: missing, unreadable or invalid.
         """
 
-        rel = f"{self.episode_name(index)}/streams.json"
+        rel = f"{self.episode_name(index)}/{STREAMS_FILE}"
         if self.local_path is not None:
             return read_streams(self.local_path / rel)
         where = f"{self.url.rstrip('/')}/{rel}"
         try:
-            raw = json.loads(self._fs.cat_file(self._remote(rel)).decode("utf-8"))
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise PhaselabelError(f"{where}: cannot read streams.json: {exc}") from exc
-        version = raw.get("schema_version") if isinstance(raw, dict) else None
-        if version != STREAMS_SCHEMA_VERSION:
-            raise PhaselabelError(f"{where}: schema_version {version!r} is not supported")
-        try:
-            return StreamsFile.model_validate(raw)
-        except ValueError as exc:
-            raise PhaselabelError(f"{where}: invalid streams.json: {exc}") from exc
+            text = self._fs.cat_file(self._remote(rel)).decode("utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise PhaselabelError(f"{where}: cannot read {STREAMS_FILE}: {exc}") from exc
+        return parse_document(
+            text, StreamsFile, where=where, what=STREAMS_FILE, versions={"schema_version": STREAMS_SCHEMA_VERSION}
+        )
 
-    def done(self, indices: Collection[int]) -> set[int]:
-        """The episodes among ``indices`` whose ``streams.json`` exists and is valid (one listing, then reads)."""
+    def done(self, indices: Collection[int], *, allow_fallback: bool = False) -> set[int]:
+        """The episodes among ``indices`` whose ``streams.json`` exists and is valid (one listing, then reads).
+
+        An episode some of whose phases fell back to the offline answer (the model failed) is not done, so a
+        rerun asks the model again, unless ``allow_fallback``.
+        """
         wanted = set(indices)
         found: set[int] = set()
         for index in self._listed():
             if index not in wanted:
                 continue
             try:
-                self.read_streams(index)
+                doc = self.read_streams(index)
             except PhaselabelError:
+                continue
+            if doc.fallback_phases and not allow_fallback:
                 continue
             found.add(index)
         return found

@@ -317,6 +317,7 @@ class EpisodeResult:
         unknown_verbs: verb -> arm answers with that unknown verb (``label``).
         reasoning: the reasoning counts (``label``; on failure None).
         answered_by: ``(backend name, model, visual)`` (``label``).
+        fallback_phases: phases whose model answer failed, so the offline answer stands in (``reason``, ``label``).
         table: the episode's ``labels.jsonl`` and ``labels.csv`` text (``label``), made by the worker.
         attempts: how many times the episode was started (> 1 after a worker died and it was retried).
         wall_s: wall time of the episode in the worker, seconds.
@@ -333,6 +334,7 @@ class EpisodeResult:
     unknown_verbs: dict[str, int] = field(default_factory=dict)
     reasoning: ReasonTotals | None = None
     answered_by: tuple[str, str, bool] | None = None
+    fallback_phases: tuple[int, ...] = ()
     table: tuple[str, str] | None = None
     attempts: int = 1
     wall_s: float = 0.0
@@ -551,6 +553,7 @@ def _reason_task(
         events=len(seg.events),
         reasoning=reasoning.totals,
         answered_by=(backend.name, backend.model, bool(backend.visual)),
+        fallback_phases=tuple(p.index for p in reasoning.phases if p.fallback is not None),
     )
 
 
@@ -597,6 +600,7 @@ def _label_task(
         unknown_verbs=dict(labels.report.unknown_verbs),
         reasoning=labels.totals,
         answered_by=(backend.name, backend.model, bool(backend.visual)),
+        fallback_phases=tuple(p.index for p in labels.reasoning.phases if p.fallback is not None),
         table=episode_table_text(streams_model(labels, aggregate_config=config.aggregate)),
     )
 

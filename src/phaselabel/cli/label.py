@@ -68,10 +68,10 @@ def _add_label_args(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--executor",
-        choices=("local", "ray", "inline"),
+        choices=("local", "threads", "ray", "inline"),
         default="local",
-        help="local: a process pool on this machine (default); ray: tasks on a Ray cluster (--address); "
-        "inline: this process only",
+        help="local: a process pool on this machine (default); threads: threads of this process (model-bound "
+        "runs); ray: tasks on a Ray cluster (--address); inline: this process only",
     )
     p.add_argument(
         "--workers", type=int, default=None, help="worker processes for --executor local (default: one per CPU)"
@@ -79,7 +79,13 @@ def _add_label_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--address", default=None, help="Ray cluster for --executor ray: auto (default) or ray://HOST:10001")
     p.add_argument("--dry-run", action="store_true", help="print the manifest (what would be labelled) and stop")
     p.add_argument("--force", action="store_true", help="redo episodes whose streams.json exists")
-    p.add_argument("--no-figures", action="store_true", help="write no streams.png")
+    p.add_argument(
+        "--allow-fallback",
+        action="store_true",
+        help="exit 0 although some phases fell back to the offline answer (the model failed), and count such "
+        "episodes as done on a rerun (by default a rerun asks the model again for them)",
+    )
+    p.add_argument("--no-figures", action="store_true", help="write no figures")
     p.add_argument(
         "--no-event-cut",
         action="store_true",
@@ -174,7 +180,7 @@ def label(args: argparse.Namespace) -> int:
                 print(f"  {p.job.name}: {len(p.todo)} to do, {len(p.done)} done ({len(p.job.indices)} selected)")
 
     if args.dry_run:
-        show_plan(plan_run(jobs, force=args.force))
+        show_plan(plan_run(jobs, force=args.force, allow_fallback=args.allow_fallback))
         return 0
     checked_backend(spec, config)
     bars = BatchBars(disable=args.quiet)
@@ -189,6 +195,7 @@ def label(args: argparse.Namespace) -> int:
             config=task_config,
             executor=executor,
             force=args.force,
+            allow_fallback=args.allow_fallback,
             out_dir=out,
             on_plan=planned,
             on_result=bars.finished,
@@ -225,6 +232,19 @@ def label(args: argparse.Namespace) -> int:
         print(f"{len(failures)} episode(s) failed:", file=sys.stderr)
     for name, index, error in failures:
         print(f"  {name + ' ' if several else ''}episode {index}: {error}", file=sys.stderr)
+    fell_back = [(name, s) for name, s in zip(batch.names, batch.datasets, strict=True) if s.fallbacks]
+    n_fell = sum(s.n_fallback_phases for _, s in fell_back)
+    if n_fell:
+        print(
+            f"{n_fell} phase(s) of {sum(len(s.fallbacks) for _, s in fell_back)} episode(s) fell back to the offline "
+            "answer because the model failed (reasons in run_summary.json; a rerun asks again"
+            + (")" if not args.allow_fallback else "; --allow-fallback: counted as done)"),
+            file=sys.stderr,
+        )
+        for name, s in fell_back:
+            for index in sorted(s.fallbacks)[:20]:
+                phases = ", ".join(map(str, s.fallbacks[index]))
+                print(f"  {name + ' ' if several else ''}episode {index}: phases {phases}", file=sys.stderr)
     where = f"{out}/NAME" if several else out
     print(f"outputs: {where}/episode_XXXXXX/streams.json, {where}/labels.jsonl, {where}/labels.csv")
     print(f"summary: {out.rstrip('/')}/run_summary.json, manifest: {out.rstrip('/')}/manifest.json")
@@ -233,7 +253,7 @@ def label(args: argparse.Namespace) -> int:
         labelled = sorted(set(s.done) | set(s.skipped))
         dest = write_back_labels(only, out, args.write_back, indices=labelled)
         print(f"labelled copy of the dataset: {dest}")
-    return 1 if failures else 0
+    return 1 if failures or (n_fell and not args.allow_fallback) else 0
 
 
 def demo(args: argparse.Namespace) -> int:

@@ -17,7 +17,7 @@ from pydantic import BaseModel, ValidationError
 
 from phaselabel.errors import PhaselabelError
 
-__all__ = ["read_document", "validation_problems"]
+__all__ = ["parse_document", "read_document", "validation_problems"]
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -50,16 +50,39 @@ def read_document(path: str | os.PathLike[str], model: type[M], *, what: str, ve
     """
     p = Path(path)
     try:
-        raw = json.loads(p.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        text = p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
         raise PhaselabelError(f"{p}: cannot read {what}: {exc}") from exc
+    return parse_document(text, model, where=str(p), what=what, versions=versions)
+
+
+def parse_document(text: str, model: type[M], *, where: str, what: str, versions: Mapping[str, int]) -> M:
+    """Parse and validate one JSON artifact's text (read from a file, an fsspec store, …).
+
+    Args:
+        text: the JSON text.
+        model: the artifact's pydantic model.
+        where: the file or URL, for messages.
+        what: the artifact's name in messages (``streams.json``).
+        versions: version keys the document must carry with exactly these values.
+
+    Returns:
+        The validated document.
+
+    Raises:
+        PhaselabelError: see :func:`read_document`.
+    """
+    try:
+        raw = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise PhaselabelError(f"{where}: cannot read {what}: {exc}") from exc
     if not isinstance(raw, dict):
-        raise PhaselabelError(f"{p}: {what} must hold a JSON object, got {type(raw).__name__}")
+        raise PhaselabelError(f"{where}: {what} must hold a JSON object, got {type(raw).__name__}")
     for key, expected in versions.items():
         found = raw.get(key)
         if found != expected:
-            raise PhaselabelError(f"{p}: {key} {found!r} is not supported (this phaselabel reads {expected})")
+            raise PhaselabelError(f"{where}: {key} {found!r} is not supported (this phaselabel reads {expected})")
     try:
         return model.model_validate(raw)
     except ValidationError as exc:
-        raise PhaselabelError(f"{p}: invalid {what}: {validation_problems(exc)}") from None
+        raise PhaselabelError(f"{where}: invalid {what}: {validation_problems(exc)}") from None

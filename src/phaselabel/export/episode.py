@@ -98,6 +98,7 @@ def _streams_doc(labels: Labels, aggregate_config: AggregateConfig | None) -> di
         "model": labels.reasoning.model,
         "visual": labels.reasoning.visual,
         "aggregate_config": (aggregate_config or AggregateConfig()).to_dict(),
+        "fallback_phases": [p.index for p in labels.reasoning.phases if p.fallback is not None],
     }
     return streams_document(
         labels.episode_index, labels.episode_id, labels.fps, labels.n_frames, labels.streams, extra=extra

@@ -55,6 +55,9 @@ class StreamsFile(BaseModel):
     schema_version: Literal[1]
     episode_index: int
     streams: dict[str, list[RowRecord]]
+    fallback_phases: list[int] = Field(
+        default_factory=list, description="phases whose model answer failed and the offline answer stands in"
+    )
 
     @model_validator(mode="after")
     def _has_every_stream(self) -> StreamsFile:
