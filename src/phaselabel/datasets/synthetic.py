@@ -35,6 +35,13 @@ Kinematic model (all positions in the robot-base frame: x forward, y left, z up)
   ramp already differs from the previous one by more than 1e-3. The measured
   opening (mm, 0–100) follows the command with a 50 ms delay and a 0.12 s
   first-order lag, stops at the object's width while holding, and is noisy.
+* **Dexterous hands** (``generate(..., hand=INSPIRE_HAND)``; :class:`HandModel`): the same script
+  with a hand's behaviour — rest partly open, pre-shape wider during each reach, close and stop
+  short of the command on the object, release to a partial opening, relax (close partly on
+  nothing) at the end — per joint in device units (:attr:`SyntheticEpisode.fingers`), with
+  rotation joints (thumb rotation, spread) that move unlike the flexing ones. The arms, base and
+  torso move exactly as with grippers; only ramps that hands alone make draw extra numbers, from a
+  separate stream.
 
 Scenarios (:data:`SCENARIOS`; durations mostly 25–60 s, ``kitchen`` 90–115 s):
 ``pick_place`` (2–3 single-arm pick-and-places), ``handover`` (one arm picks
@@ -48,7 +55,14 @@ work), ``async_bimanual`` (both arms work with 0.6–2 s offsets),
 one reach; default tremor), ``tremor_still`` (long stillness with tremor, one
 short pick by one arm, the other arm still throughout) and ``kitchen`` (the
 demo sample: navigation, pick, handover, torso, shelf placement, bimanual
-carry while driving, a last pick and place).
+carry while driving, a last pick and place). Outside the benchmark suite,
+:data:`POSSESSION_SCENARIOS`: ``missed_grasp`` and ``regrasp``.
+
+Ground truth beyond activity and labels: every gripper event has a role
+(:data:`EVENT_ROLES`: grasp, release, pre-grasp opening, missed grasp, relax,
+regrasp) and every arm its possession intervals (:class:`PossessionTruth`).
+With hands, events need not alternate: a release (to a partial opening) may be
+followed by the next grasp's pre-shape, both opening.
 
 Noise is white per frame (``noise_m`` on end effectors, 1e-4 rad on joints and
 torso, 0.005 m/s and 0.01 rad/s on the base velocity, 0.3 mm on the gripper
@@ -80,10 +94,22 @@ from phaselabel.episode import ARMS, Arm, Episode, ReferenceAnnotation
 from phaselabel.errors import ConfigError
 
 __all__ = [
+    "DEX3_LEFT_HAND",
+    "DEX3_RIGHT_HAND",
+    "DEX10_HAND",
+    "EVENT_ROLES",
+    "HANDS",
+    "INSPIRE_HAND",
+    "POSSESSION_SCENARIOS",
     "SCENARIOS",
+    "EventRole",
+    "Finger",
+    "FingerSignals",
     "GripperEventTruth",
     "GroundTruth",
+    "HandModel",
     "LabelInterval",
+    "PossessionTruth",
     "SyntheticEpisode",
     "benchmark_suite",
     "generate",
@@ -93,6 +119,15 @@ __all__ = [
 ]
 
 Stream = Literal["left", "right", "base", "torso"]
+EventRole = Literal["grasp", "release", "pre_grasp", "missed_grasp", "relax", "regrasp"]
+FingerRole = Literal["flex", "rotation"]
+
+EVENT_ROLES: tuple[EventRole, ...] = ("grasp", "release", "pre_grasp", "missed_grasp", "relax", "regrasp")
+"""What each gripper event does (:attr:`GripperEventTruth.role`): ``grasp`` (a close blocked by an
+object: a hold starts), ``release`` (an open that ends a hold), ``pre_grasp`` (an open while nothing
+is held: a hand pre-shaping before a grasp, or reopening for another try), ``missed_grasp`` (a close
+after an approach that ends on nothing), ``relax`` (a hand closing partly on nothing at the end of
+the episode), ``regrasp`` (a loosening during a hold and the close that follows it; the hold goes on)."""
 
 SCENARIOS: tuple[str, ...] = (
     "pick_place",
@@ -107,7 +142,13 @@ SCENARIOS: tuple[str, ...] = (
     "tremor_still",
     "kitchen",
 )
-"""Every scenario name :func:`generate` accepts."""
+"""The scenarios of the benchmark suite (:func:`benchmark_suite`)."""
+
+POSSESSION_SCENARIOS: tuple[str, ...] = ("missed_grasp", "regrasp")
+"""Scenarios :func:`generate` also accepts, outside the benchmark suite: ``missed_grasp`` (a close on
+nothing after the approach, a corrective move, a second close that holds the cup; maybe a second
+pick and place by the other arm) and ``regrasp`` (the hand loosens and closes again while it holds
+the bottle on the table, then places it; maybe a second pick and place by the other arm)."""
 
 ARM_LABELS: tuple[str, ...] = ("approach", "grasp", "hold", "release", "retract", "idle")
 """Canonical arm labels used in :attr:`GroundTruth.labels`."""
@@ -138,6 +179,24 @@ _TREMOR_BAND_HZ = (3.0, 8.0)
 _TREMOR_COMPONENTS = 8
 _TREMOR_DEFAULT_M = (0.002, 0.004)
 _TREMOR_SCENARIOS = frozenset({"tremor_still", "hesitation"})
+
+# Dexterous hands, in normalised openness (1 = fully open, 0 = fully closed; see HandModel).
+_HAND_REST = (0.60, 0.72)  # resting opening at the episode start
+_HAND_PRESHAPE = (0.97, 1.0)  # pre-shape opening before a grasp, wider than rest and release
+_HAND_CLOSE_SCALE = 0.5  # a hand's grasp command is the gripper's (0 or 0.1-0.3) halved: 0-0.15
+_HAND_RELEASE = (0.62, 0.72)  # opening after a release, at least _HAND_RELEASE_CLEAR above the object
+_HAND_RELEASE_CLEAR = 0.08
+_HAND_RELAX_DROP = (0.28, 0.40)  # the relax at the end closes the hand by this much, on nothing
+# Ramps that only hands make change the command by 0.25-0.4 only: 0.25-0.35 s keeps the first sample of
+# each (>= 1/60 s after its start at 10-60 Hz) more than 1.5e-3 away from the previous one.
+_HAND_RAMP_S = (0.25, 0.35)
+_HAND_CONTACT_BASE, _HAND_CONTACT_PER_MM = 0.22, 0.30 / 85.0  # where an object of width w mm stops the fingers
+_HAND_FINGER_SPREAD = 0.05  # per-finger offset of that contact (and of the regrasp margin)
+_HAND_ROTATION_REST = (0.80, 0.95)  # thumb rotation / spread at rest
+_HAND_ROTATION_OPPOSED = (0.15, 0.35)  # ... and after the first pre-shape, until the relax
+_HAND_DELAY_S = 0.05
+_HAND_LAG_S = 0.15
+_HAND_NOISE = 0.003  # measured finger noise, normalised
 
 # Arm joint map q = Q0 + A d + C (d * d), d = mirrored shoulder-relative hand position - P_REF.
 _JOINT_A = np.array(
@@ -211,12 +270,185 @@ class GripperEventTruth:
         frame: first frame of the command ramp (the first frame whose command value
             differs from the previous frame's).
         t_s: ``frame / fps``, seconds.
+        role: what the event does (one of :data:`EVENT_ROLES`); with parallel grippers in the
+            suite scenarios every close is a ``grasp`` and every open a ``release``.
     """
 
     arm: Arm
     kind: Literal["close", "open"]
     frame: int
     t_s: float
+    role: EventRole
+
+
+@dataclass(frozen=True, kw_only=True)
+class PossessionTruth:
+    """One interval during which an arm holds an object, frames ``[start_frame, end_frame)``.
+
+    Attributes:
+        arm: the holding arm.
+        target: the held object.
+        start_frame: frame of the ``grasp`` close event (the onset of the close that the object stops).
+        end_frame: frame of the ``release`` open event (``T`` if still held at the end).
+        start_s: ``start_frame / fps``, seconds.
+        end_s: ``end_frame / fps``, seconds.
+    """
+
+    arm: Arm
+    target: str
+    start_frame: int
+    end_frame: int
+    start_s: float
+    end_s: float
+
+
+@dataclass(frozen=True, kw_only=True)
+class Finger:
+    """One joint of a dexterous hand, in the device's own units.
+
+    The direction of a joint is given by its two ends: ``open_value`` may be above or below
+    ``closed_value`` (an *inverted* joint reads high when closed).
+
+    Attributes:
+        name: the joint's name in the hand model (dataset layouts rename it, e.g. ``pinky`` →
+            ``kLeftHandPinky``).
+        role: ``flex`` joints close the hand: their normalised openness is the hand command, and a held
+            object stops them short of it. ``rotation`` joints (thumb rotation, finger spread) turn
+            into opposition while the hand pre-shapes — the other way from the flexing joints, which
+            open then — stay there through grasps, holds and releases, and turn back when the hand
+            relaxes; nothing blocks them.
+        open_value: device value of the fully open joint (``rotation``: its resting end).
+        closed_value: device value of the fully closed joint (``rotation``: its opposed end).
+    """
+
+    name: str
+    role: FingerRole = "flex"
+    open_value: float
+    closed_value: float
+
+    def to_device(self, openness: ArrayLike) -> FloatArray:
+        """Device values from normalised openness (1 = ``open_value``, 0 = ``closed_value``)."""
+        u = np.asarray(openness, dtype=np.float64)
+        return np.asarray(self.closed_value + (self.open_value - self.closed_value) * u, dtype=np.float64)
+
+    def openness(self, value: ArrayLike) -> FloatArray:
+        """Normalised openness from device values (inverse of :meth:`to_device`)."""
+        v = np.asarray(value, dtype=np.float64)
+        return np.asarray((v - self.closed_value) / (self.open_value - self.closed_value), dtype=np.float64)
+
+
+@dataclass(frozen=True, kw_only=True)
+class HandModel:
+    """A dexterous hand: its joints in the order a dataset writes them.
+
+    Attributes:
+        name: model name (``inspire``, ``dex3_left``, ``dex3_right``, ``dex10``).
+        fingers: the joints, in column order.
+    """
+
+    name: str
+    fingers: tuple[Finger, ...]
+
+    def __post_init__(self) -> None:
+        if not any(f.role == "flex" for f in self.fingers):
+            raise ConfigError(f"hand model {self.name!r} needs at least one 'flex' joint")
+        for f in self.fingers:
+            if not (math.isfinite(f.open_value) and math.isfinite(f.closed_value)) or f.open_value == f.closed_value:
+                raise ConfigError(
+                    f"hand model {self.name!r} joint {f.name!r}: open_value and closed_value must be finite and "
+                    f"differ, got {f.open_value!r} and {f.closed_value!r}"
+                )
+
+    @property
+    def n_joints(self) -> int:
+        """Number of joints ``N``."""
+        return len(self.fingers)
+
+    @property
+    def flex_indices(self) -> tuple[int, ...]:
+        """Column indices of the ``flex`` joints (the ones that say how closed the hand is)."""
+        return tuple(i for i, f in enumerate(self.fingers) if f.role == "flex")
+
+
+def _inspire_finger(name: str, role: FingerRole = "flex") -> Finger:
+    return Finger(name=name, role=role, open_value=1.0, closed_value=0.0)
+
+
+INSPIRE_HAND = HandModel(
+    name="inspire",
+    fingers=(
+        *(_inspire_finger(n) for n in ("pinky", "ring", "middle", "index", "thumb_bend")),
+        _inspire_finger("thumb_rotation", "rotation"),
+    ),
+)
+"""Inspire-like 6-joint hand: pinky, ring, middle, index, thumb bend, thumb rotation; values in [0, 1],
+1 = open (the thumb rotation: 1 = at rest beside the palm, 0 = turned into opposition)."""
+
+DEX3_LEFT_HAND = HandModel(
+    name="dex3_left",
+    fingers=(
+        Finger(name="thumb_0", role="rotation", open_value=0.0, closed_value=-0.9),
+        Finger(name="thumb_1", open_value=0.0, closed_value=0.9),
+        Finger(name="thumb_2", open_value=0.0, closed_value=1.6),
+        Finger(name="middle_0", open_value=0.0, closed_value=-1.45),
+        Finger(name="middle_1", open_value=0.0, closed_value=-1.6),
+        Finger(name="index_0", open_value=0.0, closed_value=-1.45),
+        Finger(name="index_1", open_value=0.0, closed_value=-1.6),
+    ),
+)
+"""Dex3-like 7-joint left hand, rad: thumb 0 (rotation), thumb 1–2, middle 0–1, index 0–1; the thumb
+flexes towards positive angles, the fingers towards negative ones."""
+
+DEX3_RIGHT_HAND = HandModel(
+    name="dex3_right",
+    fingers=(
+        Finger(name="thumb_0", role="rotation", open_value=0.0, closed_value=0.9),
+        Finger(name="thumb_1", open_value=0.0, closed_value=-0.9),
+        Finger(name="thumb_2", open_value=0.0, closed_value=-1.6),
+        Finger(name="index_0", open_value=0.0, closed_value=1.45),
+        Finger(name="index_1", open_value=0.0, closed_value=1.6),
+        Finger(name="middle_0", open_value=0.0, closed_value=1.45),
+        Finger(name="middle_1", open_value=0.0, closed_value=1.6),
+    ),
+)
+"""Dex3-like 7-joint right hand, rad: the left hand mirrored (index before middle, as Unitree writes it)."""
+
+DEX10_HAND = HandModel(
+    name="dex10",
+    fingers=(
+        Finger(name="joint_1", role="rotation", open_value=20.0, closed_value=200.0),  # thumb rotation
+        Finger(name="joint_2", open_value=0.0, closed_value=250.0),  # thumb bend
+        Finger(name="joint_3", open_value=250.0, closed_value=0.0),  # thumb tip: inverted
+        Finger(name="joint_4", open_value=0.0, closed_value=250.0),  # index base
+        Finger(name="joint_5", open_value=0.0, closed_value=250.0),  # index tip
+        Finger(name="joint_6", open_value=0.0, closed_value=250.0),  # middle base
+        Finger(name="joint_7", open_value=0.0, closed_value=250.0),  # middle tip
+        Finger(name="joint_8", open_value=0.0, closed_value=250.0),  # ring
+        Finger(name="joint_9", open_value=250.0, closed_value=0.0),  # pinky: inverted
+        Finger(name="joint_10", role="rotation", open_value=230.0, closed_value=60.0),  # finger spread
+    ),
+)
+"""10-joint hand in device units 0–250: joint 1 thumb rotation and joint 10 finger spread (``rotation``);
+joints 2–9 flex, 0 = open … 250 = closed except the inverted joints 3 and 9 (250 = open)."""
+
+HANDS: dict[str, HandModel] = {h.name: h for h in (INSPIRE_HAND, DEX3_LEFT_HAND, DEX3_RIGHT_HAND, DEX10_HAND)}
+"""The built-in hand models by name."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class FingerSignals:
+    """Per-joint signals of one dexterous hand, in the device's units.
+
+    Attributes:
+        hand: the hand model (joint order, roles, ends).
+        command: (T, N) commanded joint values.
+        measured: (T, N) measured joint values: the command delayed and lagged, stopped short of it
+            by a held object (flexing joints only), noisy, within the joint's range.
+    """
+
+    hand: HandModel
+    command: FloatArray
+    measured: FloatArray
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -249,9 +481,13 @@ class GroundTruth:
         activity: per stream (``left``, ``right``, ``base``, ``torso``), the sorted,
             disjoint ``(start_s, end_s)`` intervals during which the stream moves by
             itself. Torso-carried hand motion and tremor are not arm activity.
-        events: every gripper event, sorted by frame (then arm).
+        events: every gripper event, sorted by frame (then arm), each with its role.
         labels: per stream (``left``, ``right``, ``base``), contiguous label rows
             covering ``[0, duration)`` with ``duration = T / fps``.
+        possession: per arm (``left``, ``right``), the sorted, disjoint intervals during which it
+            holds an object: from each ``grasp`` event to the ``release`` event that ends it.
+        hands: per arm that ends in a dexterous hand, its model (joint order, roles, and each joint's
+            open and closed device values, i.e. its direction); arms with a parallel gripper are absent.
     """
 
     scenario: str
@@ -260,6 +496,8 @@ class GroundTruth:
     activity: dict[str, tuple[tuple[float, float], ...]]
     events: tuple[GripperEventTruth, ...]
     labels: dict[str, tuple[LabelInterval, ...]]
+    possession: dict[str, tuple[PossessionTruth, ...]] = field(default_factory=dict)
+    hands: dict[str, HandModel] = field(default_factory=dict)
 
     def activity_mask(self, stream: str, timestamps: ArrayLike) -> NDArray[np.bool_]:
         """Per-frame activity of ``stream``.
@@ -280,10 +518,22 @@ class GroundTruth:
 
 @dataclass(frozen=True, kw_only=True)
 class SyntheticEpisode:
-    """A generated episode and its ground truth."""
+    """A generated episode and its ground truth.
+
+    Attributes:
+        episode: the episode record.
+        truth: its exact ground truth.
+        fingers: per arm that ends in a dexterous hand, its per-joint command and measurement
+            (the episode holds only their reduction, see :func:`generate`).
+        ee_in_shoulder_m: per arm, (T, 3) the scripted end-effector position relative to its shoulder in
+            the trunk frame, m, tremor included, without measurement noise: what arm joints are a function
+            of (writers of joint-only layouts map it to their joints).
+    """
 
     episode: Episode
     truth: GroundTruth
+    fingers: dict[str, FingerSignals] = field(default_factory=dict)
+    ee_in_shoulder_m: dict[str, FloatArray] = field(default_factory=dict)
 
 
 # ---------------------------------------------------------------- script records
@@ -298,12 +548,13 @@ class _Sub:
 
 @dataclass(frozen=True)
 class _Ramp:
-    """One gripper command ramp from ``v0`` to ``v1``."""
+    """One gripper (or hand) command ramp from ``v0`` to ``v1``, and what it does."""
 
     start_s: float
     duration_s: float
     v0: float
     v1: float
+    role: EventRole
 
     @property
     def kind(self) -> Literal["close", "open"]:
@@ -311,12 +562,28 @@ class _Ramp:
 
 
 @dataclass
+class _Held:
+    """One scripted hold: the object and the indices of its grasp and release ramps (``None``: still held)."""
+
+    obj: str
+    grasp: int
+    release: int | None = None
+
+
+@dataclass
 class _ArmTrack:
-    """Everything scripted for one arm (positions in the trunk frame, m)."""
+    """Everything scripted for one arm (positions in the trunk frame, m).
+
+    ``grip`` is the normalised command (hands: the openness of every flexing joint), ``rest`` its
+    value at the start; ``rotation`` holds the ramps of a hand's rotation joints (normalised between
+    their resting and opposed ends).
+    """
 
     start: FloatArray
     pos: FloatArray
     grip: float = 1.0
+    rest: float = 1.0
+    hand: bool = False
     holding: str | None = None
     subs: list[_Sub] = field(default_factory=list)
     units: list[tuple[float, float]] = field(default_factory=list)
@@ -324,17 +591,37 @@ class _ArmTrack:
     contacts: list[list[float]] = field(default_factory=list)  # [start_s, end_s, width_mm]
     marks: list[tuple[float, str, str | None]] = field(default_factory=list)
     busy_until: float = 0.0
+    rotation: list[_Ramp] = field(default_factory=list)
+    rotation_rest: float = 1.0
+    rotation_opposed: float = 1.0
+    possessions: list[_Held] = field(default_factory=list)
 
 
 class _Script:
-    """Continuous-time script of one episode, written by the scenario builders."""
+    """Continuous-time script of one episode, written by the scenario builders.
 
-    def __init__(self, rng: np.random.Generator) -> None:
+    ``rng`` draws everything the parallel-gripper script has always drawn; ``effector_rng`` draws
+    what only hands do (pre-shapes, releases to a partial opening, the relax) and the moves of
+    :data:`POSSESSION_SCENARIOS` that no suite scenario makes (reopening after a missed grasp,
+    regrasps). A scenario with hands therefore moves its arms exactly as with grippers.
+    """
+
+    def __init__(
+        self, rng: np.random.Generator, effector_rng: np.random.Generator, *, hands: frozenset[Arm] = frozenset()
+    ) -> None:
         self.rng = rng
+        self.effector_rng = effector_rng
         self.arms: dict[Arm, _ArmTrack] = {}
         for arm in ARMS:
             start = _REST_TRUNK[arm] + rng.uniform(-0.02, 0.02, size=3)
             self.arms[arm] = _ArmTrack(start=start.copy(), pos=start.copy(), marks=[(0.0, "idle", None)])
+        for arm in ARMS:
+            if arm in hands:
+                track = self.arms[arm]
+                track.hand = True
+                track.rest = track.grip = self.eu(*_HAND_REST)
+                track.rotation_rest = self.eu(*_HAND_ROTATION_REST)
+                track.rotation_opposed = self.eu(*_HAND_ROTATION_OPPOSED)
         self.base: list[_Sub] = []
         self.base_marks: list[tuple[float, str, str | None]] = [(0.0, "idle", None)]
         self.torso: list[_Sub] = []  # delta[0] = change of the crouch parameter, rad
@@ -348,6 +635,10 @@ class _Script:
     def u(self, lo: float, hi: float) -> float:
         """One uniform draw in ``[lo, hi)``."""
         return float(self.rng.uniform(lo, hi))
+
+    def eu(self, lo: float, hi: float) -> float:
+        """One uniform draw in ``[lo, hi)`` from the effector stream (see the class docstring)."""
+        return float(self.effector_rng.uniform(lo, hi))
 
     def gap(self) -> float:
         """Stillness between activities: mostly 1–4 s, sometimes 0.5–1 s."""
@@ -480,14 +771,47 @@ class _Script:
         deltas, timing = self.prepare(arm, waypoints, hesitate=hesitate)
         return self.apply(arm, t, deltas, timing)
 
-    def ramp(self, arm: Arm, t: float, value: float) -> tuple[float, float]:
-        """Ramp the gripper command to ``value`` starting on the first grid time >= ``t``; returns (start, end)."""
+    def ramp(
+        self, arm: Arm, t: float, value: float, *, role: EventRole, duration_s: float | None = None
+    ) -> tuple[float, float]:
+        """Ramp the gripper command to ``value`` starting on the first grid time >= ``t``; returns (start, end).
+
+        The duration is drawn (0.3–0.6 s) unless ``duration_s`` is given.
+        """
         track = self.arms[arm]
-        start = (math.floor(t * _GRIPPER_GRID_HZ - 0.5) + 1.5) / _GRIPPER_GRID_HZ
-        dur = self.u(0.3, 0.6)
-        track.ramps.append(_Ramp(start, dur, track.grip, value))
+        start = _grid_time(t)
+        dur = self.u(0.3, 0.6) if duration_s is None else duration_s
+        track.ramps.append(_Ramp(start, dur, track.grip, value, role))
         track.grip = value
         return start, start + dur
+
+    def preshape(self, arm: Arm, start: float, end: float) -> None:
+        """Open wider during a reach ``[start, end)`` that leads to a grasp, where the arm needs to.
+
+        A hand pre-shapes: it opens from its current opening to 0.97–1 (its rotation joints turn into
+        opposition the first time). A gripper closed on nothing (after a missed grasp) reopens fully.
+        The opening starts 10–35 % into the reach, lasts 0.25–0.35 s and ends before the reach does.
+        """
+        track = self.arms[arm]
+        if track.hand:
+            target = self.eu(*_HAND_PRESHAPE)
+        elif track.grip < 1.0 and track.holding is None:
+            target = 1.0
+        else:
+            return
+        t0 = start + self.eu(0.10, 0.35) * (end - start)
+        ramp_start, ramp_end = self.ramp(
+            arm, t0, target, role="pre_grasp", duration_s=min(self.eu(*_HAND_RAMP_S), end - _grid_time(t0))
+        )
+        if track.hand and not track.rotation:
+            track.rotation.append(
+                _Ramp(ramp_start, ramp_end - ramp_start, track.rotation_rest, track.rotation_opposed, "pre_grasp")
+            )
+
+    def _close_value(self, arm: Arm) -> float:
+        """A grasp command: 0 or 0.1–0.3 (a hand: half that, it squeezes)."""
+        value = 0.0 if self.rng.random() < 0.5 else self.u(0.1, 0.3)
+        return value * _HAND_CLOSE_SCALE if self.arms[arm].hand else value
 
     def _occupy(self, arm: Arm, until: float) -> None:
         self.arms[arm].busy_until = until
@@ -515,15 +839,18 @@ class _Script:
         total = max(offset + dur for offset, dur in timing)
         start = max(t, arrive_after - total)
         self.mark(arm, start, "approach", obj)
-        return self.apply(arm, start, deltas, timing)
+        end = self.apply(arm, start, deltas, timing)
+        self.preshape(arm, start, end)
+        return end
 
     def close(self, arm: Arm, t: float, obj: str, width_mm: float) -> float:
         """Pause, close on ``obj`` (command to 0 or to 0.1–0.3), pause; returns when the hold begins, s."""
         self.mark(arm, t, "grasp", obj)
-        value = 0.0 if self.rng.random() < 0.5 else self.u(0.1, 0.3)
-        start, end = self.ramp(arm, t + self.u(0.1, 0.3), value)
         track = self.arms[arm]
+        value = self._close_value(arm)  # drawn before the pause, as always
+        start, end = self.ramp(arm, t + self.u(0.1, 0.3), value, role="grasp")
         track.contacts.append([start, math.inf, width_mm])
+        track.possessions.append(_Held(obj, len(track.ramps) - 1))
         track.holding = obj
         ready = end + self.u(0.1, 0.3)
         self._occupy(arm, ready)
@@ -531,11 +858,19 @@ class _Script:
         return ready
 
     def open(self, arm: Arm, t: float) -> float:
-        """Pause, open the gripper fully, pause; returns when the arm may retract, s."""
+        """Pause, open the gripper fully (a hand: to 0.62–0.72, clear of the object), pause.
+
+        Returns when the arm may retract, s.
+        """
         track = self.arms[arm]
         self.mark(arm, t, "release", track.holding)
-        _, end = self.ramp(arm, t + self.u(0.1, 0.3), 1.0)
+        value = 1.0
+        if track.hand:
+            clear = _hand_contact(track.contacts[-1][2]) + _HAND_FINGER_SPREAD + _HAND_RELEASE_CLEAR
+            value = max(self.eu(*_HAND_RELEASE), clear)
+        _, end = self.ramp(arm, t + self.u(0.1, 0.3), value, role="release")
         track.contacts[-1][1] = end
+        track.possessions[-1].release = len(track.ramps) - 1
         track.holding = None
         ready = end + self.u(0.1, 0.3)
         self._occupy(arm, ready)
@@ -595,6 +930,53 @@ class _Script:
             t = self.move(arm, t, [self.arms[arm].pos + self.up(0.10, 0.18)]) + hold_s
         return self.place(arm, t, p, hesitate=hesitate[1])
 
+    def missed_close(self, arm: Arm, t: float, obj: str) -> float:
+        """Pause, close as on ``obj`` but on nothing (it is not where the hand is), pause; returns the end, s.
+
+        Labelled ``grasp`` of ``obj``; no hold starts, and the measured state follows the command.
+        """
+        self.mark(arm, t, "grasp", obj)
+        value = self._close_value(arm)
+        _, end = self.ramp(arm, t + self.u(0.1, 0.3), value, role="missed_grasp")
+        ready = end + self.u(0.2, 0.5)
+        self._occupy(arm, ready)
+        return ready
+
+    def regrasp(self, arm: Arm, t: float) -> float:
+        """Loosen the grip on the held object (open until clear of it) and close on it again; returns the end, s.
+
+        The hold goes on throughout (no label changes): both ramps are ``regrasp`` events.
+        """
+        track = self.arms[arm]
+        width_mm = track.contacts[-1][2]
+        closed = track.grip
+        if track.hand:
+            loosen = _hand_contact(width_mm) + _HAND_FINGER_SPREAD + self.eu(0.08, 0.14)
+        else:
+            loosen = min(1.0, width_mm / _GRIPPER_MAX_MM + self.eu(0.10, 0.20))
+        _, end = self.ramp(arm, t, loosen, role="regrasp", duration_s=self.eu(*_HAND_RAMP_S))
+        _, end = self.ramp(arm, end + self.eu(0.2, 0.5), closed, role="regrasp", duration_s=self.eu(*_HAND_RAMP_S))
+        ready = end + self.eu(0.2, 0.5)
+        self._occupy(arm, ready)
+        return ready
+
+    def relax(self) -> None:
+        """Every hand closes partly on nothing once all activity is over (the episode's end is drawn after).
+
+        Each starts 0.2–0.6 s after the last activity and lasts 0.25–0.35 s; rotation joints turn back to rest.
+        Changes nothing for grippers, and not :attr:`busy_until`.
+        """
+        for arm in ARMS:
+            track = self.arms[arm]
+            if not track.hand:
+                continue
+            value = max(0.05, track.grip - self.eu(*_HAND_RELAX_DROP))
+            start, end = self.ramp(
+                arm, self.busy_until + self.eu(0.2, 0.6), value, role="relax", duration_s=self.eu(*_HAND_RAMP_S)
+            )
+            if track.rotation:
+                track.rotation.append(_Ramp(start, end - start, track.rotation_opposed, track.rotation_rest, "relax"))
+
     def nav(self, t: float, direction: str, *, arc_rad: float = 0.0) -> float:
         """One base move in ``direction`` starting at ``t``; returns its end, s.
 
@@ -630,6 +1012,16 @@ class _Script:
     def arms_free(self) -> float:
         """Earliest time both arms have finished every scheduled action, s."""
         return max(track.busy_until for track in self.arms.values())
+
+
+def _grid_time(t: float) -> float:
+    """The gripper-ramp grid time ``(n + 1/2) / 30`` s that follows ``t`` (the next one if ``t`` is on the grid)."""
+    return (math.floor(t * _GRIPPER_GRID_HZ - 0.5) + 1.5) / _GRIPPER_GRID_HZ
+
+
+def _hand_contact(width_mm: float) -> float:
+    """Normalised openness at which an object ``width_mm`` wide stops a hand's flexing joints (0.27–0.52)."""
+    return _HAND_CONTACT_BASE + _HAND_CONTACT_PER_MM * width_mm
 
 
 def _nav_direction(delta: FloatArray) -> str:
@@ -832,6 +1224,32 @@ def _sc_kitchen(s: _Script) -> None:
     s.nav(t + s.gap(), "backward")
 
 
+def _sc_missed_grasp(s: _Script) -> None:
+    s.task, s.objects = "pick up the cup and put it down elsewhere, then move the box", ("cup", "box", "table")
+    arm = s.pick_arm()
+    cup = s.table_point(arm)
+    beside = cup + np.array([s.u(-0.04, -0.02), _side(arm) * s.u(0.03, 0.05), 0.0])
+    t = s.missed_close(arm, s.approach(arm, s.u(1.0, 3.0), "cup", beside), "cup")
+    end = s.approach(arm, t, "cup", cup, pre=s.arms[arm].pos + s.up(0.085, 0.11))  # lift clear, onto the cup
+    t = s.place(arm, s.close(arm, end, "cup", s.u(55.0, 75.0)), s.place_point(arm, cup))
+    if s.rng.random() < 0.5:
+        s.pick_place(_other(arm), t + s.gap(), "box", s.u(60.0, 85.0))
+
+
+def _sc_regrasp(s: _Script) -> None:
+    s.task, s.objects = "pick up the bottle, adjust the grip, and put it down", ("bottle", "cup", "table")
+    arm = s.pick_arm()
+    grasp = s.table_point(arm)
+    t = s.pick(arm, s.u(1.0, 3.0), "bottle", grasp, s.u(60.0, 80.0))
+    t = s.regrasp(arm, t + s.u(0.3, 0.8))  # the bottle still stands on the table
+    t = s.move(arm, t, [s.arms[arm].pos + s.up(0.10, 0.15)])
+    if s.rng.random() < 0.5:
+        t = s.regrasp(arm, t + s.u(0.5, 1.5))  # lifted and still
+    t = s.place(arm, t + s.u(0.3, 1.0), s.place_point(arm, grasp))
+    if s.rng.random() < 0.5:
+        s.pick_place(_other(arm), t + s.gap(), "cup", s.u(55.0, 75.0))
+
+
 _BUILDERS: dict[str, Callable[[_Script], None]] = {
     "pick_place": _sc_pick_place,
     "handover": _sc_handover,
@@ -844,6 +1262,8 @@ _BUILDERS: dict[str, Callable[[_Script], None]] = {
     "hesitation": _sc_hesitation,
     "tremor_still": _sc_tremor_still,
     "kitchen": _sc_kitchen,
+    "missed_grasp": _sc_missed_grasp,
+    "regrasp": _sc_regrasp,
 }
 
 
@@ -860,9 +1280,9 @@ def _profile(subs: Sequence[_Sub], ts: FloatArray, *, rate: bool = False) -> Flo
     return out
 
 
-def _command(ramps: Sequence[_Ramp], ts: FloatArray) -> FloatArray:
-    """Gripper command at times ``ts`` (T,): exactly ``v0`` before a ramp and ``v1`` after it."""
-    cmd = np.ones(ts.shape[0])
+def _command(ramps: Sequence[_Ramp], ts: FloatArray, start: float = 1.0) -> FloatArray:
+    """Gripper command at times ``ts`` (T,): ``start`` before the first ramp, ``v0`` before a ramp, ``v1`` after it."""
+    cmd = np.full(ts.shape[0], start, dtype=np.float64)
     for r in ramps:
         after = ts >= r.start_s
         s = smoothstep((ts[after] - r.start_s) / r.duration_s)
@@ -880,6 +1300,45 @@ def _gripper_state(track: _ArmTrack, ts: FloatArray, fps: float, rng: np.random.
     alpha = 1.0 - math.exp(-1.0 / (fps * _GRIPPER_LAG_S))
     lagged = lfilter([alpha], [1.0, alpha - 1.0], target, zi=[(1.0 - alpha) * target[0]])[0]
     return np.asarray(np.clip(lagged + rng.normal(0.0, _GRIPPER_NOISE_MM, ts.shape[0]), 0.0, None))
+
+
+def _hand_signals(
+    track: _ArmTrack, model: HandModel, ts: FloatArray, fps: float, rng: np.random.Generator
+) -> tuple[FingerSignals, FloatArray, FloatArray]:
+    """Per-joint command and measurement of one hand, and their reductions.
+
+    Every flexing joint's normalised openness is the hand command; its measurement is the command
+    delayed (50 ms), lagged (0.15 s first order), held at the object's contact opening (with a fixed
+    per-joint offset of up to ±0.05) while it holds one, noisy (0.003) and clipped to [0, 1].
+    Rotation joints follow their own ramps the same way, never blocked.
+
+    Returns:
+        The joints' signals in device units, the normalised command (T,) and the mean measured
+        openness of the flexing joints (T,).
+    """
+    n = ts.shape[0]
+    offsets = rng.uniform(-_HAND_FINGER_SPREAD, _HAND_FINGER_SPREAD, size=model.n_joints)
+    td = ts - _HAND_DELAY_S
+    flex_cmd, flex_late = _command(track.ramps, ts, track.rest), _command(track.ramps, td, track.rest)
+    rot_cmd = _command(track.rotation, ts, track.rotation_rest)
+    rot_late = _command(track.rotation, td, track.rotation_rest)
+    alpha = 1.0 - math.exp(-1.0 / (fps * _HAND_LAG_S))
+    command, measured = np.empty((n, model.n_joints)), np.empty((n, model.n_joints))
+    openness = np.empty((n, model.n_joints))
+    for j, finger in enumerate(model.fingers):
+        if finger.role == "flex":
+            cmd, target = flex_cmd, flex_late.copy()
+            for start, end, width in track.contacts:
+                inside = (td >= start) & (td < end)
+                target[inside] = np.maximum(target[inside], _hand_contact(width) + offsets[j])
+        else:
+            cmd, target = rot_cmd, rot_late
+        lagged = lfilter([alpha], [1.0, alpha - 1.0], target, zi=[(1.0 - alpha) * target[0]])[0]
+        openness[:, j] = np.clip(lagged + rng.normal(0.0, _HAND_NOISE, n), 0.0, 1.0)
+        command[:, j] = finger.to_device(cmd)
+        measured[:, j] = finger.to_device(openness[:, j])
+    state = openness[:, list(model.flex_indices)].mean(axis=1)
+    return FingerSignals(hand=model, command=command, measured=measured), flex_cmd, state
 
 
 def _tremor(rng: np.random.Generator, ts: FloatArray, rms_m: float) -> FloatArray:
@@ -934,8 +1393,24 @@ def _events(arm: Arm, ramps: Sequence[_Ramp], cmd: FloatArray, ts: FloatArray, f
         if window.size == 0:  # pragma: no cover - fps >= 5 Hz puts a frame inside every ramp
             raise RuntimeError(f"{arm} gripper ramp at {r.start_s:.3f} s has no changing frame at {fps} Hz")
         frame = int(window[0])
-        out.append(GripperEventTruth(arm=arm, kind=r.kind, frame=frame, t_s=frame / fps))
+        out.append(GripperEventTruth(arm=arm, kind=r.kind, frame=frame, t_s=frame / fps, role=r.role))
     return out
+
+
+def _possession(
+    arm: Arm, track: _ArmTrack, events: Sequence[GripperEventTruth], n_frames: int, fps: float
+) -> tuple[PossessionTruth, ...]:
+    """Hold intervals of ``arm`` from its scripted possessions; ``events`` are its events in ramp order."""
+    out = []
+    for held in track.possessions:
+        start = events[held.grasp].frame
+        end = n_frames if held.release is None else events[held.release].frame
+        out.append(
+            PossessionTruth(
+                arm=arm, target=held.obj, start_frame=start, end_frame=end, start_s=start / fps, end_s=end / fps
+            )
+        )
+    return tuple(out)
 
 
 def generate(
@@ -946,17 +1421,30 @@ def generate(
     tremor_m: float | None = None,
     noise_m: float = 0.0005,
     episode_index: int = 0,
+    hand: HandModel | Mapping[Arm, HandModel] | None = None,
 ) -> SyntheticEpisode:
     """Generate one scripted episode and its exact ground truth.
 
+    With ``hand``, an arm ends in a dexterous hand instead of a parallel gripper, and the same script
+    (the same arm, base and torso motion, the same labels) plays with the hand's behaviour: it rests
+    partly open (0.60–0.72), pre-shapes during every reach to a grasp (opens to 0.97–1, wider than at
+    rest or after a release), closes with a command of 0–0.15 and is stopped by the object at an
+    opening of 0.27–0.52 (wider objects stop it earlier), releases to 0.62–0.72, and at the end of the
+    episode relaxes: it closes by 0.28–0.40 on nothing, the measurement following the command. The
+    episode's ``{arm}_gripper`` is the hand command (every flexing joint's normalised openness),
+    ``{arm}_gripper_state`` the mean measured openness of the flexing joints (both 0 = closed … 1 =
+    open), ``{arm}_effector`` is ``hand``; :attr:`SyntheticEpisode.fingers` has the joints in device units.
+
     Args:
-        scenario: one of :data:`SCENARIOS`.
+        scenario: one of :data:`SCENARIOS` or :data:`POSSESSION_SCENARIOS`.
         seed: script seed (>= 0); the same seed gives the same continuous motion at every fps.
-        fps: frame rate, Hz (>= 5). Gripper ramps are aligned for 10, 15, 20, 30 and 60 Hz.
+        fps: frame rate, Hz (>= 5). Gripper ramps are aligned for 10, 15, 20, 30 and 60 Hz (at other
+            rates the first frame of a ramp may change by less than 1e-3).
         tremor_m: hand tremor RMS per axis, m; ``None`` uses the scenario default
             (0.002–0.004 m drawn from the seed for ``tremor_still`` and ``hesitation``, else 0).
         noise_m: white measurement noise on end-effector positions (standard deviation), m.
         episode_index: index stored in the episode (output folder name).
+        hand: a hand model for both arms, or per arm (arms left out keep a gripper); ``None``: grippers.
 
     Returns:
         The episode (``episode_id`` ``synthetic:{scenario}:{seed}@{fps:g}Hz``) and its ground truth.
@@ -966,7 +1454,10 @@ def generate(
             out-of-range argument.
     """
     if scenario not in _BUILDERS:
-        raise ConfigError(f"unknown synthetic scenario {scenario!r}; valid scenarios: {', '.join(SCENARIOS)}")
+        raise ConfigError(
+            f"unknown synthetic scenario {scenario!r}; valid scenarios: {', '.join(SCENARIOS + POSSESSION_SCENARIOS)}"
+        )
+    hands = _hands_by_arm(hand)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ConfigError(f"synthetic seed must be an integer >= 0, got {seed!r}")
     if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps >= _MIN_FPS):
@@ -975,9 +1466,13 @@ def generate(
         if value is not None and not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
             raise ConfigError(f"synthetic {name} must be a finite number >= 0 m, got {value!r}")
     seed, fps = int(seed), float(fps)
-    script_ss, tremor_ss, noise_ss = np.random.SeedSequence([seed, zlib.crc32(scenario.encode())]).spawn(3)
-    script = _Script(np.random.default_rng(script_ss))
+    # spawn(5) begins with the same three children spawn(3) gave before the effector streams existed
+    script_ss, tremor_ss, noise_ss, effector_ss, finger_ss = np.random.SeedSequence(
+        [seed, zlib.crc32(scenario.encode())]
+    ).spawn(5)
+    script = _Script(np.random.default_rng(script_ss), np.random.default_rng(effector_ss), hands=frozenset(hands))
     _BUILDERS[scenario](script)
+    script.relax()
     default_tremor = script.u(*_TREMOR_DEFAULT_M) if scenario in _TREMOR_SCENARIOS else 0.0
     tremor = default_tremor if tremor_m is None else float(tremor_m)
     end_s = script.busy_until + script.u(1.5, 3.0)
@@ -985,6 +1480,7 @@ def generate(
     duration = n_frames / fps
     ts = np.arange(n_frames, dtype=np.float64) / fps
     tremor_rng, noise_rng = np.random.default_rng(tremor_ss), np.random.default_rng(noise_ss)
+    finger_rng = np.random.default_rng(finger_ss)
 
     crouch = script.crouch0 + _profile(script.torso, ts)[:, 0]
     pitch = _TRUNK_PITCH_GAIN * (crouch - _CROUCH_REF)
@@ -996,19 +1492,30 @@ def generate(
     c, s = np.cos(pitch)[:, None], np.sin(pitch)[:, None]
     streams: dict[str, FloatArray] = {}
     events: list[GripperEventTruth] = []
+    fingers: dict[str, FingerSignals] = {}
+    in_shoulder: dict[str, FloatArray] = {}
+    possession: dict[str, tuple[PossessionTruth, ...]] = {}
     for arm in ARMS:
         track = script.arms[arm]
-        hand = track.start + _profile(track.subs, ts) + _tremor(tremor_rng, ts, tremor)
+        hand_pos = track.start + _profile(track.subs, ts) + _tremor(tremor_rng, ts, tremor)
         rotated = np.concatenate(
-            [c * hand[:, :1] + s * hand[:, 2:], hand[:, 1:2], c * hand[:, 2:] - s * hand[:, :1]], axis=1
+            [c * hand_pos[:, :1] + s * hand_pos[:, 2:], hand_pos[:, 1:2], c * hand_pos[:, 2:] - s * hand_pos[:, :1]],
+            axis=1,
         )
         streams[f"{arm}_ee"] = shoulder + rotated + noise_rng.normal(0.0, noise_m, (n_frames, 3))
-        joints = _arm_joints(arm, hand - np.array([0.0, _side(arm) * _SHOULDER_Y_M, 0.0]))
+        in_shoulder[arm] = hand_pos - np.array([0.0, _side(arm) * _SHOULDER_Y_M, 0.0])
+        joints = _arm_joints(arm, in_shoulder[arm])
         streams[f"{arm}_arm_q"] = joints + noise_rng.normal(0.0, _JOINT_NOISE_RAD, joints.shape)
         cmd = _command(track.ramps, ts)
+        # drawn for hands too, so that every other stream's noise is the same as with grippers
+        state = _gripper_state(track, ts, fps, noise_rng)
+        if arm in hands:
+            fingers[arm], cmd, state = _hand_signals(track, hands[arm], ts, fps, finger_rng)
         streams[f"{arm}_gripper"] = cmd
-        streams[f"{arm}_gripper_state"] = _gripper_state(track, ts, fps, noise_rng)
-        events.extend(_events(arm, track.ramps, cmd, ts, fps))
+        streams[f"{arm}_gripper_state"] = state
+        arm_events = _events(arm, track.ramps, cmd, ts, fps)
+        possession[arm] = _possession(arm, track, arm_events, n_frames, fps)
+        events.extend(arm_events)
     base_velocity = _profile(script.base, ts, rate=True) + noise_rng.normal(0.0, 1.0, (n_frames, 3)) * _BASE_NOISE
     torso = torso_q + noise_rng.normal(0.0, _TORSO_NOISE_RAD, torso_q.shape)
 
@@ -1024,6 +1531,8 @@ def generate(
         activity=activity,
         events=tuple(sorted(events, key=lambda e: (e.frame, e.arm))),
         labels=labels,
+        possession=possession,
+        hands={arm: model for arm, model in hands.items()},
     )
     reference = [
         ReferenceAnnotation(start_s=row.start_s, end_s=row.end_s, text=f"{row.label} {row.target}", level=stream)
@@ -1042,10 +1551,25 @@ def generate(
         objects=script.objects,
         reference=sorted(reference, key=lambda r: (r.start_s, r.level)),
         source=f"phaselabel.datasets.synthetic: scenario={scenario} seed={seed} tremor_m={tremor:.4g} "
-        f"noise_m={noise_m:g}",
+        f"noise_m={noise_m:g}" + "".join(f" {arm}_hand={m.name}" for arm, m in hands.items()),
+        left_effector="hand" if "left" in hands else "gripper",
+        right_effector="hand" if "right" in hands else "gripper",
         **streams,  # type: ignore[arg-type]
     )
-    return SyntheticEpisode(episode=episode, truth=truth)
+    return SyntheticEpisode(episode=episode, truth=truth, fingers=fingers, ee_in_shoulder_m=in_shoulder)
+
+
+def _hands_by_arm(hand: object) -> dict[Arm, HandModel]:
+    """The ``hand`` argument of :func:`generate` as a hand model per arm (arms without one absent)."""
+    if hand is None:
+        return {}
+    if isinstance(hand, HandModel):
+        return {arm: hand for arm in ARMS}
+    if isinstance(hand, Mapping) and all(a in ARMS and isinstance(m, HandModel) for a, m in hand.items()):
+        return {arm: hand[arm] for arm in ARMS if arm in hand}
+    raise ConfigError(
+        f"synthetic hand must be a HandModel, a mapping of 'left'/'right' to HandModel, or None, got {hand!r}"
+    )
 
 
 def benchmark_suite(

@@ -9,7 +9,8 @@ the recorded motion:
   shifts and rotates with the base pose, a table carries the task objects, the
   trunk rises and falls with the torso, and both arms end in grippers (left
   blue, right orange) at their projected end-effector positions whose jaws open
-  and close with the measured gripper opening. An object moves with the hand(s)
+  and close with the measured gripper opening (a dexterous hand is drawn as a
+  gripper that follows its mean finger opening). An object moves with the hand(s)
   holding it during the ground-truth ``hold`` intervals and rests where it was
   put down otherwise.
 * **left_wrist** / **right_wrist**: the wrist camera looking down past that
@@ -169,8 +170,9 @@ def _scene(item: SyntheticEpisode) -> _Scene:
         ee[arm] = np.asarray(pos, dtype=np.float64) if pos is not None else np.tile(_REST_HAND_M[arm], (n, 1))
         state = ep.left_gripper_state if arm == "left" else ep.right_gripper_state
         cmd = ep.gripper(arm)
-        if state is not None:
-            opening[arm] = np.clip(np.asarray(state, dtype=np.float64) / 100.0, 0.0, 1.0)
+        if state is not None:  # a gripper's opening in mm (0-100), a hand's mean openness (0-1)
+            scale = 1.0 if (ep.left_effector if arm == "left" else ep.right_effector) == "hand" else 100.0
+            opening[arm] = np.clip(np.asarray(state, dtype=np.float64) / scale, 0.0, 1.0)
         elif cmd is not None:
             opening[arm] = np.clip(np.asarray(cmd, dtype=np.float64), 0.0, 1.0)
         else:
