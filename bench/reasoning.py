@@ -5,14 +5,15 @@ request checks on) answers every call after an artificial latency (default 1 s).
 synthetic ``kitchen`` episodes (seeds 0, 1, …), each cut at the start of its ``--phases``-th phase
 so that segmentation gives that many phases, are reasoned by :func:`phaselabel.run.reason_dataset`
 through the real ``openai`` backend, without cache, with 1, 4 and 16 requests in flight. No cameras:
-the triptychs are blank panels (the payload is measured separately, below). Prints the wall time,
+each picture is a small placeholder (the payload is measured separately, below). Prints the wall time,
 the speedup over one request in flight, the ideal wall time ``max(E·P/c, P) · latency`` (phases of
 one episode run in order) and the peak number of requests the limiter let through.
 
-Payload: one ``pick_place`` episode written as a LeRobot dataset with H.264 cameras at 640x480
+Payload: one ``pick_place`` episode written as a LeRobot dataset with three H.264 cameras at 640x480
 (cached in ``bench/.cache/``), reasoned at the default FramesConfig; per phase: images, JPEG bytes,
 prompt characters and the tokens the test server counts (text characters / 4 + 85 per image: an
-estimate, real models count image tokens their own way).
+estimate, real models count image tokens their own way); and the picture's size in pixels, from which
+a model's image tokens follow (README, "Describing each phase").
 
     python bench/reasoning.py [--latency-s 1.0] [--episodes 20] [--phases 20] [--concurrency 1,4,16]
                               [--no-payload] [--json results.json]
@@ -27,6 +28,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse
 import dataclasses
+import io
 import json
 import statistics
 import sys
@@ -36,6 +38,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from PIL import Image
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
@@ -99,13 +102,14 @@ def throughput(source: CutKitchen, latency_s: float, concurrency: int, out: Path
         return summary, len(srv.requests), problems
 
 
-def payload(frames: FramesConfig) -> dict[str, float]:
+def payload(frames: FramesConfig) -> dict[str, Any]:
     """Images, bytes, characters and tokens per phase on a 640x480 H.264 episode."""
     from phaselabel.datasets.lerobot import open_lerobot
     from phaselabel.testing.lerobot_writer import write_lerobot
 
     root = CACHE / f"reasoning_pick_place_{PAYLOAD_SIZE[0]}x{PAYLOAD_SIZE[1]}_h264"
     if not (root / "meta" / "info.json").exists():
+        CACHE.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(dir=CACHE, prefix=".tmp-"))
         write_lerobot([synthetic.generate("pick_place", seed=0)], tmp / "ds", codec="h264", video_size=PAYLOAD_SIZE)
         (tmp / "ds").rename(root)
@@ -123,6 +127,11 @@ def payload(frames: FramesConfig) -> dict[str, float]:
         doc = read_reasoning(Path(out) / "episode_000000" / "reasoning.json")
         chars = [len(r.prompt_text) for r in srv.requests]
         problems = sum(len(r.problems) for r in srv.requests)
+        sizes: set[tuple[int, int]] = set()
+        for r in srv.requests:
+            for data in r.images:
+                with Image.open(io.BytesIO(data)) as img:
+                    sizes.add(img.size)
     per_image = [p.image_bytes / max(1, len(p.image_times_s)) for p in doc.phases]
     return {
         "phases": len(doc.phases),
@@ -134,6 +143,7 @@ def payload(frames: FramesConfig) -> dict[str, float]:
         "tokens_in_mean": statistics.mean(p.tokens_in for p in doc.phases),
         "tokens_out_mean": statistics.mean(p.tokens_out for p in doc.phases),
         "problems": problems,
+        "picture_px": " ".join(f"{w}x{h}" for w, h in sorted(sizes)),
     }
 
 
@@ -151,7 +161,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     n_phases = sum(len(segment_episode(source.load(i), SegmentConfig()).phases) for i in source.indices())
     print(
         f"throughput: {args.episodes} episodes, {n_phases} phases ({n_phases / args.episodes:.1f} per episode), "
-        f"server latency {args.latency_s:g} s per call, no cache, blank camera panels"
+        f"server latency {args.latency_s:g} s per call, no cache, no cameras (placeholder pictures)"
     )
     print("| requests in flight | wall time | speedup vs 1 | ideal wall | peak in flight | requests | fallbacks |")
     print("|---|---|---|---|---|---|---|")
@@ -194,13 +204,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         ok = "under" if p["image_bytes_max"] < PAYLOAD_TARGET_BYTES else "OVER"
         print(
             f"\npayload per phase at the default FramesConfig (step {frames.step_s:g} s, {frames.min_points}-"
-            f"{frames.max_points} points, {frames.panel_height_px} px panels, JPEG q{frames.jpeg_quality}; "
+            f"{frames.max_points} points, head view {frames.head_height_px} px and wrist views "
+            f"{frames.wrist_height_px} px high, JPEG q{frames.jpeg_quality}; "
             f"pick_place with {PAYLOAD_SIZE[0]}x{PAYLOAD_SIZE[1]} H.264 cameras, {p['phases']:.0f} phases):"
         )
-        print("| images | JPEG bytes mean | max | per image | prompt chars | tokens in (server est.) | tokens out |")
-        print("|---|---|---|---|---|---|---|")
         print(
-            f"| {p['images_per_phase']:.1f} | {p['image_bytes_mean'] / 1000:.1f} kB | "
+            "| images | picture px | JPEG bytes mean | max | per image | prompt chars | tokens in (server est.) "
+            "| tokens out |"
+        )
+        print("|---|---|---|---|---|---|---|---|")
+        print(
+            f"| {p['images_per_phase']:.1f} | {p['picture_px']} | {p['image_bytes_mean'] / 1000:.1f} kB | "
             f"{p['image_bytes_max'] / 1000:.1f} kB "
             f"| {p['bytes_per_image'] / 1000:.1f} kB | {p['prompt_chars_mean']:.0f} | {p['tokens_in_mean']:.0f} | "
             f"{p['tokens_out_mean']:.0f} |"

@@ -155,21 +155,28 @@ class SegmentConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class FramesConfig:
-    """Camera frames for the reasoner (design §3): time points per phase and the triptych images.
+    """Camera frames for the reasoner (design §3): time points per phase and the pictures.
+
+    A picture holds the views of the cameras the episode has, in the order [left wrist | head |
+    right wrist]; each view is scaled (aspect kept) to its height below. At the defaults a 640x480
+    head view is 597x448 px, barely downscaled so that names printed on objects stay legible, and a
+    wrist view 299x224 px (README "Describing each phase": image tokens per picture).
 
     Attributes:
         step_s: one time point per this many seconds of phase.
         min_points: fewest time points per phase (start and end).
         max_points: most time points per phase.
-        panel_height_px: height of each panel of the triptych [left wrist | head | right wrist], pixels.
-        jpeg_quality: JPEG quality of the encoded triptych, 1–95.
+        head_height_px: height of the head camera's view in a picture, pixels.
+        wrist_height_px: height of each wrist camera's view in a picture, pixels.
+        jpeg_quality: JPEG quality of the encoded picture, 1–95.
         tolerance_frames: a decoded frame matches a requested time within this many frame periods.
     """
 
     step_s: float = 1.5
     min_points: int = 2
     max_points: int = 6
-    panel_height_px: int = 224
+    head_height_px: int = 448
+    wrist_height_px: int = 224
     jpeg_quality: int = 85
     tolerance_frames: float = 0.5
 
@@ -181,8 +188,10 @@ class FramesConfig:
             raise ConfigError(
                 f"FramesConfig.max_points must be an integer >= min_points ({self.min_points}), got {self.max_points!r}"
             )
-        if not (isinstance(self.panel_height_px, int) and self.panel_height_px >= 16):
-            raise ConfigError(f"FramesConfig.panel_height_px must be an integer >= 16, got {self.panel_height_px!r}")
+        for name in ("head_height_px", "wrist_height_px"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 16):
+                raise ConfigError(f"FramesConfig.{name} must be an integer >= 16, got {value!r}")
         if not (isinstance(self.jpeg_quality, int) and 1 <= self.jpeg_quality <= 95):
             raise ConfigError(f"FramesConfig.jpeg_quality must be an integer in 1..95, got {self.jpeg_quality!r}")
 

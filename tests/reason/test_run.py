@@ -34,7 +34,7 @@ from phaselabel.segment.pipeline import Segmentation, segment_episode
 from support.oai_server import OpenAITestServer, RecordedRequest, default_answer
 
 CONFIG = ReasonConfig(timeout_s=1.0, max_retries=2, backoff_base_s=0.01, backoff_max_s=0.5, reask_on_invalid=1)
-FRAMES = FramesConfig(panel_height_px=48, max_points=3)  # small images keep the tests fast
+FRAMES = FramesConfig(head_height_px=48, wrist_height_px=48, max_points=3)  # small images keep the tests fast
 
 
 class StripeCamera:
@@ -345,7 +345,7 @@ def test_real_video_triptychs(tmp_path: Path) -> None:
     with Image.open(io.BytesIO(requests[0].images[0])) as img:
         width, height = img.size
         pixels = np.asarray(img.convert("RGB"))
-    assert height == FramesConfig().panel_height_px and width > 2 * height
+    assert height == FramesConfig().head_height_px and width > 2 * height  # [left wrist | head | right wrist]
     assert pixels.std() > 10  # real camera content, not blank panels
     reasoning = read_reasoning(tmp_path / "out" / "episode_000000" / "reasoning.json")
     assert all(p.image_bytes < 300_000 for p in reasoning.phases)
