@@ -32,7 +32,7 @@ def test_label_prints_the_summary_it_wrote(tmp_path: Path, capsys: pytest.Captur
         f"  reasoning with kinematic (kinematic-v1): VL calls {r['vl_calls']}, cached hits {r['cached_hits']}, "
         f"tokens in {r['tokens_in']}, out {r['tokens_out']}, estimated cost {r['estimated_cost']}",
     ]
-    assert re.fullmatch(r"1 episode\(s\) in \d+\.\d s \(\d+\.\d\d episodes/s\) with InlineExecutor\(\)", lines[3])
+    assert re.fullmatch(r"1 episode\(s\) in \d+\.\d s \(\d+\.\d\d episodes/s\) on one process \(inline\)", lines[3])
     assert lines[4:] == [
         f"outputs: {out}/episode_XXXXXX/streams.json, {out}/labels.jsonl, {out}/labels.csv",
         f"summary: {out}/run_summary.json, manifest: {out}/manifest.json",

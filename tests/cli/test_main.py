@@ -80,9 +80,9 @@ def test_a_library_error_is_printed_and_exits_2(capsys: pytest.CaptureFixture[st
 
 def test_bad_flags_are_argparse_errors(capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit) as exit_info:
-        main(["label", "sample", "--out", "x", "--executor", "threads"])
+        main(["label", "sample", "--out", "x", "--executor", "processes"])
     assert exit_info.value.code == 2
-    assert "argument --executor: invalid choice: 'threads'" in capsys.readouterr().err
+    assert "argument --executor: invalid choice: 'processes'" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["compare", "d", "--reference", "r", "--margins", "a,b"])
     assert "--margins takes seconds separated by commas, got 'a,b'" in capsys.readouterr().err

@@ -73,6 +73,10 @@ class Executor(Protocol):
 
     limiter_stats: LimiterStats | None
 
+    def describe(self) -> str:
+        """What runs the tasks, in words (for the end-of-run line)."""
+        ...
+
     def run(
         self,
         context: RunContext,
@@ -149,6 +153,10 @@ class InlineExecutor:
     def __repr__(self) -> str:
         return "InlineExecutor()"
 
+    def describe(self) -> str:
+        """What runs the tasks, in words."""
+        return "one process (inline)"
+
     def run(
         self,
         context: RunContext,
@@ -192,6 +200,10 @@ class ThreadExecutor:
 
     def __repr__(self) -> str:
         return f"ThreadExecutor(workers={self.workers})"
+
+    def describe(self) -> str:
+        """What runs the tasks, in words."""
+        return f"{self.workers} threads" if self.workers else "threads (twice the requests in flight)"
 
     def run(
         self,
@@ -412,6 +424,11 @@ class LocalExecutor:
     def __repr__(self) -> str:
         return f"LocalExecutor(workers={self.workers}, max_tasks_per_child={self.max_tasks_per_child})"
 
+    def describe(self) -> str:
+        """What runs the tasks, in words."""
+        n = self.workers or os.cpu_count() or 1
+        return f"{n} local worker process{'es' if n != 1 else ''}" + ("" if self.workers else " (one per CPU)")
+
     def run(
         self,
         context: RunContext,
@@ -583,6 +600,10 @@ class RayExecutor:
 
     def __repr__(self) -> str:
         return f"RayExecutor(address={self.address!r}, num_cpus_per_task={self.num_cpus_per_task:g})"
+
+    def describe(self) -> str:
+        """What runs the tasks, in words."""
+        return f"the Ray cluster at {self.address}"
 
     def run(
         self,

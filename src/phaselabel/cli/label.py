@@ -225,7 +225,8 @@ def label(args: argparse.Namespace) -> int:
             )
     done = sum(len(s.done) for s in batch.datasets)
     print(
-        f"{done} episode(s) in {batch.wall_s:.1f} s ({done / max(batch.wall_s, 1e-9):.2f} episodes/s) with {executor!r}"
+        f"{done} episode(s) in {batch.wall_s:.1f} s ({done / max(batch.wall_s, 1e-9):.2f} episodes/s) "
+        f"on {executor.describe()}"
     )
     failures = batch.failed
     if failures:
