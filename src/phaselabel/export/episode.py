@@ -14,6 +14,7 @@ from phaselabel._shared.atomic import atomic_write_json
 from phaselabel.config import AggregateConfig
 from phaselabel.episode import Episode
 from phaselabel.export.eaf import write_eaf
+from phaselabel.export.media import episode_videos
 from phaselabel.export.phases import write_phases
 from phaselabel.export.reasoning import write_reasoning
 from phaselabel.export.streams import StreamsFile, streams_document
@@ -136,7 +137,13 @@ def write_labels(
         write_reasoning(
             folder / reasoning_file_name(labels.reasoning.repeat), labels.reasoning, extra={"source": source_name}
         ),
-        write_eaf(folder / EAF_FILE, labels.streams, phases=seg.phases, references=episode.reference),
+        write_eaf(
+            folder / EAF_FILE,
+            labels.streams,
+            phases=seg.phases,
+            references=episode.reference,
+            media=episode_videos(episode),
+        ),
     ]
     if figures:
         from phaselabel import plots  # matplotlib is an optional extra
