@@ -11,7 +11,12 @@ from phaselabel.review.schema import connect
 
 def test_the_three_commands_are_registered() -> None:
     parser = build_parser()
-    for argv in (["stability", "sample", "--out", "x"], ["review-stats", "db"], ["compare", "d", "--reference", "r"]):
+    commands = (
+        ["stability", "sample", "--out", "x"],
+        ["review-stats", "--db", "db"],
+        ["compare", "d", "--reference", "r"],
+    )
+    for argv in commands:
         assert callable(parser.parse_args(argv).func)
 
 
@@ -32,13 +37,13 @@ def test_review_stats_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]
             (question, answer),
         )
     con.close()
-    assert main(["review-stats", str(db), "--n-boot", "20", "--no-figures"]) == 0
+    assert main(["review-stats", "--db", str(db), "--n-boot", "20", "--no-figures"]) == 0
     printed = capsys.readouterr().out
     assert "100.0% (1/0/0)" in printed and "0.0% (0/1/0)" in printed
     doc = json.loads((tmp_path / "review_stats" / "review_stats.json").read_text())
     right = next(r for r in doc["questions"] if r["group"] == "all" and r["question"] == "right")
     assert (right["fair"], right["excluded"]) == (0, 1)  # idle right stream: excluded
-    assert main(["review-stats", str(tmp_path / "nope.sqlite")]) == 2
+    assert main(["review-stats", "--db", str(tmp_path / "nope.sqlite")]) == 2
     assert "nope.sqlite" in capsys.readouterr().err
 
 

@@ -43,9 +43,9 @@ def test_parsed_commands_carry_their_function() -> None:
         "label": ["sample", "--out", "x"],
         "demo": [],
         "review": ["d", "--dataset", "sample", "--db", "db"],
-        "review-export": ["db", "--out", "a.csv"],
+        "review-export": ["--db", "db", "--out", "a.csv"],
         "stability": ["sample", "--out", "x"],
-        "review-stats": ["db"],
+        "review-stats": ["--db", "db"],
         "compare": ["d", "--reference", "r"],
     }
     names = {command: parser.parse_args([command, *rest]).func.__name__ for command, rest in argv.items()}
@@ -135,3 +135,37 @@ def test_nothing_in_the_library_imports_the_cli() -> None:
 def test_no_old_command_modules_are_left() -> None:
     assert not (SRC / "cli.py").exists()
     assert not (SRC / "evaluate" / "cli.py").exists() and not (SRC / "review" / "cli.py").exists()
+
+
+@pytest.mark.parametrize("command", ["segment", "reason", "label", "stability"])
+def test_a_file_as_out_is_exit_2_before_any_work(
+    command: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    target = tmp_path / "labels.txt"
+    target.write_text("not a folder")
+    with pytest.raises(SystemExit) as exit_info:
+        main([command, "synthetic:pick_place:0@15", "--out", str(target)])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert f"argument --out: {target} is a file; --out takes a folder (it is made when missing)" in err
+    assert "Traceback" not in err and sorted(p.name for p in tmp_path.iterdir()) == ["labels.txt"]
+
+
+@pytest.mark.parametrize("command", ["segment", "label", "review"])
+def test_an_unknown_profile_is_refused_with_any_source(command: str, capsys: pytest.CaptureFixture[str]) -> None:
+    extra = ["--dataset", "sample", "--db", "x.sqlite"] if command == "review" else ["--out", "x"]
+    with pytest.raises(SystemExit) as exit_info:
+        main([command, "sample", *extra, "--profile", "nosuch"])
+    assert exit_info.value.code == 2
+    assert "argument --profile: invalid choice: 'nosuch' (choose from 'galaxea', 'behavior1k', 'generic')" in (
+        capsys.readouterr().err
+    )
+
+
+def test_one_name_per_concept_across_commands() -> None:
+    parser = build_parser()
+    stability = parser.parse_args(["stability", "sample", "--out", "x", "--repeats", "4"])
+    assert stability.repeats == 4 and not hasattr(stability, "repeat")
+    assert parser.parse_args(["reason", "sample", "--out", "x", "--repeat", "2"]).repeat == 2
+    for argv in (["review-stats", "--db", "d"], ["review-export", "--db", "d", "--out", "a.csv"]):
+        assert parser.parse_args(argv).db == "d"

@@ -178,11 +178,11 @@ def test_review_export_writes_csv_and_json(tmp_path: Path, labelled, capsys: pyt
         study.register("r1")
         clip = next(c for c in study.clips.values() if hidden_questions(c) == {"base"})
         study.save_answers("r1", clip.clip_id, {"time": "fair", "left": "cannot_judge"})
-    assert main(["review-export", str(tmp_path / "s.sqlite"), "--out", str(tmp_path / "a.csv")]) == 0
+    assert main(["review-export", "--db", str(tmp_path / "s.sqlite"), "--out", str(tmp_path / "a.csv")]) == 0
     lines = (tmp_path / "a.csv").read_text().splitlines()
     assert lines[0].startswith("reviewer_id,name,robotics_experience") and len(lines) == 4
     assert lines[1].split(",")[7] == clip.clip_id and lines[1].split(",")[13:15] == ["time", "fair"]
-    assert main(["review-export", str(tmp_path / "s.sqlite"), "--out", str(tmp_path / "a.json")]) == 0
+    assert main(["review-export", "--db", str(tmp_path / "s.sqlite"), "--out", str(tmp_path / "a.json")]) == 0
     doc = json.loads((tmp_path / "a.json").read_text())
     assert [(a["question"], a["answer"]) for a in doc["answers"]] == [
         ("time", "fair"),
@@ -190,8 +190,8 @@ def test_review_export_writes_csv_and_json(tmp_path: Path, labelled, capsys: pyt
         ("base", "not_applicable"),
     ]
     assert "exported 3 answer(s)" in capsys.readouterr().out
-    assert main(["review-export", str(tmp_path / "s.sqlite"), "--out", str(tmp_path / "a.txt")]) == 2
-    assert main(["review-export", str(tmp_path / "missing.sqlite"), "--out", str(tmp_path / "a.csv")]) == 2
+    assert main(["review-export", "--db", str(tmp_path / "s.sqlite"), "--out", str(tmp_path / "a.txt")]) == 2
+    assert main(["review-export", "--db", str(tmp_path / "missing.sqlite"), "--out", str(tmp_path / "a.csv")]) == 2
 
 
 def test_review_refuses_a_folder_without_labels(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -19,9 +19,11 @@ from typing import TYPE_CHECKING, Any, TypeAlias
 from tqdm import tqdm
 
 from phaselabel.batch.runner import RunSummary
+from phaselabel.batch.store import is_url
 from phaselabel.batch.tasks import BackendSpec, EpisodeResult, StageEvent
 from phaselabel.config import AggregateConfig, FramesConfig, ReasonConfig, SegmentConfig
 from phaselabel.datasets.base import EpisodeSource
+from phaselabel.datasets.mapping import PROFILES
 from phaselabel.datasets.selection import select
 from phaselabel.datasets.source import open_source
 from phaselabel.errors import ConfigError, PhaselabelError
@@ -65,12 +67,19 @@ ERROR_EXIT = 2
 # --- flags ----------------------------------------------------------------------------------------
 
 
+def out_folder(value: str) -> str:
+    """``--out``: a folder (made when missing) or an fsspec URL; an existing file is refused before any work."""
+    if not is_url(value) and Path(value).exists() and not Path(value).is_dir():
+        raise argparse.ArgumentTypeError(f"{value} is a file; --out takes a folder (it is made when missing)")
+    return value
+
+
 def add_source_args(p: argparse.ArgumentParser, *, dataset_help: str) -> None:
     """The dataset, output folder, episode selection and field mapping flags of a per-episode command."""
     p.add_argument("dataset", help=dataset_help)
-    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--out", required=True, type=out_folder, help="output folder")
     p.add_argument("--episodes", default=None, help="episode selection, e.g. 0-2,7 (default: all)")
-    p.add_argument("--profile", default=None, help="built-in field mapping: galaxea, behavior1k or generic")
+    p.add_argument("--profile", default=None, choices=PROFILES, help="built-in field mapping (default: guessed)")
     p.add_argument("--mapping", default=None, help="field mapping file (TOML) for dataset folders")
 
 
@@ -80,8 +89,11 @@ def add_segment_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--min-phase-s", type=float, default=None, help="minimum phase duration, seconds (default 1.0)")
 
 
-def add_reason_args(p: argparse.ArgumentParser) -> None:
-    """Flags shared by ``reason``, ``label`` and ``stability`` (read by :func:`reason_config`, :func:`backend_spec`)."""
+def add_reason_args(p: argparse.ArgumentParser, *, repeat: bool = False) -> None:
+    """Flags shared by ``reason``, ``label`` and ``stability`` (read by :func:`reason_config`, :func:`backend_spec`).
+
+    ``repeat``: also ``--repeat K`` (``reason`` only; ``stability`` numbers its own repeats with ``--repeats``).
+    """
     add_source_args(p, dataset_help="a LeRobot or RLDS dataset folder, 'sample' or 'synthetic:…' (as for segment)")
     p.add_argument(
         "--backend",
@@ -111,14 +123,15 @@ def add_reason_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=None, help="sampling seed sent to the model (default 0)")
     p.add_argument("--no-seed", action="store_true", help="send no sampling seed")
     p.add_argument("--max-tokens", type=int, default=None, help="most tokens per reply (default 700)")
-    p.add_argument(
-        "--repeat",
-        type=int,
-        default=0,
-        metavar="K",
-        help="repeat index K for stability runs: a new K asks every phase again (the cache is keyed by it); "
-        "writes reasoning_repeatK.json for K > 0",
-    )
+    if repeat:
+        p.add_argument(
+            "--repeat",
+            type=int,
+            default=0,
+            metavar="K",
+            help="repeat index K for stability runs: a new K asks every phase again (the cache is keyed by it); "
+            "writes reasoning_repeatK.json for K > 0",
+        )
     p.add_argument("--cache", default=None, metavar="FILE", help="response cache (default DIR/vl_cache.sqlite)")
     p.add_argument("--no-cache", action="store_true", help="ask every phase, store nothing")
     p.add_argument("--price-in", type=float, default=None, metavar="X", help="price per million input tokens")

@@ -13,7 +13,6 @@ from typing import TYPE_CHECKING
 
 from phaselabel.cli.common import ReasonSession, add_reason_args, frames_config, reason_totals, segment_config
 from phaselabel.datasets.selection import parse_selection
-from phaselabel.errors import ConfigError
 from phaselabel.evaluate.compare import CompareConfig, compare_labels, write_compare
 from phaselabel.evaluate.review_stats import BootstrapConfig, load_review, review_stats, write_review_stats
 from phaselabel.evaluate.stability import StabilityConfig, stability_from_dir, write_stability
@@ -58,7 +57,7 @@ def register(sub: Subparsers) -> None:
         "and question, reviewer consensus, equal-reviewer profile means and equal-episode task means, with "
         "bootstrap intervals (paper Tables II and III). Prints the tables and writes JSON, CSV and bar charts.",
     )
-    rev.add_argument("db", help="the review database (SQLite) the review app wrote")
+    rev.add_argument("--db", required=True, help="the review database (SQLite) the review app wrote")
     rev.add_argument("--out", default=None, help="output folder (default: review_stats/ beside the database)")
     rev.add_argument("--n-boot", type=int, default=2000, help="bootstrap resamples (0: no intervals; default 2000)")
     rev.add_argument("--confidence", type=float, default=0.95, help="interval coverage (default 0.95)")
@@ -101,8 +100,6 @@ def _margins(text: str) -> tuple[float, ...]:
 
 def stability(args: argparse.Namespace) -> int:
     """Reason the selected episodes R times (or read the repeats written) and count agreement."""
-    if args.repeat:
-        raise ConfigError("stability numbers its own repeats 1..R; give --repeats R instead of --repeat")
     config = StabilityConfig(repeats=args.repeats, base_target=args.base_target)
     out = Path(args.out)
     if args.from_files:

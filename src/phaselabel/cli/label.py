@@ -23,7 +23,9 @@ from phaselabel.cli.common import (
     segment_config,
 )
 from phaselabel.datasets.base import EpisodeSource
+from phaselabel.datasets.lerobot import LeRobotDataset
 from phaselabel.errors import ConfigError
+from phaselabel.export.lerobot_writeback import check_destination, needs_conversion, require_converter
 from phaselabel.run import write_back_labels
 
 if TYPE_CHECKING:
@@ -95,7 +97,21 @@ def _add_label_args(p: argparse.ArgumentParser) -> None:
         "--write-back",
         default=None,
         metavar="DEST",
-        help="also write a copy of the LeRobot dataset at DEST with the labels as subtask annotations",
+        help="also write a copy of the LeRobot dataset at DEST with the labels as subtask annotations "
+        "(DEST: a new or empty folder; with --force an earlier copy there is replaced)",
+    )
+    p.add_argument(
+        "--write-back-version",
+        choices=("v2.1", "v3.0"),
+        default=None,
+        help="codebase version of the --write-back copy (default: the dataset's); v3.0 converts a v2.1 dataset "
+        "with LeRobot's own converter (pip install lerobot)",
+    )
+    p.add_argument(
+        "--link-videos",
+        action="store_true",
+        help="hard-link the --write-back copy's videos to the dataset's instead of copying them (no extra disk, "
+        "but editing a video of the copy in place edits the original)",
     )
 
 
@@ -129,6 +145,18 @@ def _label_datasets(args: argparse.Namespace) -> list[tuple[str, str]]:
     return found
 
 
+def _check_write_back(args: argparse.Namespace, source: EpisodeSource | None) -> None:
+    """The ``--write-back`` checks, before any episode is labelled: a LeRobot source, a usable DEST, the converter."""
+    if not isinstance(source, LeRobotDataset):
+        name = source.name if source is not None else args.dataset
+        raise ConfigError(f"--write-back needs a LeRobot dataset folder; {name!r} is not one")
+    if is_url(args.write_back):
+        raise ConfigError(f"--write-back takes a local folder, not a URL: {args.write_back}")
+    check_destination(source.root, Path(args.write_back), overwrite=args.force)
+    if needs_conversion(source.version, args.write_back_version):
+        require_converter()
+
+
 def label(args: argparse.Namespace) -> int:
     """Label the selected episodes of every named dataset; exit code 1 when an episode failed."""
     config = reason_config(args)
@@ -140,6 +168,8 @@ def label(args: argparse.Namespace) -> int:
     several = args.discover or len(named) > 1
     if several and args.write_back:
         raise ConfigError("--write-back applies to a run over one LeRobot dataset")
+    if args.write_back is None and (args.write_back_version or args.link_videos):
+        raise ConfigError("--write-back-version and --link-videos apply to --write-back DEST")
     jobs: list[DatasetJob] = []
     only: EpisodeSource | None = None
     for name, ds in named:
@@ -153,6 +183,8 @@ def label(args: argparse.Namespace) -> int:
             )
         )
         only = None if several else source
+    if args.write_back is not None:
+        _check_write_back(args, only)
     cache_path: str | None = None
     if backend.visual and not args.no_cache:
         if args.cache:
@@ -252,7 +284,15 @@ def label(args: argparse.Namespace) -> int:
     if args.write_back and only is not None:
         s = batch.datasets[0]
         labelled = sorted(set(s.done) | set(s.skipped))
-        dest = write_back_labels(only, out, args.write_back, indices=labelled)
+        dest = write_back_labels(
+            only,
+            out,
+            args.write_back,
+            indices=labelled,
+            overwrite=args.force,
+            version=args.write_back_version,
+            link_videos=args.link_videos,
+        )
         print(f"labelled copy of the dataset: {dest}")
     return 1 if failures or (n_fell and not args.allow_fallback) else 0
 

@@ -24,7 +24,7 @@ def register(sub: Subparsers) -> None:
         description="Segment episodes and describe each phase in order with a vision-language model or the "
         "offline kinematic reasoner (design §3); writes DIR/episode_XXXXXX/reasoning.json next to phases.json.",
     )
-    add_reason_args(rea)
+    add_reason_args(rea, repeat=True)
     rea.set_defaults(func=reason)
 
 

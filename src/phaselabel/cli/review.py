@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from phaselabel.cli.common import error_exit
+from phaselabel.datasets.mapping import PROFILES
 from phaselabel.datasets.source import open_source
 from phaselabel.review.export import write_answers
 from phaselabel.review.study import ClipConfig, Study, StudyConfig
@@ -34,7 +35,7 @@ def register(sub: Subparsers) -> None:
     p.add_argument("labels_dir", metavar="LABELS_DIR", help="output folder of phaselabel label")
     p.add_argument("--dataset", required=True, help="the dataset the labels were made from (folder, sample, ...)")
     group = p.add_mutually_exclusive_group()
-    group.add_argument("--profile", help="built-in field mapping (galaxea, behavior1k, generic)")
+    group.add_argument("--profile", choices=PROFILES, help="built-in field mapping (default: guessed)")
     group.add_argument("--mapping", help="field mapping TOML file")
     p.add_argument("--db", required=True, help="review database file (created on first use)")
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1; others need a token)")
@@ -51,7 +52,7 @@ def register(sub: Subparsers) -> None:
     p.set_defaults(func=review)
 
     e = sub.add_parser("review-export", help="export every review answer to CSV or JSON")
-    e.add_argument("db", metavar="DB", help="review database file")
+    e.add_argument("--db", required=True, help="review database file")
     e.add_argument("--out", required=True, help="output file, .csv or .json")
     e.set_defaults(func=review_export)
 
