@@ -20,7 +20,7 @@ from phaselabel.datasets.base import EpisodeSource
 from phaselabel.datasets.lerobot import LeRobotDataset
 from phaselabel.errors import PhaselabelError
 from phaselabel.evaluate.stability import StabilityConfig, StabilityReport, stability_from_dir
-from phaselabel.export.lerobot_writeback import write_back
+from phaselabel.export.lerobot_writeback import Version, write_back
 from phaselabel.export.streams import read_streams, rows_from_file
 from phaselabel.layout import STREAMS_FILE, episode_dir
 from phaselabel.reason.backends.base import Backend
@@ -264,16 +264,35 @@ def _cache_path(cache: ResponseCache | str | Path | None) -> str | None:
 
 
 def write_back_labels(
-    source: EpisodeSource, out_dir: str | Path, dest: str | Path, *, indices: Sequence[int], overwrite: bool = False
+    source: EpisodeSource,
+    out_dir: str | Path,
+    dest: str | Path,
+    *,
+    indices: Sequence[int],
+    overwrite: bool = False,
+    version: Version | None = None,
+    link_videos: bool = False,
 ) -> Path:
     """Write a copy of a LeRobot ``source`` with the labelled episodes' streams as subtask annotations.
 
+    See :func:`phaselabel.export.lerobot_writeback.write_back` for the layout, ``version`` (``"v3.0"``
+    converts a v2.1 copy with LeRobot's own converter) and ``link_videos`` (hard links instead of copies).
+
     Raises:
-        PhaselabelError: the source is not a LeRobot folder, or an episode has no ``streams.json``.
+        PhaselabelError: the source is not a LeRobot folder, an episode has no ``streams.json``, ``dest``
+            exists and may not be replaced, or the conversion needs ``lerobot``, which is not installed.
     """
     if not isinstance(source, LeRobotDataset):
         raise PhaselabelError(f"--write-back needs a LeRobot dataset folder; {source.name!r} is not one")
     streams = {i: rows_from_file(read_streams(episode_dir(out_dir, i) / STREAMS_FILE)) for i in indices}
     name = getattr(source.mapping, "name", None)
     profile = name if name in ("galaxea", "behavior1k") else None
-    return write_back(source.root, Path(dest), streams, overwrite=overwrite, profile=profile)
+    return write_back(
+        source.root,
+        Path(dest),
+        streams,
+        overwrite=overwrite,
+        profile=profile,
+        version=version,
+        link_videos=link_videos,
+    )
