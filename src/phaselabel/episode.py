@@ -93,7 +93,8 @@ class Episode:
         cameras: camera name (``head``, ``left_wrist``, ``right_wrist``) to lazy frame source.
         objects: task-relevant object inventory.
         reference: the dataset's own annotations (never an input to labelling).
-        repairs: human-readable notes of every repair made while building.
+        repairs: human-readable notes: what the reader left out or assumed (``notes`` of :meth:`build`), then
+            every repair made while building.
         source: free-form description of where the episode came from.
     """
 
@@ -204,6 +205,7 @@ class Episode:
         reference: Sequence[ReferenceAnnotation] = (),
         source: str = "",
         n_frames: int | None = None,
+        notes: Sequence[str] = (),
     ) -> Episode:
         """Validate, repair and assemble an episode.
 
@@ -214,6 +216,8 @@ class Episode:
                 ``n_frames`` or the first given stream.
             config: validation settings (NaN-gap interpolation, gripper tolerance).
             n_frames: expected ``T`` when no timestamps are given.
+            notes: the reader's notes on this episode (streams, cameras or annotations left out, values
+                assumed); kept first in :attr:`repairs`.
             Other arguments: the streams documented on :class:`Episode`.
 
         Raises:
@@ -226,7 +230,7 @@ class Episode:
         if not (isinstance(fps, (int, float)) and np.isfinite(fps) and fps > 0):
             raise EpisodeError(eid, "fps", f"must be a positive finite number, got {fps!r}")
         fps = float(fps)
-        repairs: list[str] = []
+        repairs: list[str] = [str(n) for n in notes]
         streams_in = {
             "left_ee": (left_ee, 3),
             "right_ee": (right_ee, 3),

@@ -568,7 +568,10 @@ def test_v3_packed_file_loads_each_episode(tmp_path: Path, read_table_calls: lis
     assert ep.right_arm_q is not None and ep.arm_signal("right") == "joints" and ep.left_arm_q is None
     np.testing.assert_allclose(ep.right_arm_q[0], np.deg2rad([-20.0, -17.0, -14.0, -11.0, -8.0]), rtol=1e-6)
     assert ep.right_gripper is not None and 0.0 <= ep.right_gripper.min() and ep.right_gripper.max() <= 1.0
-    assert ep.right_gripper_state is not None and ep.right_gripper_state[0] == pytest.approx(2.0)
+    # the measured gripper is normalised with the command's ends: the min/max of action and state together
+    assert ds.mapping.right_gripper_state is not None and ds.mapping.right_gripper_state.closed == 2.0
+    assert ds.mapping.right_gripper_state.open == 40.5
+    assert ep.right_gripper_state is not None and ep.right_gripper_state[0] == pytest.approx(0.0)
     assert ds.load(2).n_frames == 30 and ds.load(2).task == "Pick the cube"
     data_reads = [c for c in read_table_calls if "data" in c["path"].parts]
     assert data_reads[0]["columns"] == ["timestamp", "observation.state", "action"]
@@ -856,7 +859,8 @@ def test_so101_loads_with_the_generic_profile() -> None:
         assert ep.right_arm_q is not None and ep.right_arm_q.shape == (ep.n_frames, 5)
         assert np.abs(ep.right_arm_q).max() < math.pi  # degrees converted to radians
         assert ep.right_gripper is not None and 0.0 <= ep.right_gripper.min() and ep.right_gripper.max() <= 1.0
-        assert ep.right_gripper_state is not None and ep.right_gripper_state.max() > 20  # raw gripper.pos
+        assert ep.right_gripper_state is not None  # gripper.pos normalised with the command's ends
+        assert 0.0 <= ep.right_gripper_state.min() and ep.right_gripper_state.max() <= 1.0
         assert ep.timestamps[0] == 0.0 and ep.timestamps[-1] == pytest.approx((ep.n_frames - 1) / 30, abs=1e-5)
     assert lengths == [373, 374, 372, 373]
     first = ds.load(0)
@@ -864,6 +868,11 @@ def test_so101_loads_with_the_generic_profile() -> None:
     state0 = np.array(raw["observation.state"].to_pylist()[0])
     assert first.right_arm_q is not None
     np.testing.assert_allclose(first.right_arm_q[0], np.deg2rad(state0[:5]), rtol=1e-6)
+    stats = json.loads((SO101 / "meta/stats.json").read_text())
+    closed = min(stats["action"]["min"][5], stats["observation.state"]["min"][5])
+    opened = max(stats["action"]["max"][5], stats["observation.state"]["max"][5])
+    assert first.right_gripper_state is not None
+    assert first.right_gripper_state[0] == pytest.approx((state0[5] - closed) / (opened - closed), rel=1e-6)
 
 
 @needs_so101

@@ -109,9 +109,9 @@ chunks_size = 50
         ('[torso]\ncolumn = "t"\n', "left_ee/right_ee/left_arm_q/right_arm_q", "no arm signal"),
         ('[left_arm_q]\ncolumn = "a"\nquat_order = "wxyz"\n', "left_arm_q.quat_order", "quaternion"),
         (
-            '[left_arm_q]\ncolumn = "a"\n[left_gripper_state]\ncolumn = "g"\nclosed = 0.0\nopen = 1.0\n',
-            "left_gripper_state.closed",
-            "gripper commands",
+            '[left_arm_q]\ncolumn = "a"\n[torso]\ncolumn = "t"\nclosed = 0.0\nopen = 1.0\n',
+            "torso.closed",
+            "only gripper streams take 'closed'",
         ),
         ('[left_arm_q]\ncolumn = "a"\nangle_unit = "deg"\n', "left_arm_q.angle_unit", "base"),
         ('[left_arm_q]\ncolumn = "a"\n[task]\nfrom_level = "task"\n', "task.from_level", "no [[reference]]"),

@@ -21,6 +21,7 @@ for that source (:func:`phaselabel.datasets.source.open_source` passes every kno
 from __future__ import annotations
 
 import logging
+import threading
 from collections.abc import Mapping, Sequence
 from difflib import get_close_matches
 from pathlib import Path
@@ -44,25 +45,43 @@ from phaselabel.datasets.lerobot_meta import (
     EpisodeEntry,
     LazyStats,
     int_or_none,
+    near_path,
     read_episodes,
     read_info,
     read_tasks,
 )
 from phaselabel.datasets.mapping import (
+    STREAM_KINDS,
+    Effector,
     FieldMapping,
+    GripperSignal,
     ReferenceSpec,
     StreamShapeError,
     StreamSpec,
     builtin_profile,
     guess_mapping,
+    mapping_fix,
 )
+from phaselabel.datasets.names import feature_names
 from phaselabel.episode import Episode, FrameSource, ReferenceAnnotation
 from phaselabel.errors import ConfigError, DatasetError
 from phaselabel.video import VideoFrameSource
 
-__all__ = ["SUPPORTED_VERSIONS", "AnnotationDocument", "LeRobotDataset", "ReferenceReader", "open_lerobot"]
+__all__ = [
+    "ARM_STREAMS",
+    "SUPPORTED_VERSIONS",
+    "AnnotationDocument",
+    "LeRobotDataset",
+    "ReferenceReader",
+    "open_lerobot",
+]
 
 log = logging.getLogger(__name__)
+
+#: The streams one of which a run needs (an arm's motion signal); a mapped one whose column is absent is an error.
+#: Every other stream, reference column and camera is optional: when absent it is a warning (once per dataset)
+#: and a note in the episode's ``repairs`` (written to phases.json).
+ARM_STREAMS: tuple[str, ...] = ("left_ee", "right_ee", "left_arm_q", "right_arm_q")
 
 
 #: ``codebase_version`` values this reader understands.
@@ -203,6 +222,10 @@ class LeRobotDataset(EpisodeSource):
         self._tasks = dict(tasks)
         self.config = config or EpisodeConfig()
         self._features: Mapping[str, Any] = info.get("features") or {}
+        self._stats = LazyStats(root)
+        self._lock = threading.Lock()
+        self._warned: set[str] = set()  # keys of the once-per-dataset warnings already given
+        self._path_fixes: dict[str, str] = {}  # folder named in info.json -> the near-named folder that exists
         for cam, key in mapping.cameras.items():
             feat = self._features.get(key)
             if not (isinstance(feat, Mapping) and feat.get("dtype") == "video"):
@@ -219,6 +242,15 @@ class LeRobotDataset(EpisodeSource):
                 )
                 self.notes.append(note)
                 self._unread[source] = note
+
+    def _warn_once(self, key: str, note: str, *, level: int = logging.WARNING) -> None:
+        """Log ``note`` and add it to :attr:`notes`, the first time ``key`` comes up in this dataset."""
+        with self._lock:
+            if key in self._warned:
+                return
+            self._warned.add(key)
+            self.notes = [*self.notes, note]
+        log.log(level, "%s: %s", self.name, note)
 
     # ------------------------------------------------------------------ listing
     @property
@@ -405,19 +437,32 @@ class LeRobotDataset(EpisodeSource):
         if not path.is_file():
             raise DatasetError(f"data file {rel} is missing", dataset=self.name, episode=index, field=rel)
         names = self._schema_names(path, rel, index)
+        notes: list[str] = []
         chosen: dict[str, tuple[str, StreamSpec]] = {}
         for stream, spec in self.mapping.streams().items():
             col = next((c for c in spec.candidates if c in names), None)
             if col is None:
-                if spec.optional:
-                    log.info("%s episode %d: optional %s absent (%s)", self.name, index, stream, spec.describe())
-                    continue
-                self._missing_column(index, rel, stream, spec.candidates, names)
+                if stream in ARM_STREAMS and not spec.optional:
+                    self._missing_column(index, rel, stream, spec.candidates, names)
+                self._absent(stream, spec, rel, notes)
+                continue
             chosen[stream] = (col, spec)
-        ref_specs = [r for r in self.mapping.reference if r.source == "column"]
-        for r in ref_specs:
-            if r.column not in names:
-                self._missing_column(index, rel, f"reference.{r.level}", [str(r.column)], names)
+        for arm in ("left", "right"):
+            if not any(f"{arm}_{s}" in chosen for s in ("ee", "arm_q")):
+                for s in (f"{arm}_gripper", f"{arm}_gripper_state"):
+                    if chosen.pop(s, None) is not None:
+                        notes.append(f"{s}: not loaded, the {arm} arm has no motion signal in this episode")
+        ref_specs = []
+        for r in (r for r in self.mapping.reference if r.source == "column"):
+            if r.column in names:
+                ref_specs.append(r)
+                continue
+            self._warn_once(
+                f"reference:{r.column}",
+                f"reference {r.level}: column {r.column!r} is not in the data (e.g. {rel}); "
+                "episodes without it load without these annotations",
+            )
+            notes.append(f"reference {r.level}: column {r.column} absent; not read")
         columns = list(
             dict.fromkeys(
                 (["timestamp"] if "timestamp" in names else [])
@@ -427,26 +472,7 @@ class LeRobotDataset(EpisodeSource):
         )
         table = self._read_rows(path, rel, e, columns, names)
         timestamps = self._timestamps(table, index, rel)
-        matrices: dict[str, FloatArray] = {}
-        streams: dict[str, Any] = {}
-        for stream, (col, spec) in chosen.items():
-            if col not in matrices:
-                try:
-                    matrices[col] = _matrix(table[col])
-                except _ColumnError as exc:
-                    raise DatasetError(
-                        f"{stream}: column {col!r} {exc}", dataset=self.name, episode=index, field=col
-                    ) from None
-            try:
-                streams[stream] = spec.extract(stream, matrices[col])
-            except StreamShapeError as exc:
-                raise DatasetError(
-                    f"{stream} <- {spec.describe(col)}: {exc}",
-                    dataset=self.name,
-                    episode=index,
-                    field=col,
-                    fix=f"check 'slice'/'width' of [{stream}] in the field mapping ({self.mapping.origin})",
-                ) from None
+        streams, effectors = self._streams(table, chosen, index, notes)
         n = table.num_rows
         frame_times = timestamps if timestamps is not None else np.arange(n, dtype=np.float64) / self.fps
         reference = self._column_references(table, ref_specs, frame_times)
@@ -465,13 +491,116 @@ class LeRobotDataset(EpisodeSource):
             n_frames=n,
             episode_index=index,
             config=self.config,
-            cameras=self._cameras(e, n),
+            cameras=self._cameras(e, n, notes),
             task=self._task_text(e, reference),
             objects=list(dict.fromkeys(objects)),
             reference=reference,
             source=f"LeRobot {self.version} {self.root} episode {index} (mapping: {self.mapping.origin})",
+            notes=notes,
+            **effectors,
             **streams,
         )
+
+    def _absent(self, stream: str, spec: StreamSpec, rel: str, notes: list[str]) -> None:
+        """An optional stream's column is not in the data: warn once (``optional = true``: log info) and note it."""
+        cols = " / ".join(repr(c) for c in spec.candidates)
+        self._warn_once(
+            f"stream:{stream}",
+            f"{stream}: column {cols} is not in the data (e.g. {rel}); episodes load without {stream}",
+            level=logging.INFO if spec.optional else logging.WARNING,
+        )
+        notes.append(f"{stream}: column {' / '.join(spec.candidates)} absent; not loaded")
+
+    def _column_names(self, column: str, width: int) -> list[str] | None:
+        """The column's ``names`` from ``meta/info.json`` when there is one per value."""
+        feat = self._features.get(column)
+        names = feature_names(feat.get("names")) if isinstance(feat, Mapping) else None
+        return names if names is not None and len(names) == width else None
+
+    def _column_stats(self, column: str, width: int) -> tuple[list[float], list[float]] | None:
+        """``(min, max)`` per value of a column from ``meta/stats.json`` (or the episode statistics), if there."""
+        try:
+            entry = self._stats.get(column)
+        except DatasetError:
+            return None
+        if not isinstance(entry, Mapping) or entry.get("min") is None or entry.get("max") is None:
+            return None
+        try:
+            lo = np.asarray(entry["min"], dtype=np.float64).reshape(-1)
+            hi = np.asarray(entry["max"], dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            return None
+        if lo.shape != (width,) or hi.shape != (width,) or not (np.isfinite(lo).all() and np.isfinite(hi).all()):
+            return None
+        return [float(v) for v in lo], [float(v) for v in hi]
+
+    def _streams(
+        self, table: pa.Table, chosen: Mapping[str, tuple[str, StreamSpec]], index: int, notes: list[str]
+    ) -> tuple[dict[str, Any], dict[str, Effector]]:
+        """The Episode streams (SI units, grippers normalised) and each arm's effector, from the rows read."""
+        matrices: dict[str, FloatArray] = {}
+        streams: dict[str, Any] = {}
+        signals: dict[str, GripperSignal] = {}
+        effectors: dict[str, Effector] = {}
+        for stream, (col, spec) in chosen.items():  # STREAMS order: a command comes before its state
+            if col not in matrices:
+                try:
+                    matrices[col] = _matrix(table[col])
+                except _ColumnError as exc:
+                    raise DatasetError(
+                        f"{stream}: column {col!r} {exc}", dataset=self.name, episode=index, field=col
+                    ) from None
+            values = matrices[col]
+            width = values.shape[1]
+            try:
+                if STREAM_KINDS[stream] in ("gripper", "gripper_state"):
+                    signal = spec.gripper_signal(
+                        stream,
+                        values,
+                        names=self._column_names(col, width),
+                        stats=self._column_stats(col, width),
+                        command=signals.get(stream.removesuffix("_state")),
+                    )
+                    signals[stream] = signal
+                    streams[stream] = signal.values
+                    arm = stream.split("_", 1)[0]
+                    if not stream.endswith("_state") or f"{arm}_effector" not in effectors:
+                        effectors[f"{arm}_effector"] = signal.effector
+                    self._note_ends(stream, spec, col, signal, notes)
+                else:
+                    streams[stream] = spec.extract(stream, values, names=self._column_names(col, width))
+            except StreamShapeError as exc:
+                raise DatasetError(
+                    f"{stream} <- {spec.describe(col)}: {exc}",
+                    dataset=self.name,
+                    episode=index,
+                    field=col,
+                    fix=f"check 'slice'/'names'/'width' of [{stream}] in the field mapping ({self.mapping.origin})",
+                ) from None
+        return streams, effectors
+
+    def _note_ends(self, stream: str, spec: StreamSpec, col: str, signal: GripperSignal, notes: list[str]) -> None:
+        """Say where a multi-value gripper's ends came from when the mapping did not give them."""
+        ends = signal.ends
+        if ends is None or ends.source == "mapping":
+            return
+        k = len(ends.closed)
+        at = spec.open_at or "max"
+        where = {
+            "statistics": f"meta/stats.json min/max of {col}",
+            "episode": "each episode's own range (no closed/open in the mapping, no meta/stats.json)",
+            "command": "the command's ends (the same joints)",
+        }[ends.source]
+        self._warn_once(
+            f"ends:{stream}",
+            f"{stream} <- {spec.describe(col)}: the {k} values' closed/open ends from {where}; open at {at} (assumed)",
+            level=logging.WARNING if ends.source == "episode" else logging.INFO,
+        )
+        if ends.source == "episode":
+            notes.append(f"{stream}: ends of its {k} values from this episode's range (open at {at}, assumed)")
+        if ends.flat:
+            flat = [signal.names[i] if signal.names else str(i) for i in ends.flat]
+            notes.append(f"{stream}: value(s) {', '.join(flat)} never move (closed = open); left out of the closure")
 
     def _timestamps(self, table: pa.Table, index: int, rel: str) -> FloatArray | None:
         if "timestamp" not in table.column_names:
@@ -582,23 +711,30 @@ class LeRobotDataset(EpisodeSource):
             return float(videos[key]["video.fps"])
         return self.fps
 
-    def _cameras(self, e: EpisodeEntry, n_frames: int) -> dict[str, FrameSource]:
+    def _cameras(self, e: EpisodeEntry, n_frames: int, notes: list[str]) -> dict[str, FrameSource]:
+        """The mapped cameras whose video exists; a missing one is a warning once per camera and a note."""
         pairs = [
             (cam, key)
             for cam, key in self.mapping.cameras.items()
             if isinstance(self._features.get(key), Mapping) and self._features[key].get("dtype") == "video"
         ]
-        if not pairs:
-            return {}
         cams: dict[str, FrameSource] = {}
         for cam, key in pairs:
             try:
                 path, offset, duration = self.video_path(e.index, key)
             except DatasetError as exc:
-                log.warning("%s", exc)
+                self._warn_once(f"camera:{cam}", f"camera {cam}: {exc.problem}; episodes without it load without it")
+                notes.append(f"camera {cam}: no video location in the episode metadata; not used")
                 continue
             if not path.is_file():
-                log.warning("%s episode %d: camera %s video %s is missing; not used", self.name, e.index, cam, path)
+                path = self._near_video(path)
+            if not path.is_file():
+                rel = path.relative_to(self.root).as_posix() if path.is_relative_to(self.root) else str(path)
+                self._warn_once(
+                    f"camera:{cam}",
+                    f"camera {cam}: video {rel} (and maybe others) is missing; episodes without it load without it",
+                )
+                notes.append(f"camera {cam}: video {rel} missing; not used")
                 continue
             cams[cam] = VideoFrameSource(
                 path,
@@ -610,6 +746,37 @@ class LeRobotDataset(EpisodeSource):
                 key=key,
             )
         return cams
+
+    def _near_video(self, path: Path) -> Path:
+        """The video at ``path``, or at the same place with near-named folders (``video/`` for ``videos/``).
+
+        Each folder substituted is a warning, once per dataset, naming the folder found; ``path`` itself
+        is returned when nothing near exists.
+        """
+        if not path.is_relative_to(self.root):
+            return path
+        rel = path.relative_to(self.root).as_posix()
+        with self._lock:
+            fixes = dict(self._path_fixes)
+        for wrong, right in sorted(fixes.items(), key=lambda kv: -len(kv[0])):
+            if rel.startswith(wrong + "/"):
+                rel = right + rel[len(wrong) :]
+        fixed = self.root / rel
+        if fixed.is_file():
+            return fixed
+        found = near_path(self.root, rel)
+        if found is None:
+            return path
+        found_path, substitutions = found
+        for wrong, right in substitutions:
+            with self._lock:
+                self._path_fixes[wrong] = right
+            self._warn_once(
+                f"folder:{wrong}",
+                f"video_path in meta/info.json leads to {wrong}/, which does not exist; the videos are read from "
+                f"{right}/ (the folder found)",
+            )
+        return found_path
 
     # ------------------------------------------------------------------ description
     def describe(self) -> str:
@@ -693,7 +860,7 @@ def open_lerobot(
                     exc.problem,
                     dataset=name,
                     field=exc.field,
-                    fix="write a mapping TOML file and pass it with --mapping",
+                    fix=mapping_fix(str(path)),
                 ) from None
         else:
             mapping = builtin_profile(profile)

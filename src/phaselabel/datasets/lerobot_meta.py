@@ -60,6 +60,7 @@ __all__ = [
     "VideoLocation",
     "int_or_none",
     "jsonl_rows",
+    "near_path",
     "read_episodes",
     "read_info",
     "read_stats",
@@ -208,6 +209,54 @@ def read_stats(root: Path) -> dict[str, Any]:
         log.warning("%s: cannot read %s (%s); guessing without statistics", root.name, V2_EPISODES_STATS_PATH, exc)
         return {}
     return {k: {"min": lo[k].tolist(), "max": hi[k].tolist()} for k in lo}
+
+
+# ---------------------------------------------------------------------- paths
+def _near_name(found: str, wanted: str) -> bool:
+    """Whether folder ``found`` is a near name of ``wanted``: other case, ``-`` for ``_``, a plural ``s`` more or less.
+
+    Deliberately no edit distance: ``chunk-001`` is near ``chunk-000`` by any distance, and another chunk is
+    another episode's data.
+    """
+
+    def norm(s: str) -> str:
+        return s.lower().replace("-", "_")
+
+    a, b = norm(found), norm(wanted)
+    return found != wanted and (a == b or a + "s" == b or a == b + "s")
+
+
+def near_path(root: Path, relative: str) -> tuple[Path, list[tuple[str, str]]] | None:
+    """An existing file at ``relative`` below ``root`` where folders on the way are named slightly differently.
+
+    Published datasets sometimes keep their videos under ``video/`` while ``info.json`` says ``videos/``, or
+    change a folder's case. Each missing folder is replaced by the one sibling with a near name (other case,
+    ``-``/``_``, a plural ``s`` more or less); the file name itself must match exactly.
+
+    Returns:
+        The file found and the ``(folder named, folder found)`` substitutions (paths relative to ``root``,
+        POSIX style), or ``None`` when there is no such file or a folder has no single near-named sibling.
+    """
+    parts = Path(relative).parts
+    here = root
+    fixes: list[tuple[str, str]] = []
+    for i, part in enumerate(parts):
+        nxt = here / part
+        last = i == len(parts) - 1
+        if nxt.is_file() if last else nxt.is_dir():
+            here = nxt
+            continue
+        if last or not here.is_dir():
+            return None
+        try:
+            siblings = [c for c in sorted(here.iterdir()) if c.is_dir() and _near_name(c.name, part)]
+        except OSError:
+            return None
+        if len(siblings) != 1:
+            return None
+        fixes.append(((here / part).relative_to(root).as_posix(), siblings[0].relative_to(root).as_posix()))
+        here = siblings[0]
+    return here, fixes
 
 
 # ---------------------------------------------------------------------- metadata readers

@@ -35,6 +35,7 @@ returns a note for every guess. A single-arm dataset is always mapped to the **r
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 import re
@@ -49,6 +50,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from phaselabel._shared.arrays import FloatArray
+from phaselabel.datasets.names import Component, components, feature_names, side_of, words
 from phaselabel.errors import ConfigError, DatasetError
 
 if sys.version_info >= (3, 11):
@@ -57,12 +59,15 @@ else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
 __all__ = [
+    "MAX_ARM_JOINTS",
     "PROFILES",
     "SINGLE_ARM",
     "STREAMS",
     "STREAM_KINDS",
     "CameraSpec",
     "FieldMapping",
+    "GripperSignal",
+    "JointEnds",
     "ObjectSpec",
     "PathSpec",
     "ReferenceSpec",
@@ -72,6 +77,9 @@ __all__ = [
     "builtin_profile",
     "guess_mapping",
     "load_mapping",
+    "mapping_fix",
+    "mapping_to_toml",
+    "missing_parts",
     "parse_mapping",
 ]
 
@@ -124,11 +132,63 @@ _UNITS_BY_KIND: dict[StreamKind, frozenset[str]] = {
 
 
 class StreamShapeError(ValueError):
-    """The values read for a stream do not fit its mapping (width, slice); the caller adds dataset context."""
+    """The values read for a stream do not fit its mapping (width, slice, names); the caller adds dataset context."""
 
 
 class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+Reduce = Literal["mean", "sum", "min", "max"]
+OpenAt = Literal["max", "min", "zero"]
+Effector = Literal["gripper", "hand"]
+_GRIPPER_KINDS: frozenset[StreamKind] = frozenset({"gripper", "gripper_state"})
+#: Relative span below which a joint's range (statistics or episode) counts as "never moved".
+_FLAT_SPAN = 1e-9
+
+
+@dataclass(frozen=True)
+class JointEnds:
+    """Raw values of each selected joint of a gripper stream when fully closed and fully open.
+
+    Attributes:
+        closed: (k,) raw value of each joint when closed.
+        open: (k,) raw value of each joint when open (per joint ``open != closed``, except for
+            joints that never moved, which :meth:`StreamSpec.combine` leaves out).
+        source: where the ends came from: ``mapping`` (``closed``/``open``), ``statistics``
+            (``meta/stats.json`` min/max), ``episode`` (this episode's own min/max) or ``command``
+            (the same arm's command, for a measured state over the same joints).
+    """
+
+    closed: tuple[float, ...]
+    open: tuple[float, ...]
+    source: Literal["mapping", "statistics", "episode", "command"]
+
+    @property
+    def flat(self) -> tuple[int, ...]:
+        """Positions (in the selection) of joints whose closed and open ends coincide."""
+        return tuple(
+            i
+            for i, (c, o) in enumerate(zip(self.closed, self.open, strict=True))
+            if abs(o - c) <= _FLAT_SPAN * max(1.0, abs(c), abs(o))
+        )
+
+
+@dataclass(frozen=True)
+class GripperSignal:
+    """A gripper stream as read: the signal and how it was made.
+
+    Attributes:
+        values: (T,) the signal: 0 = closed … 1 = open where ``ends`` are known, else raw.
+        ends: the ends each selected value was normalised by (``None``: taken as it is).
+        names: the selected values' names in ``meta/info.json``, if the column has names.
+        effector: ``gripper`` or ``hand`` (:meth:`StreamSpec.effector_of`).
+    """
+
+    values: FloatArray
+    ends: JointEnds | None
+    names: tuple[str, ...] | None
+    effector: Effector
 
 
 class StreamSpec(_Model):
@@ -136,8 +196,23 @@ class StreamSpec(_Model):
 
     Which options apply depends on the stream (see :data:`STREAM_KINDS`): ``unit`` for positions
     (m, cm, mm), joints (rad, deg) and the base's linear part; ``angle_unit`` for the base's yaw;
-    ``closed``/``open`` for gripper commands; ``quat_order`` for quaternions; ``reduce`` for
-    grippers given as several finger values.
+    ``quat_order`` for quaternions; ``closed``/``open``, ``open_at``, ``reduce``, ``weights`` and
+    ``effector`` for grippers. ``names`` and ``exclude`` select values by the feature's ``names``
+    in ``meta/info.json`` and work for every stream.
+
+    A gripper given as several values (a dexterous hand's finger joints, or a parallel gripper
+    recorded as two finger positions) is combined into one closure signal: with ``reduce =
+    "mean"`` (or ``"min"``, ``"max"``) each joint is first normalised to 0 = closed … 1 = open by
+    its own ends, then combined (``weights`` weigh the mean); ``reduce = "sum"`` adds the raw
+    values (an aperture from two finger positions) and then applies scalar ``closed``/``open``.
+    A joint's ends are, in order: ``closed``/``open`` (one value for all joints or one per joint);
+    the min/max of ``meta/stats.json`` for that joint; the joint's min/max in the episode itself.
+    Without explicit ends, ``open_at`` says which end of the range is open (default ``max``: the
+    larger value is open — true for Inspire hands, where 1 = open, and assumed for device units).
+    A measured state over the same joints (same names) as the arm's command, given no ends of its
+    own, is normalised with the command's ends, so command and state are comparable. A single
+    gripper column without ``closed``/``open`` is taken as already normalised (command) or kept in
+    raw units (state).
     """
 
     column: str | list[str] = Field(
@@ -146,9 +221,17 @@ class StreamSpec(_Model):
     slice: tuple[int, int] | None = Field(
         default=None, description="[start, end) of the column's vector (end exclusive); whole column if absent"
     )
+    names: list[str] | None = Field(
+        default=None,
+        description="values selected by their names in meta/info.json, in this order (instead of 'slice')",
+    )
+    exclude: list[str] = Field(
+        default_factory=list,
+        description="names (meta/info.json) of values left out of the selection, e.g. a thumb rotation",
+    )
     width: int | list[int] | None = Field(
         default=None,
-        description="accepted number(s) of values after slicing, e.g. [6, 7] for R1 Lite / R1 Pro arm joints",
+        description="accepted number(s) of values after selection, e.g. [6, 7] for R1 Lite / R1 Pro arm joints",
     )
     column_width: int | list[int] | None = Field(
         default=None, description="accepted width(s) of the whole column before slicing (guards the slice offsets)"
@@ -161,13 +244,33 @@ class StreamSpec(_Model):
     angle_unit: Literal["rad", "deg"] | None = Field(
         default=None, description="unit of the base's yaw (base_pose) or yaw rate (base_velocity); converted to rad"
     )
-    closed: float | None = Field(default=None, description="gripper command: raw value when fully closed")
-    open: float | None = Field(default=None, description="gripper command: raw value when fully open")
+    closed: float | list[float] | None = Field(
+        default=None, description="gripper: raw value when fully closed (one for all values, or one per value)"
+    )
+    open: float | list[float] | None = Field(
+        default=None, description="gripper: raw value when fully open (one for all values, or one per value)"
+    )
+    open_at: OpenAt | list[OpenAt] | None = Field(
+        default=None,
+        description="gripper without closed/open: which end of each value's range is open: 'max' (default), "
+        "'min', or 'zero' (the end nearer 0: joint angles whose zero pose is the open hand); one for all "
+        "values, or one per value",
+    )
     quat_order: Literal["xyzw", "wxyz"] | None = Field(
         default=None, description="quaternion component order in the data; stored as x, y, z, w"
     )
-    reduce: Literal["mean", "sum"] | None = Field(
-        default=None, description="gripper given as several values (e.g. two finger positions): combine them"
+    reduce: Reduce | None = Field(
+        default=None,
+        description="gripper given as several values: 'mean' (or 'min', 'max') of the values normalised one by "
+        "one, or 'sum' of the raw values",
+    )
+    weights: list[float] | None = Field(
+        default=None, description="reduce = 'mean': one positive weight per selected value"
+    )
+    effector: Effector | None = Field(
+        default=None,
+        description="gripper: 'gripper' (parallel) or 'hand' (dexterous); default 'hand' when a mean/min/max "
+        "combines more than two values",
     )
     optional: bool = Field(default=False, description="skip the stream (logged) when no candidate column exists")
 
@@ -186,6 +289,15 @@ class StreamSpec(_Model):
             raise ValueError(f"must be [start, end) with 0 <= start < end, got {list(value)}")
         return value
 
+    @field_validator("names")
+    @classmethod
+    def _names_not_empty(cls, value: list[str] | None) -> list[str] | None:
+        if value is not None and (not value or any(not n.strip() for n in value)):
+            raise ValueError("must list at least one non-empty name")
+        if value is not None and len(set(value)) != len(value):
+            raise ValueError(f"names a value twice: {value!r}")
+        return value
+
     @field_validator("width", "column_width")
     @classmethod
     def _widths_positive(cls, value: int | list[int] | None) -> int | list[int] | None:
@@ -194,15 +306,41 @@ class StreamSpec(_Model):
             raise ValueError(f"must be a positive integer or a non-empty list of them, got {value!r}")
         return value
 
+    @field_validator("weights")
+    @classmethod
+    def _weights_positive(cls, value: list[float] | None) -> list[float] | None:
+        if value is not None and (not value or any(not (math.isfinite(w) and w > 0) for w in value)):
+            raise ValueError(f"must be a non-empty list of positive finite numbers, got {value!r}")
+        return value
+
     @model_validator(mode="after")
-    def _closed_open(self) -> StreamSpec:
+    def _consistent(self) -> StreamSpec:
+        if self.slice is not None and self.names is not None:
+            raise ValueError("give 'slice' or 'names', not both")
         if (self.closed is None) != (self.open is None):
             raise ValueError("'closed' and 'open' must be given together")
         if self.closed is not None and self.open is not None:
-            if not (math.isfinite(self.closed) and math.isfinite(self.open)):
+            closed = [self.closed] if isinstance(self.closed, (int, float)) else list(self.closed)
+            opened = [self.open] if isinstance(self.open, (int, float)) else list(self.open)
+            if isinstance(self.closed, list) != isinstance(self.open, list) or len(closed) != len(opened):
+                raise ValueError(
+                    f"'closed' and 'open' must both be numbers or lists of one length, got {self.closed!r} and "
+                    f"{self.open!r}"
+                )
+            if not closed:
+                raise ValueError("'closed' and 'open' lists must not be empty")
+            if not all(math.isfinite(v) for v in (*closed, *opened)):
                 raise ValueError(f"'closed' and 'open' must be finite, got {self.closed!r} and {self.open!r}")
-            if self.closed == self.open:
-                raise ValueError(f"'closed' and 'open' must differ (both {self.closed!r})")
+            same = [i for i, (c, o) in enumerate(zip(closed, opened, strict=True)) if c == o]
+            if same:
+                where = "" if not isinstance(self.closed, list) else f" at position(s) {same}"
+                raise ValueError(f"'closed' and 'open' must differ{where} (both {closed[same[0]]!r})")
+            if self.open_at is not None:
+                raise ValueError("'open_at' applies only without 'closed'/'open' (they already say which end is open)")
+            if isinstance(self.closed, list) and self.reduce == "sum":
+                raise ValueError("reduce = 'sum' adds raw values: give one 'closed' and one 'open' for the sum")
+        if self.weights is not None and self.reduce != "mean":
+            raise ValueError("'weights' apply to reduce = 'mean' only")
         return self
 
     # ------------------------------------------------------------------ access
@@ -216,64 +354,241 @@ class StreamSpec(_Model):
         if self.width is not None:
             return (self.width,) if isinstance(self.width, int) else tuple(self.width)
         need = _KIND_WIDTH[kind]
-        if kind in ("gripper", "gripper_state") and self.reduce is not None:
+        if kind in _GRIPPER_KINDS and self.reduce is not None:
             return None
         return None if need is None else (need,)
+
+    def effector_of(self, n_values: int) -> Effector:
+        """What closes at the arm's end: ``effector``, else ``hand`` for a mean/min/max of more than two values."""
+        if self.effector is not None:
+            return self.effector
+        return "hand" if n_values > 2 and self.reduce in ("mean", "min", "max") else "gripper"
 
     def describe(self, column: str | None = None) -> str:
         """Readable source, e.g. ``observation.state[0:5] (deg)``."""
         col = column or " | ".join(self.candidates)
         text = col + (f"[{self.slice[0]}:{self.slice[1]}]" if self.slice else "")
+        if self.names is not None:
+            text += "[" + ", ".join(self.names) + "]"
         extras: list[str] = [u for u in (self.unit, self.angle_unit) if u]
-        if self.closed is not None:
-            extras.append(f"closed {self.closed:g}, open {self.open:g}")
+        if self.exclude:
+            extras.append("without " + ", ".join(self.exclude))
+        if self.closed is not None and self.open is not None:
+            extras.append(f"closed {_numbers(self.closed)}, open {_numbers(self.open)}")
+        if self.open_at is not None:
+            extras.append(f"open at {self.open_at if isinstance(self.open_at, str) else '/'.join(self.open_at)}")
         if self.quat_order:
             extras.append(self.quat_order)
         if self.reduce:
             extras.append(self.reduce)
+        if self.effector:
+            extras.append(self.effector)
         return text + (f" ({', '.join(extras)})" if extras else "")
 
-    # ------------------------------------------------------------------ conversion
-    def extract(self, stream: str, values: FloatArray) -> FloatArray:
-        """Select, convert and normalise one stream from a column's values.
+    # ------------------------------------------------------------------ selection
+    def indices(self, width: int, names: Sequence[str] | None = None) -> list[int]:
+        """Positions in the column of the selected values (``slice`` or ``names``, less ``exclude``).
 
         Args:
-            stream: the Episode stream name (decides the kind).
-            values: (T, w) raw column values (a scalar column is (T, 1)).
-
-        Returns:
-            SI values: (T,) for grippers, else (T, k).
+            width: the column's number of values per frame.
+            names: the column's names from ``meta/info.json`` (``None`` when it has none).
 
         Raises:
-            StreamShapeError: the column is narrower than the slice, or the selected width is not accepted.
+            StreamShapeError: the column does not fit ``column_width`` or the slice, a name is not
+                among the column's names, or names are needed and the column has none.
         """
-        kind = STREAM_KINDS[stream]
-        width = values.shape[1]
         if self.column_width is not None:
             ok = (self.column_width,) if isinstance(self.column_width, int) else tuple(self.column_width)
             if width not in ok:
                 raise StreamShapeError(f"column has {width} values per frame, the mapping expects {_or(ok)}")
-        sel = values
-        if self.slice is not None:
+        if (self.names or self.exclude) and (names is None or len(names) != width):
+            what = "'names'" if self.names else "'exclude'"
+            raise StreamShapeError(
+                f"{what} selects values by name, but the column has no names in meta/info.json "
+                + ("" if names is None else f"for its {width} values ")
+                + "(use 'slice')"
+            )
+        if self.names is not None:
+            assert names is not None
+            missing = [n for n in self.names if n not in names]
+            if missing:
+                raise StreamShapeError(f"names {missing!r} are not among the column's names ({', '.join(names)})")
+            chosen = [list(names).index(n) for n in self.names]
+        elif self.slice is not None:
             start, end = self.slice
             if end > width:
                 raise StreamShapeError(
                     f"column has {width} values per frame but the mapping slices [{start}:{end}] (needs {end})"
                 )
-            sel = values[:, start:end]
-        accepted = self.accepted_widths(kind)
-        if accepted is not None and sel.shape[1] not in accepted:
-            where = f"slice [{self.slice[0]}:{self.slice[1]}] of the column" if self.slice else "the column"
-            raise StreamShapeError(
-                f"{where} has {sel.shape[1]} values per frame, {stream} needs {_or(accepted)}"
-                + (" (set 'reduce' to combine several gripper values)" if kind.startswith("gripper") else "")
+            chosen = list(range(start, end))
+        else:
+            chosen = list(range(width))
+        if self.exclude:
+            assert names is not None
+            unknown = [n for n in self.exclude if n not in names]
+            if unknown:
+                raise StreamShapeError(f"exclude {unknown!r}: not among the column's names ({', '.join(names)})")
+            chosen = [i for i in chosen if names[i] not in self.exclude]
+            if not chosen:
+                raise StreamShapeError("'exclude' leaves no value selected")
+        return chosen
+
+    def _where(self) -> str:
+        if self.names is not None:
+            return "the named values"
+        return f"slice [{self.slice[0]}:{self.slice[1]}] of the column" if self.slice else "the column"
+
+    # ------------------------------------------------------------------ grippers
+    def ends(
+        self,
+        stream: str,
+        selected: FloatArray,
+        *,
+        stats: tuple[Sequence[float], Sequence[float]] | None = None,
+    ) -> JointEnds | None:
+        """The closed and open ends of each selected value of a gripper stream, or ``None`` (kept as is).
+
+        Args:
+            stream: the gripper stream (``left_gripper``, ``right_gripper_state``, …).
+            selected: (T, k) the selected raw values of the episode.
+            stats: the selected values' ``(min, max)`` from ``meta/stats.json``, if known.
+
+        Returns:
+            ``closed``/``open`` of the mapping; else, for a mean/min/max of several values, their
+            range from ``stats`` or from ``selected`` itself, oriented by ``open_at``; else ``None``.
+
+        Raises:
+            StreamShapeError: a per-value list (``closed``, ``open_at``) does not have one entry per value.
+        """
+        k = selected.shape[1]
+        if self.closed is not None and self.open is not None:
+            return JointEnds(
+                closed=_per_value(self.closed, k, "closed"), open=_per_value(self.open, k, "open"), source="mapping"
             )
-        out = np.array(sel, dtype=np.float64)
-        if kind in ("gripper", "gripper_state"):
-            if self.reduce == "sum":
-                out = out.sum(axis=1, keepdims=True)
-            elif self.reduce == "mean":
-                out = out.mean(axis=1, keepdims=True)
+        if not (STREAM_KINDS[stream] in _GRIPPER_KINDS and k > 1 and self.reduce in ("mean", "min", "max")):
+            return None
+        if stats is not None:
+            lo, hi, source = tuple(float(v) for v in stats[0]), tuple(float(v) for v in stats[1]), "statistics"
+        else:
+            with np.errstate(all="ignore"):
+                lo = tuple(float(v) for v in np.nanmin(selected, axis=0))
+                hi = tuple(float(v) for v in np.nanmax(selected, axis=0))
+            source = "episode"
+        at = _per_value(self.open_at or "max", k, "open_at")
+        pairs = [_oriented(low, high, a) for low, high, a in zip(lo, hi, at, strict=True)]
+        return JointEnds(
+            closed=tuple(c for c, _ in pairs),
+            open=tuple(o for _, o in pairs),
+            source=source,  # type: ignore[arg-type]
+        )
+
+    def combine(self, stream: str, selected: FloatArray, ends: JointEnds | None) -> FloatArray:
+        """One gripper signal (T,) from the selected values (T, k) and their ends.
+
+        With ends, each value becomes ``(v - closed) / (open - closed)`` (0 = closed … 1 = open),
+        then the values are combined by ``reduce``; values whose ends coincide (a joint that never
+        moved) are left out, and a hand none of whose joints moved reads 1 (open) throughout.
+        ``reduce = "sum"`` adds the raw values first and normalises the sum.
+
+        Raises:
+            StreamShapeError: ``weights`` do not have one entry per value.
+        """
+        out = np.array(selected, dtype=np.float64)
+        k = out.shape[1]
+        if self.weights is not None and len(self.weights) != k:
+            raise StreamShapeError(f"'weights' has {len(self.weights)} entries for {k} selected values")
+        if self.reduce == "sum":
+            out = out.sum(axis=1, keepdims=True)
+            if ends is not None:
+                out = (out - ends.closed[0]) / (ends.open[0] - ends.closed[0])
+            return np.asarray(out[:, 0], dtype=np.float64)
+        if ends is None:
+            return np.asarray(out.mean(axis=1) if k > 1 else out[:, 0], dtype=np.float64)
+        keep = [i for i in range(k) if i not in ends.flat]
+        if not keep:
+            return np.ones(out.shape[0], dtype=np.float64)
+        closed = np.asarray(ends.closed, dtype=np.float64)[keep]
+        opened = np.asarray(ends.open, dtype=np.float64)[keep]
+        norm = (out[:, keep] - closed) / (opened - closed)
+        if self.reduce == "min":
+            return np.asarray(norm.min(axis=1), dtype=np.float64)
+        if self.reduce == "max":
+            return np.asarray(norm.max(axis=1), dtype=np.float64)
+        weights = np.ones(len(keep)) if self.weights is None else np.asarray(self.weights, dtype=np.float64)[keep]
+        return np.asarray(norm @ weights / weights.sum(), dtype=np.float64)
+
+    def gripper_signal(
+        self,
+        stream: str,
+        values: FloatArray,
+        *,
+        names: Sequence[str] | None = None,
+        stats: tuple[Sequence[float], Sequence[float]] | None = None,
+        command: GripperSignal | None = None,
+    ) -> GripperSignal:
+        """One gripper stream's signal from a column's values, with the ends it was normalised by.
+
+        Args:
+            stream: a gripper stream (``left_gripper``, ``right_gripper_state``, …).
+            values: (T, w) raw column values.
+            names: the column's names from ``meta/info.json``, if it has them.
+            stats: the column's ``(min, max)`` per value from ``meta/stats.json``, if known.
+            command: for a measured state, the same arm's command signal: a state of several values
+                with no ``closed``/``open`` of its own, over the same (named) joints, takes its ends.
+
+        Raises:
+            StreamShapeError: the column does not fit the selection, or the selected width is not accepted.
+        """
+        chosen = self.indices(values.shape[1], names)
+        sel = np.array(values[:, chosen], dtype=np.float64)
+        self.check_width(stream, sel.shape[1])
+        sel_names = None if names is None else tuple(names[i] for i in chosen)
+        ends: JointEnds | None = None
+        if (
+            command is not None
+            and command.ends is not None
+            and self.closed is None
+            and len(chosen) > 1
+            and sel_names is not None
+            and sel_names == command.names
+        ):
+            ends = JointEnds(closed=command.ends.closed, open=command.ends.open, source="command")
+        if ends is None:
+            sel_stats = None if stats is None else ([stats[0][i] for i in chosen], [stats[1][i] for i in chosen])
+            ends = self.ends(stream, sel, stats=sel_stats)
+        return GripperSignal(
+            values=self.combine(stream, sel, ends), ends=ends, names=sel_names, effector=self.effector_of(len(chosen))
+        )
+
+    # ------------------------------------------------------------------ conversion
+    def extract(
+        self,
+        stream: str,
+        values: FloatArray,
+        *,
+        names: Sequence[str] | None = None,
+        stats: tuple[Sequence[float], Sequence[float]] | None = None,
+    ) -> FloatArray:
+        """Select, convert and normalise one stream from a column's values.
+
+        Args:
+            stream: the Episode stream name (decides the kind).
+            values: (T, w) raw column values (a scalar column is (T, 1)).
+            names: the column's names from ``meta/info.json`` (needed by ``names``/``exclude``).
+            stats: the column's ``(min, max)`` per value from ``meta/stats.json``, if known (gripper ends).
+
+        Returns:
+            SI values: (T,) for grippers, else (T, k).
+
+        Raises:
+            StreamShapeError: the column does not fit the slice or names, or the selected width is not accepted.
+        """
+        kind = STREAM_KINDS[stream]
+        if kind in _GRIPPER_KINDS:
+            return self.gripper_signal(stream, values, names=names, stats=stats).values
+        chosen = self.indices(values.shape[1], names)
+        out = np.array(values[:, chosen], dtype=np.float64)
+        self.check_width(stream, out.shape[1])
         if kind in ("position", "joints") and self.unit is not None:
             out *= _LENGTH_TO_M[self.unit] if kind == "position" else _ANGLE_TO_RAD[self.unit]
         elif kind in ("base_velocity", "base_pose"):
@@ -281,9 +596,37 @@ class StreamSpec(_Model):
             out[:, 2] *= _ANGLE_TO_RAD[self.angle_unit or "rad"]
         elif kind == "quaternion" and self.quat_order == "wxyz":
             out = out[:, [1, 2, 3, 0]]
-        if kind == "gripper" and self.closed is not None and self.open is not None:
-            out = (out - self.closed) / (self.open - self.closed)
-        return out[:, 0] if kind in ("gripper", "gripper_state") else out
+        return out
+
+    def check_width(self, stream: str, n_values: int) -> None:
+        """Raise :class:`StreamShapeError` when ``n_values`` selected values do not fit the stream."""
+        kind = STREAM_KINDS[stream]
+        accepted = self.accepted_widths(kind)
+        if accepted is not None and n_values not in accepted:
+            raise StreamShapeError(
+                f"{self._where()} has {n_values} values per frame, {stream} needs {_or(accepted)}"
+                + (" (set 'reduce' to combine several gripper values)" if kind in _GRIPPER_KINDS else "")
+            )
+
+
+def _oriented(low: float, high: float, open_at: OpenAt) -> tuple[float, float]:
+    """``(closed, open)`` of a range ``[low, high]`` whose open end is ``open_at``."""
+    if open_at == "min" or (open_at == "zero" and abs(low) < abs(high)):
+        return high, low
+    return low, high
+
+
+def _per_value(value: Any, k: int, key: str) -> tuple[Any, ...]:
+    """A scalar repeated ``k`` times, or a list checked to have ``k`` entries."""
+    if isinstance(value, list):
+        if len(value) != k:
+            raise StreamShapeError(f"'{key}' has {len(value)} entries for {k} selected values")
+        return tuple(value)
+    return (value,) * k
+
+
+def _numbers(value: float | list[float]) -> str:
+    return f"{value:g}" if not isinstance(value, list) else "[" + ", ".join(f"{v:g}" for v in value) + "]"
 
 
 def _or(values: Sequence[int]) -> str:
@@ -378,10 +721,16 @@ class FieldMapping(_Model):
     right_ee_quat: StreamSpec | None = Field(default=None, description="(T, 4) right end-effector quaternion")
     left_arm_q: StreamSpec | None = Field(default=None, description="(T, k) left arm joint positions; rad|deg")
     right_arm_q: StreamSpec | None = Field(default=None, description="(T, k) right arm joint positions; rad|deg")
-    left_gripper: StreamSpec | None = Field(default=None, description="(T,) left gripper command; closed/open raw")
-    right_gripper: StreamSpec | None = Field(default=None, description="(T,) right gripper command; closed/open")
-    left_gripper_state: StreamSpec | None = Field(default=None, description="(T,) measured left gripper, raw units")
-    right_gripper_state: StreamSpec | None = Field(default=None, description="(T,) measured right gripper, raw")
+    left_gripper: StreamSpec | None = Field(
+        default=None, description="(T,) left gripper or hand command, normalised 0 = closed … 1 = open"
+    )
+    right_gripper: StreamSpec | None = Field(default=None, description="(T,) right gripper or hand command, normalised")
+    left_gripper_state: StreamSpec | None = Field(
+        default=None, description="(T,) measured left gripper or hand; normalised where its ends are known, else raw"
+    )
+    right_gripper_state: StreamSpec | None = Field(
+        default=None, description="(T,) measured right gripper or hand; normalised or raw"
+    )
     base_velocity: StreamSpec | None = Field(
         default=None, description="(T, 3) robot-frame forward, lateral (m/s|cm/s|mm/s), yaw rate (rad/s|deg/s)"
     )
@@ -408,12 +757,12 @@ class FieldMapping(_Model):
                 )
             if spec.angle_unit is not None and kind not in ("base_velocity", "base_pose"):
                 raise _KeyError(f"{stream}.angle_unit", "only base_velocity and base_pose take an angle_unit")
-            if spec.closed is not None and kind != "gripper":
-                raise _KeyError(f"{stream}.closed", "only gripper commands take closed/open values")
             if spec.quat_order is not None and kind != "quaternion":
                 raise _KeyError(f"{stream}.quat_order", "only quaternion streams take a quat_order")
-            if spec.reduce is not None and kind not in ("gripper", "gripper_state"):
-                raise _KeyError(f"{stream}.reduce", "only gripper streams take 'reduce'")
+            if kind not in _GRIPPER_KINDS:
+                for key in ("closed", "open_at", "reduce", "weights", "effector"):
+                    if getattr(spec, key) is not None:
+                        raise _KeyError(f"{stream}.{key}", f"only gripper streams take '{key}'")
         if not any(getattr(self, s) is not None for s in ("left_ee", "right_ee", "left_arm_q", "right_arm_q")):
             raise _KeyError(
                 "left_ee/right_ee/left_arm_q/right_arm_q",
@@ -531,6 +880,53 @@ def load_mapping(path: str | Path) -> FieldMapping:
     return parse_mapping(data, origin=str(p))
 
 
+def mapping_to_toml(mapping: FieldMapping, *, header: Sequence[str] = ()) -> str:
+    """The mapping as TOML text that :func:`load_mapping` reads back to an equal mapping (``origin`` aside).
+
+    Only values that differ from the defaults are written; floats are written exactly (``repr``).
+
+    Args:
+        mapping: the mapping to write.
+        header: lines written first as ``#`` comments (e.g. the notes of a guess).
+    """
+    data = mapping.model_dump(mode="python", exclude_defaults=True, exclude={"origin"})
+    lines = [f"# {line}".rstrip() for text in header for line in text.splitlines()]
+    if lines:
+        lines.append("")
+    for key in ("name", "description"):
+        if key in data:
+            lines.append(f"{key} = {_toml_value(data.pop(key))}")
+    for key, value in data.items():
+        if isinstance(value, list):
+            for item in value:
+                lines += ["", f"[[{key}]]", *(f"{_toml_key(k)} = {_toml_value(v)}" for k, v in item.items())]
+        elif isinstance(value, dict) and value:
+            lines += ["", f"[{key}]", *(f"{_toml_key(k)} = {_toml_value(v)}" for k, v in value.items())]
+    return "\n".join(lines).lstrip("\n") + "\n"
+
+
+def _toml_key(key: str) -> str:
+    return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else json.dumps(key, ensure_ascii=False)
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            raise ValueError(f"TOML mapping values must be finite, got {value!r}")
+        return repr(value)
+    if isinstance(value, str):
+        return json.dumps(value, ensure_ascii=False)
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{ " + ", ".join(f"{_toml_key(k)} = {_toml_value(v)}" for k, v in value.items()) + " }"
+    raise TypeError(f"cannot write {value!r} ({type(value).__name__}) as a TOML mapping value")
+
+
 def builtin_profile(name: str) -> FieldMapping:
     """A built-in profile shipped as a TOML file (``galaxea``, ``behavior1k``).
 
@@ -552,97 +948,40 @@ def builtin_profile(name: str) -> FieldMapping:
 # ---------------------------------------------------------------------- guessing
 _DEFAULT_COLUMNS = frozenset({"timestamp", "frame_index", "episode_index", "index", "task_index"})
 _NUMERIC_DTYPES = frozenset({"float16", "float32", "float64", "int8", "int16", "int32", "int64", "uint8", "bool"})
-_DERIVATIVE_TOKENS = frozenset(
-    {"vel", "velocity", "velocities", "effort", "efforts", "torque", "current", "force", "acc", "qvel"}
-)
-#: parts of the robot that are not an arm (their joints must not become arm joints)
-_NOT_ARM_TOKENS = frozenset(
-    {"base", "chassis", "odom", "wheel", "head", "neck", "camera", "leg", "hip", "knee", "ankle", "foot", "lidar"}
-)
-_GRIPPER_TOKENS = ("gripper", "grip", "finger", "claw", "jaw")
-_TORSO_TOKENS = frozenset({"torso", "trunk", "spine"})
-_EE_TOKENS = frozenset({"ee", "eef", "tcp", "end_effector", "endeffector", "effector"})
-_QUAT_TOKENS = frozenset({"qx", "qy", "qz", "qw", "quat", "quaternion"})
-_JOINT_HINTS = (
-    "joint", "shoulder", "elbow", "wrist", "waist", "forearm", "pan", "lift", "flex", "roll", "yaw", "pitch",
-    "qpos", "arm", "motor",
-)  # fmt: skip
 _SO_ARM_ROBOTS = ("so100", "so101", "so_100", "so_101", "koch", "lekiwi", "moss")
 _CAMERA_HEAD_WORDS = ("head", "top", "front", "high", "overhead", "ego", "main", "scene", "exterior", "third", "base")
+#: Most joints one arm has (7 for Franka, xArm7, Kinova Gen3, the Unitree G1 arm): a longer run of joints without
+#: a side in their names may be two arms, so the guess stops instead of calling it one arm.
+MAX_ARM_JOINTS = 7
 
 
-@dataclass(frozen=True)
-class _Element:
-    """One classified component of a vector feature."""
-
-    feature: str
-    position: int
-    name: str
-    side: Literal["left", "right"] | None
-    kind: Literal["joint", "gripper", "ee", "quat", "torso", "other"]
+def mapping_fix(dataset: str = "DATASET") -> str:
+    """What to do when no mapping can be guessed: the next commands, for ``dataset``."""
+    return (
+        f"run `phaselabel inspect {dataset}` to see the features, their names and value ranges, then write a "
+        f"field mapping TOML (or edit the one `phaselabel inspect {dataset} --out mapping.toml` writes) and pass "
+        "it with --mapping FILE"
+    )
 
 
-def _tokens(text: str) -> list[str]:
-    return [t for t in re.split(r"[^0-9a-z]+", text.lower()) if t]
+_BASE_AXES = (frozenset({"x", "vx", "forward"}), frozenset({"y", "vy", "lateral"}))
+_BASE_YAW = frozenset({"theta", "yaw", "wz", "z", "omega", "rz"})
+_BASE_FILLER = frozenset(
+    {"base", "chassis", "odom", "odometry", "mobile", "wheel", "linear", "angular", "vel", "velocity", "velocities",
+     "speed", "cmd", "pos", "position", "pose"}
+)  # fmt: skip
 
 
-def _side(tokens: Sequence[str]) -> Literal["left", "right"] | None:
-    left = any(t in ("left", "l") or t.startswith("left") for t in tokens)
-    right = any(t in ("right", "r") or t.startswith("right") for t in tokens)
-    if left == right:
-        return None
-    return "left" if left else "right"
-
-
-def _kind(name: str, tokens: Sequence[str]) -> Literal["joint", "gripper", "ee", "quat", "torso", "other"]:
-    low = name.lower()
-    if any(t in _DERIVATIVE_TOKENS or t in _NOT_ARM_TOKENS for t in tokens):
-        return "other"
-    if any(t.startswith(g) for t in tokens for g in _GRIPPER_TOKENS):
-        return "gripper"
-    if any(t in _QUAT_TOKENS for t in tokens):
-        return "quat"
-    if any(t in _TORSO_TOKENS for t in tokens):
-        return "torso"
-    if any(t in _EE_TOKENS for t in tokens) or (tokens and tokens[-1] in ("x", "y", "z") and len(tokens) <= 2):
-        return "ee"
-    if any(h in low for h in _JOINT_HINTS) or low.endswith(".pos"):
-        return "joint"
-    return "other"
-
-
-def _flat_names(names: object) -> list[str] | None:
-    if names is None:
-        return None
-    if isinstance(names, Mapping):
-        lists = [v for v in names.values() if isinstance(v, list)]
-        return _flat_names(lists[0]) if len(lists) == 1 else None
-    if isinstance(names, list):
-        out: list[str] = []
-        for item in names:
-            if isinstance(item, str):
-                out.append(item)
-            elif isinstance(item, list):
-                sub = _flat_names(item)
-                if sub is None:
-                    return None
-                out.extend(sub)
-            else:
-                return None
-        return out
-    return None
-
-
-def _runs(elements: Sequence[_Element]) -> list[list[_Element]]:
-    """Maximal runs of consecutive elements of one feature with the same (side, kind)."""
-    runs: list[list[_Element]] = []
+def _runs(elements: Sequence[Component]) -> list[list[Component]]:
+    """Maximal runs of consecutive components of one feature with the same side and part."""
+    runs: list[list[Component]] = []
     for e in elements:
         last = runs[-1][-1] if runs else None
         if (
             last is not None
             and last.feature == e.feature
             and last.position + 1 == e.position
-            and (last.side, last.kind) == (e.side, e.kind)
+            and (last.side, last.part) == (e.side, e.part)
         ):
             runs[-1].append(e)
         else:
@@ -656,49 +995,45 @@ def _stat(stats: Mapping[str, Any] | None, feature: str, key: str) -> list[float
     value = stats[feature].get(key)
     if value is None:
         return None
-    arr = np.asarray(value, dtype=np.float64).reshape(-1)
+    try:
+        arr = np.asarray(value, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        return None
     return [float(v) for v in arr]
 
 
-def _angle_unit(
-    stats: Mapping[str, Any] | None, feature: str, start: int, end: int, names: Sequence[str], robot: str
-) -> tuple[Literal["rad", "deg"], str]:
+def _stat_range(stats: Mapping[str, Any] | None, run: Sequence[Component]) -> tuple[list[float], list[float]] | None:
+    """``(min, max)`` per component of a run from ``meta/stats.json``, or ``None`` when not there."""
+    feature = run[0].feature
     lo, hi = _stat(stats, feature, "min"), _stat(stats, feature, "max")
-    if lo is not None and hi is not None and len(lo) >= end and len(hi) >= end:
-        peak = max(max(abs(v) for v in lo[start:end]), max(abs(v) for v in hi[start:end]))
+    end = run[-1].position + 1
+    if lo is None or hi is None or len(lo) < end or len(hi) < end:
+        return None
+    pos = [c.position for c in run]
+    return [lo[i] for i in pos], [hi[i] for i in pos]
+
+
+def _angle_unit(
+    stats: Mapping[str, Any] | None, run: Sequence[Component], robot: str
+) -> tuple[Literal["rad", "deg"], str]:
+    """The unit of a run of joint angles: from ``meta/stats.json`` magnitudes, else from LeRobot's conventions."""
+    rng = _stat_range(stats, run)
+    if rng is not None:
+        peak = max(max(abs(v) for v in rng[0]), max(abs(v) for v in rng[1]))
         if peak > 2 * math.pi * 1.05:
             return "deg", f"deg (|value| up to {peak:.1f} in meta/stats.json exceeds 2π)"
         return "rad", f"rad (|value| at most {peak:.2f} in meta/stats.json)"
-    if any(r in robot.lower() for r in _SO_ARM_ROBOTS) or all(n.endswith(".pos") for n in names):
-        return "deg", "deg (LeRobot '.pos' joint names; no statistics to check)"
+    if all(c.name.endswith(".pos") for c in run if c.named) and any(c.named for c in run):
+        return "deg", "deg (LeRobot '.pos' joint names are degrees; no statistics to check)"
+    if any(r in robot.lower() for r in _SO_ARM_ROBOTS):
+        return "deg", f"deg (robot_type {robot!r} records degrees; no statistics to check)"
     return "rad", "rad (assumed; no statistics to check)"
 
 
-def _feature_elements(key: str, feature: Mapping[str, Any], notes: list[str]) -> list[_Element]:
-    shape = feature.get("shape") or [1]
-    width = int(shape[0]) if len(shape) == 1 and isinstance(shape[0], int) else 0
-    if width < 1:
-        return []
-    key_tokens = _tokens(key.removeprefix("observation.").removeprefix("action"))
-    names = _flat_names(feature.get("names"))
-    if names is not None and len(names) != width:
-        notes.append(f"{key}: {len(names)} names for {width} values; names ignored")
-        names = None
-    if names is None:
-        side, kind = _side(key_tokens), _kind(key, key_tokens)
-        if kind == "other" and key in ("observation.state", "action"):
-            return []
-        return [_Element(key, i, f"{key}[{i}]", side, kind) for i in range(width)]
-    out = []
-    key_side = _side(key_tokens)
-    for i, n in enumerate(names):
-        tok = _tokens(n)
-        side = _side(tok) or key_side
-        kind = _kind(n, tok)
-        if kind == "other" and key not in ("observation.state", "action"):
-            kind = _kind(key, key_tokens)
-        out.append(_Element(key, i, n, side, kind))
-    return out
+def _describe_run(run: Sequence[Component]) -> str:
+    first, last = run[0], run[-1]
+    names = first.name if len(run) == 1 else f"{first.name}…{last.name}"
+    return f"{first.feature}[{first.position}:{last.position + 1}] ({names})"
 
 
 def _detect_profile(features: Mapping[str, Any]) -> str | None:
@@ -718,26 +1053,292 @@ def _detect_profile(features: Mapping[str, Any]) -> str | None:
     return None
 
 
+def _is_rotation(c: Component) -> bool:
+    """A thumb joint that turns the thumb across the palm rather than flexing it (left out of a hand's closure)."""
+    ws = set(words(c.name))
+    return "thumb" in ws and bool(ws & {"rotation", "rot", "yaw", "swing"})
+
+
+def _hand_model(run: Sequence[Component]) -> Literal["inspire", "dex3", "other"]:
+    """Unitree's two hands by their joint names: Inspire (six values in [0, 1]) and Dex3 (seven joint angles)."""
+    ws = [words(c.name) for c in run]
+    if len(run) == 6 and any(set(w) >= {"thumb", "bend"} for w in ws) and any("pinky" in w for w in ws):
+        return "inspire"
+    if len(run) == 7 and all(w and w[-1].isdigit() for w in ws) and sum("thumb" in w for w in ws) == 3:
+        return "dex3"
+    return "other"
+
+
+@dataclass
+class _Guess:
+    """The state of one guess: classified components, statistics, the streams found so far and the notes."""
+
+    comps: list[Component]
+    stats: Mapping[str, Any] | None
+    robot: str
+    notes: list[str]
+
+    def __post_init__(self) -> None:
+        self.streams: dict[str, dict[str, Any]] = {}
+        self.sided = any(c.side is not None and c.part in ("arm", "gripper", "hand", "ee") for c in self.comps)
+
+    def on_side(self, c: Component, side: str) -> bool:
+        return c.side == side or (not self.sided and c.side is None and side == SINGLE_ARM)
+
+    def pick(self, parts: Sequence[str], side: str | None, *, command: bool) -> list[Component] | None:
+        """The first run of these parts on ``side`` (any side for ``None``), from actions for a command."""
+        chosen = [c for c in self.comps if c.part in parts and (side is None or self.on_side(c, side))]
+        runs = _runs(chosen)
+        preferred = [r for r in runs if r[0].measured != command] or runs
+        return preferred[0] if preferred else None
+
+    # ------------------------------------------------------------------ arms
+    def arms(self) -> None:
+        if not self.sided:
+            unsided = [r for r in _runs([c for c in self.comps if c.part == "arm"]) if r[0].side is None]
+            too_long = [r for r in unsided if len(r) > MAX_ARM_JOINTS]
+            if too_long:
+                run = too_long[0]
+                raise DatasetError(
+                    f"cannot guess a field mapping: {_describe_run(run)} holds {len(run)} joint values whose names "
+                    f"name no side (left/right); one arm has at most {MAX_ARM_JOINTS} joints, so these may be two "
+                    "arms, and the names do not say which joint belongs to which (names: "
+                    + ", ".join(c.name for c in run)
+                    + ")",
+                    field="meta/info.json",
+                    fix=mapping_fix(),
+                )
+        else:
+            loose = [c for c in self.comps if c.part == "arm" and c.side is None]
+            if loose:
+                self.notes.append(
+                    f"{_describe_run(loose)}: joint values with no side in their names; not used as an arm"
+                )
+        for side in ("left", "right"):
+            joints = self.pick(("arm",), side, command=False)
+            if joints is not None:
+                f, a, b = joints[0].feature, joints[0].position, joints[-1].position + 1
+                unit, why = _angle_unit(self.stats, joints, self.robot)
+                self.streams[f"{side}_arm_q"] = {"column": f, "slice": [a, b], "unit": unit}
+                self.notes.append(f"{_describe_run(joints)} -> {side}_arm_q in {why} (guessed from names)")
+            ee = self.pick(("ee",), side, command=False)
+            if ee is not None and len(ee) >= 3:
+                f, a = ee[0].feature, ee[0].position
+                peak = max((abs(v) for v in (_stat(self.stats, f, "max") or [])[a : a + 3]), default=0.0)
+                unit_ee = "mm" if peak > 10.0 else "m"
+                self.streams[f"{side}_ee"] = {"column": f, "slice": [a, a + 3], "unit": unit_ee}
+                self.notes.append(f"{_describe_run(ee[:3])} -> {side}_ee in {unit_ee} (guessed from names)")
+            quat = self.pick(("quat",), side, command=False)
+            if quat is not None and len(quat) == 4:
+                f, a = quat[0].feature, quat[0].position
+                order = "wxyz" if quat[0].name.lower().endswith("w") else "xyzw"
+                self.streams[f"{side}_ee_quat"] = {"column": f, "slice": [a, a + 4], "quat_order": order}
+                self.notes.append(f"{_describe_run(quat)} -> {side}_ee_quat, order {order} (guessed from names)")
+        if not self.sided and any(s in self.streams for s in (f"{SINGLE_ARM}_arm_q", f"{SINGLE_ARM}_ee")):
+            self.notes.append(
+                "one arm, and its names give no side: it is called the right arm (phaselabel maps a single arm to "
+                "the right arm)"
+            )
+
+    # ------------------------------------------------------------------ grippers and hands
+    def grippers(self) -> None:
+        for side in ("left", "right"):
+            cmd = self.pick(("gripper", "hand"), side, command=True)
+            state = self.pick(("gripper", "hand"), side, command=False)
+            if state is not None and (
+                not state[0].measured or (cmd is not None and state[0].feature == cmd[0].feature)
+            ):
+                state = None
+            if cmd is None:
+                continue
+            same_joints = state is not None and [c.name for c in state] == [c.name for c in cmd]
+            # the command's statistics, widened by the state's over the same joints (so that both normalise
+            # into [0, 1]); a command without statistics borrows none (its units may differ from the state's)
+            cmd_range = _stat_range(self.stats, cmd)
+            state_range = _stat_range(self.stats, state) if state is not None and same_joints else None
+            ranges = [r for r in (cmd_range, state_range if cmd_range else None) if r]
+            spec, why = self.gripper_spec(cmd, ranges)
+            self.streams[f"{side}_gripper"] = spec
+            source = "command" if not cmd[0].measured else "measured value (no command found)"
+            what = "hand" if spec.get("effector") == "hand" else "gripper"
+            self.notes.append(f"{_describe_run(cmd)} -> {side}_gripper ({what} {source}), {why} (guessed)")
+            if state is None:
+                continue
+            if same_joints:
+                state_spec = {**spec, "column": state[0].feature, "slice": [state[0].position, state[-1].position + 1]}
+                self.streams[f"{side}_gripper_state"] = state_spec
+                ends = "normalised with the command's ends" if "closed" in spec or "reduce" in spec else "raw units"
+                self.notes.append(f"{_describe_run(state)} -> {side}_gripper_state, {ends} (guessed)")
+            else:
+                state_spec, why = self.gripper_spec(state, [r for r in [_stat_range(self.stats, state)] if r])
+                if len(state) == 1:
+                    state_spec = {k: v for k, v in state_spec.items() if k not in ("closed", "open")}
+                    why = "raw units (its joint is not named like the command's)"
+                self.streams[f"{side}_gripper_state"] = state_spec
+                self.notes.append(f"{_describe_run(state)} -> {side}_gripper_state, {why} (guessed)")
+
+    def gripper_spec(
+        self, run: list[Component], ranges: list[tuple[list[float], list[float]]]
+    ) -> tuple[dict[str, Any], str]:
+        """The mapping entry of one gripper or hand run and what it assumes.
+
+        ``ranges`` are the run's (min, max) from ``meta/stats.json`` (command and state over the same joints).
+        """
+        f, a, b = run[0].feature, run[0].position, run[-1].position + 1
+        spec: dict[str, Any] = {"column": f, "slice": [a, b]}
+        hand = any(c.part == "hand" for c in run)
+        lo = [min(r[0][i] for r in ranges) for i in range(len(run))] if ranges else None
+        hi = [max(r[1][i] for r in ranges) for i in range(len(run))] if ranges else None
+        if len(run) == 1:
+            if lo is not None and hi is not None and hi[0] > lo[0]:
+                closed, opened, why = lo[0], hi[0], "from meta/stats.json min/max"
+            elif run[0].name.endswith(".pos"):
+                closed, opened, why = 0.0, 100.0, "0 … 100 (LeRobot '.pos' gripper convention; no statistics)"
+            else:
+                closed, opened, why = 0.0, 1.0, "0 … 1 (assumed; no statistics)"
+            spec.update(closed=closed, open=opened)
+            if hand:
+                spec["effector"] = "hand"
+            return spec, f"closed {closed:g} / open {opened:g} {why}"
+        model = _hand_model(run) if hand else "other"
+        keep = list(range(len(run)))
+        left_out = [
+            i for i in keep if _is_rotation(run[i]) or (model == "dex3" and words(run[i].name)[-2:] == ["thumb", "0"])
+        ]
+        why_parts: list[str] = []
+        if left_out and all(run[i].named for i in left_out):
+            spec["exclude"] = [run[i].name for i in left_out]
+            keep = [i for i in keep if i not in left_out]
+            why_parts.append(f"without {', '.join(spec['exclude'])} (it turns the thumb, it does not close the hand)")
+        spec["reduce"] = "mean"
+        open_at: OpenAt = "zero" if model == "dex3" else "max"
+        if lo is not None and hi is not None:
+            flat = [i for i in keep if not hi[i] > lo[i]]
+            if flat and all(run[i].named for i in flat):
+                spec["exclude"] = [*spec.get("exclude", []), *(run[i].name for i in flat)]
+                keep = [i for i in keep if i not in flat]
+                why_parts.append(f"without {', '.join(run[i].name for i in flat)} (never moves in meta/stats.json)")
+        if model == "inspire" and (
+            lo is None or hi is None or (min(lo[i] for i in keep) >= -0.01 and max(hi[i] for i in keep) <= 1.01)
+        ):
+            spec.update(closed=0.0, open=1.0)
+            why_parts.insert(0, "Inspire hand: each finger 0 = closed … 1 = open, mean of the fingers")
+        elif lo is not None and hi is not None and all(hi[i] > lo[i] for i in keep):
+            pairs = [_oriented(lo[i], hi[i], open_at) for i in keep]
+            closed_v, open_v = [c for c, _ in pairs], [o for _, o in pairs]
+            if len(set(closed_v)) == 1 and len(set(open_v)) == 1:
+                spec.update(closed=closed_v[0], open=open_v[0])
+            else:
+                spec.update(closed=closed_v, open=open_v)
+            rule = (
+                "the end nearer 0 is open (Dex3 joint angles; the zero pose is the open hand), assumed"
+                if open_at == "zero"
+                else "the larger value is open (assumed; set open_at or closed/open per joint where a joint closes "
+                "the other way)"
+            )
+            why_parts.insert(0, f"each joint from its meta/stats.json min/max, {rule}; mean of the joints")
+        else:
+            if open_at != "max":
+                spec["open_at"] = open_at
+            why_parts.insert(
+                0,
+                "no statistics: each joint's ends from each episode's own range, "
+                + ("the end nearer 0 open" if open_at == "zero" else "the larger value open")
+                + " (assumed); mean of the joints",
+            )
+        if hand:
+            spec["effector"] = "hand"
+        return spec, "; ".join(why_parts)
+
+    # ------------------------------------------------------------------ the rest of the body
+    def body(self) -> None:
+        torso = self.pick(("torso",), None, command=False)
+        if torso is not None and torso[0].measured:
+            f, a, b = torso[0].feature, torso[0].position, torso[-1].position + 1
+            unit, why = _angle_unit(self.stats, torso, self.robot)
+            self.streams["torso"] = {"column": f, "slice": [a, b], "unit": unit}
+            self.notes.append(f"{_describe_run(torso)} -> torso in {why} (guessed from names)")
+        base = self.base()
+        for part, what in (("leg", "leg joints"), ("head", "head joints")):
+            runs = [r for r in _runs([c for c in self.comps if c.part == part]) if r[0].measured]
+            for run in runs:
+                self.notes.append(f"{_describe_run(run)}: {what}, not used (no Episode stream for them)")
+        if base is None:
+            loose = [r for r in _runs([c for c in self.comps if c.part == "base"]) if r[0].measured]
+            for run in loose:
+                self.notes.append(f"{_describe_run(run)}: base values not recognised as x, y, yaw; not used")
+
+    def base(self) -> str | None:
+        """Map a planar base velocity (or pose) named as three consecutive x, y, yaw values; the stream or None."""
+        found: list[tuple[bool, bool, list[Component]]] = []
+        for key in dict.fromkeys(c.feature for c in self.comps):
+            comps = [c for c in self.comps if c.feature == key]
+            for i in range(len(comps) - 2):
+                trio = comps[i : i + 3]
+                if trio[2].position - trio[0].position != 2:
+                    continue
+                axes = [[w for w in words(c.name) if w not in _BASE_FILLER] for c in trio]
+                if not all(len(w) == 1 for w in axes):
+                    continue
+                if not (axes[0][0] in _BASE_AXES[0] and axes[1][0] in _BASE_AXES[1] and axes[2][0] in _BASE_YAW):
+                    continue
+                rate = all(c.part == "rate" for c in trio)
+                named_base = all(c.part == "base" for c in trio) or any(
+                    set(words(c.name)) & {"base", "chassis", "odom", "odometry", "mobile"} for c in trio
+                )
+                lekiwi = rate and [c.name for c in trio] == ["x.vel", "y.vel", "theta.vel"]
+                if named_base or lekiwi or (rate and any(w in words(key) for w in ("base", "chassis", "odom"))):
+                    found.append((trio[0].measured, rate, trio))
+        if not found:
+            return None
+        found.sort(key=lambda item: not item[0])  # measured first
+        _, rate, trio = found[0]
+        stream = "base_velocity" if rate else "base_pose"
+        f, a = trio[0].feature, trio[0].position
+        rng = _stat_range(self.stats, trio)
+        per_s = "/s" if rate else ""
+        if rng is not None and max(abs(rng[0][2]), abs(rng[1][2])) > 2 * math.pi * 1.05:
+            angle, why = "deg", f"deg{per_s} (|yaw| in meta/stats.json exceeds 2π)"
+        elif rng is None and trio[2].name == "theta.vel":
+            angle, why = "deg", "deg/s (LeRobot's LeKiwi writes theta.vel in deg/s; no statistics)"
+        else:
+            angle, why = "rad", f"rad{per_s}" + (" (assumed; no statistics)" if rng is None else "")
+        self.streams[stream] = {"column": f, "slice": [a, a + 3], "unit": "m", "angle_unit": angle}
+        self.notes.append(
+            f"{_describe_run(trio)} -> {stream}: x, y in m{per_s} (assumed), yaw in {why} (guessed from names)"
+        )
+        return stream
+
+
 def guess_mapping(info: Mapping[str, Any], *, stats: Mapping[str, Any] | None = None) -> tuple[FieldMapping, list[str]]:
     """Guess a field mapping from a LeRobot ``meta/info.json`` (the ``generic`` profile).
 
-    Feature keys and their ``names`` (a list, ``{"motors": [...]}`` or nested lists) are split
-    into runs of joints, grippers, end-effector positions and quaternions per side. Measured
-    values come from ``observation.*`` features, the gripper command from ``action`` (falling
-    back to the measured gripper). Joint units are judged from ``meta/stats.json`` magnitudes
-    when ``stats`` is given, gripper closed/open values from its min/max. Unsided arms are
-    mapped to the right arm (:data:`SINGLE_ARM`). Galaxea and BEHAVIOR-1K layouts are recognised
-    and get their built-in profile.
+    Every value of the ``observation.*`` and ``action*`` vectors is classified by its name (in every
+    form LeRobot writes ``names``; :mod:`phaselabel.datasets.names`) and by its feature key into a
+    side and a body part: arm joints, gripper or hand, end-effector position and quaternion, torso,
+    head, legs, base. Runs of one side and part become streams: measured values from
+    ``observation.*``, the gripper command from ``action`` (falling back to the measured value).
+    Joints of two sides never end in one arm; legs, head and fingers are never arm joints. Joint
+    units are judged from ``meta/stats.json`` magnitudes when ``stats`` is given, else from LeRobot's
+    conventions (``.pos`` names are degrees). A gripper's closed/open values come from the min/max of
+    its command and state in ``stats``; a hand (several finger values) becomes a gripper stream
+    with ``reduce = "mean"`` (Inspire: 0 = closed … 1 = open, thumb rotation left out; other hands:
+    per-joint ends from ``stats``, the larger value open unless the names say otherwise). The
+    measured state of the same joints gets the command's ends. A single arm without a side is the
+    right arm (:data:`SINGLE_ARM`). Galaxea and BEHAVIOR-1K layouts are recognised and get their
+    built-in profile.
 
     Args:
         info: the parsed ``meta/info.json``.
         stats: the parsed ``meta/stats.json`` (per feature ``min``/``max`` lists), if available.
 
     Returns:
-        The mapping and one human-readable note per guess.
+        The mapping and one human-readable note per guess (each also logged at info level).
 
     Raises:
-        DatasetError: no feature looks like an arm signal.
+        DatasetError: no feature's names say it is an arm signal, or the names do not decide which
+            joints belong to which arm (the message lists the features, names and shapes, and the
+            fix points to ``phaselabel inspect`` and ``--mapping``).
     """
     features: Mapping[str, Any] = info.get("features") or {}
     notes: list[str] = []
@@ -750,7 +1351,7 @@ def guess_mapping(info: Mapping[str, Any], *, stats: Mapping[str, Any] | None = 
         detected["origin"] = f"guessed: profile {profile}"
         return parse_mapping(detected, origin=f"guessed profile {profile}"), notes
     robot = str(info.get("robot_type") or "")
-    elements: list[_Element] = []
+    comps: list[Component] = []
     for key, feat in features.items():
         if key in _DEFAULT_COLUMNS or not isinstance(feat, Mapping):
             continue
@@ -758,86 +1359,26 @@ def guess_mapping(info: Mapping[str, Any], *, stats: Mapping[str, Any] | None = 
             continue
         if not (key.startswith("observation") or key.startswith("action")):
             continue
-        elements.extend(_feature_elements(key, feat, notes))
-    sided = any(e.side is not None and e.kind in ("joint", "gripper", "ee") for e in elements)
-    streams: dict[str, dict[str, Any]] = {}
-
-    def measured(e: _Element) -> bool:
-        return e.feature.startswith("observation")
-
-    def pick(kind: str, side: str, *, command: bool) -> list[_Element] | None:
-        def side_ok(e: _Element) -> bool:
-            return e.side == side or (not sided and e.side is None and side == SINGLE_ARM)
-
-        runs = [r for r in _runs([e for e in elements if e.kind == kind and side_ok(e)])]
-        preferred = [r for r in runs if measured(r[0]) != command] or runs
-        return preferred[0] if preferred else None
-
-    def describe_run(run: Sequence[_Element]) -> str:
-        first, last = run[0], run[-1]
-        names = first.name if len(run) == 1 else f"{first.name}…{last.name}"
-        return f"{first.feature}[{first.position}:{last.position + 1}] ({names})"
-
-    for side in ("left", "right"):
-        joints = pick("joint", side, command=False)
-        if joints is not None:
-            f, a, b = joints[0].feature, joints[0].position, joints[-1].position + 1
-            unit, why = _angle_unit(stats, f, a, b, [e.name for e in joints], robot)
-            streams[f"{side}_arm_q"] = {"column": f, "slice": [a, b], "unit": unit}
-            notes.append(f"{describe_run(joints)} -> {side}_arm_q in {why} (guessed from names)")
-        ee = pick("ee", side, command=False)
-        if ee is not None and len(ee) >= 3:
-            f, a = ee[0].feature, ee[0].position
-            peak = max((abs(v) for v in (_stat(stats, f, "max") or [])[a : a + 3]), default=0.0)
-            unit_ee = "mm" if peak > 10.0 else "m"
-            streams[f"{side}_ee"] = {"column": f, "slice": [a, a + 3], "unit": unit_ee}
-            notes.append(f"{describe_run(ee[:3])} -> {side}_ee in {unit_ee} (guessed from names)")
-        quat = pick("quat", side, command=False)
-        if quat is not None and len(quat) == 4:
-            f, a = quat[0].feature, quat[0].position
-            order = "wxyz" if quat[0].name.lower().endswith("w") else "xyzw"
-            streams[f"{side}_ee_quat"] = {"column": f, "slice": [a, a + 4], "quat_order": order}
-            notes.append(f"{describe_run(quat)} -> {side}_ee_quat, order {order} (guessed from names)")
-        cmd = pick("gripper", side, command=True)
-        state = pick("gripper", side, command=False)
-        if cmd is not None:
-            g = cmd[:1]
-            f, a = g[0].feature, g[0].position
-            lo, hi = _stat(stats, f, "min"), _stat(stats, f, "max")
-            if lo is not None and hi is not None and len(lo) > a and len(hi) > a and hi[a] > lo[a]:
-                closed, opened, why = lo[a], hi[a], "from meta/stats.json min/max"
-            elif g[0].name.endswith(".pos"):
-                closed, opened, why = 0.0, 100.0, "0 … 100 (LeRobot '.pos' gripper convention; no statistics)"
-            else:
-                closed, opened, why = 0.0, 1.0, "0 … 1 (assumed; no statistics)"
-            streams[f"{side}_gripper"] = {"column": f, "slice": [a, a + 1], "closed": closed, "open": opened}
-            source = "command" if not measured(g[0]) else "measured value (no gripper command found)"
-            notes.append(
-                f"{describe_run(g)} -> {side}_gripper ({source}), closed {closed:g} / open {opened:g} {why} (guessed)"
-            )
-        if state is not None and measured(state[0]) and (cmd is None or state[0].feature != cmd[0].feature):
-            f, a = state[0].feature, state[0].position
-            streams[f"{side}_gripper_state"] = {"column": f, "slice": [a, a + 1]}
-            notes.append(f"{describe_run(state[:1])} -> {side}_gripper_state, raw units (guessed)")
-    torso_runs = [r for r in _runs([e for e in elements if e.kind == "torso"]) if measured(r[0])]
-    if torso_runs:
-        torso = torso_runs[0]
-        f, a, b = torso[0].feature, torso[0].position, torso[-1].position + 1
-        unit, why = _angle_unit(stats, f, a, b, [e.name for e in torso], robot)
-        streams["torso"] = {"column": f, "slice": [a, b], "unit": unit}
-        notes.append(f"{describe_run(torso)} -> torso in {why} (guessed from names)")
+        comps.extend(components(key, feat, notes))
+    guess = _Guess(comps, stats, robot, notes)
+    guess.arms()
+    streams = guess.streams
     if not any(s in streams for s in ("left_ee", "right_ee", "left_arm_q", "right_arm_q")):
         raise DatasetError(
-            "cannot guess a field mapping: no feature of meta/info.json looks like joint positions or an "
-            "end-effector position (features: " + ", ".join(sorted(features)) + ")",
+            "cannot guess a field mapping: no feature's names say it holds arm joint positions or an "
+            "end-effector position (numeric features: " + _feature_summary(features) + ")",
             field="meta/info.json",
-            fix="write a mapping TOML file (see phaselabel.datasets.mapping) and pass it with --mapping",
+            fix=mapping_fix(),
         )
+    guess.grippers()
+    guess.body()
     for arm in ("left", "right"):
-        if f"{arm}_gripper" in streams and f"{arm}_ee" not in streams and f"{arm}_arm_q" not in streams:
-            del streams[f"{arm}_gripper"]
-            notes.append(f"{arm}_gripper: dropped, the {arm} arm has no motion signal")
-    cameras = _guess_cameras(features, notes, sided=sided)
+        if f"{arm}_ee" not in streams and f"{arm}_arm_q" not in streams:
+            for s in (f"{arm}_gripper", f"{arm}_gripper_state"):
+                if s in streams:
+                    del streams[s]
+                    notes.append(f"{s}: dropped, the {arm} arm has no motion signal")
+    cameras = _guess_cameras(features, notes, sided=guess.sided)
     data: dict[str, Any] = {"name": "generic", "origin": "guessed: generic", **streams, "cameras": cameras}
     mapping = parse_mapping(data, origin="guessed generic mapping")
     for n in notes:
@@ -845,21 +1386,60 @@ def guess_mapping(info: Mapping[str, Any], *, stats: Mapping[str, Any] | None = 
     return mapping, notes
 
 
+def _feature_summary(features: Mapping[str, Any]) -> str:
+    parts = []
+    for key, feat in features.items():
+        if key in _DEFAULT_COLUMNS or not isinstance(feat, Mapping) or str(feat.get("dtype")) not in _NUMERIC_DTYPES:
+            continue
+        shape = feat.get("shape")
+        names = feature_names(feat.get("names"))
+        shown = "no names" if names is None else "names " + ", ".join(names[:8]) + (", …" if len(names) > 8 else "")
+        parts.append(f"{key} shape {list(shape) if isinstance(shape, list) else shape} ({shown})")
+    return "; ".join(parts) or "none"
+
+
+def missing_parts(mapping: FieldMapping) -> list[str]:
+    """What the mapping does not give, one readable line each (for ``phaselabel inspect``)."""
+    out: list[str] = []
+    for arm in ("left", "right"):
+        if getattr(mapping, f"{arm}_ee") is None and getattr(mapping, f"{arm}_arm_q") is None:
+            out.append(f"no {arm} arm")
+            continue
+        if getattr(mapping, f"{arm}_ee") is None:
+            out.append(f"no {arm} end-effector position (the {arm} arm is segmented on its joints)")
+        if getattr(mapping, f"{arm}_gripper") is None:
+            out.append(f"no {arm} gripper or hand command (no grasp/release events on the {arm} arm)")
+        if getattr(mapping, f"{arm}_gripper_state") is None:
+            out.append(f"no measured {arm} gripper or hand state")
+    if mapping.base_velocity is None and mapping.base_pose is None:
+        out.append("no base (a fixed base: no NAV phases)")
+    if mapping.torso is None:
+        out.append("no torso")
+    cams = dict(mapping.cameras.items())
+    if not cams:
+        out.append("no cameras (the reasoner sees no pictures)")
+    else:
+        out.extend(f"no {c.replace('_', ' ')} camera" for c in ("head", "left_wrist", "right_wrist") if c not in cams)
+    if not mapping.reference:
+        out.append("no reference annotations")
+    return out
+
+
 def _guess_cameras(features: Mapping[str, Any], notes: list[str], *, sided: bool) -> dict[str, str]:
     videos = [k for k, f in features.items() if isinstance(f, Mapping) and f.get("dtype") == "video"]
     videos = [k for k in videos if not any(w in k.lower() for w in ("depth", "seg", "mask"))]
     cams: dict[str, str] = {}
     for key in videos:
-        tok = _tokens(key.removeprefix("observation.images."))
+        tok = words(key.removeprefix("observation.images."))
         wrist = any(t.startswith(w) for t in tok for w in ("wrist", "hand", "gripper"))
-        side = _side(tok)
+        side = side_of(tok)
         if wrist:
             role = f"{side or SINGLE_ARM}_wrist"
             if role not in cams and (side is not None or not sided):
                 cams[role] = key
     rest = [k for k in videos if k not in cams.values()]
     for word in _CAMERA_HEAD_WORDS:
-        hit = next((k for k in rest if word in _tokens(k.removeprefix("observation.images."))), None)
+        hit = next((k for k in rest if word in words(k.removeprefix("observation.images."))), None)
         if hit is not None:
             cams["head"] = hit
             break
