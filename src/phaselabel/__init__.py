@@ -12,6 +12,7 @@ from phaselabel.config import AggregateConfig, EpisodeConfig, FramesConfig, Labe
 from phaselabel.datasets.source import open_source
 from phaselabel.episode import Episode, ReferenceAnnotation
 from phaselabel.errors import EpisodeError, PhaselabelError
+from phaselabel.export.frame import read_labels
 from phaselabel.pipeline import Labels, label
 from phaselabel.segment import Phase, Segmentation, segment_episode
 
@@ -32,5 +33,6 @@ __all__ = [
     "__version__",
     "label",
     "open_source",
+    "read_labels",
     "segment_episode",
 ]

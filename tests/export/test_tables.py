@@ -45,6 +45,7 @@ def _right() -> StreamRow:
             GripperEvent(arm="right", kind="open", frame=20, t_s=2.0),
         ),
         provenance=("llm", "R2"),
+        extra={"lemmas": ["pick up"], "facing_deg": 12.5},
     )
 
 
@@ -60,7 +61,8 @@ RIGHT_LINE = (
     '"start_s": 1.0, "end_s": 2.5, "kind": "grasp", "verb": "pick up", "verbs": ["pick up", "lift"], '
     '"object": "tasse «bleue»", "event": "ACQUIRE", "description": "Pick up the \\"cup\\",\\ncarefully.", '
     '"phase_ids": [1, 2], "gripper_events": [{"arm": "right", "kind": "close", "frame": 12, "t_s": 1.2}, '
-    '{"arm": "right", "kind": "open", "frame": 20, "t_s": 2.0}], "provenance": ["llm", "R2"]}\n'
+    '{"arm": "right", "kind": "open", "frame": 20, "t_s": 2.0}], "provenance": ["llm", "R2"], '
+    '"extra": {"lemmas": ["pick up"], "facing_deg": 12.5}, "fps": 10.0}\n'
 )
 
 
@@ -69,7 +71,7 @@ def _base_line(index: int) -> str:
         f'{{"episode_index": {index}, "episode_id": "ep-{index}", "stream": "base", "start_frame": 0, '
         '"end_frame": 10, "start_s": 0.0, "end_s": 1.0, "kind": "navigate", "verb": "drive", "verbs": ["drive"], '
         '"object": null, "event": "OTHERS", "description": "Drive, then stop.", "phase_ids": [0], '
-        '"gripper_events": [], "provenance": ["kinematic"], "direction": "forward"}\n'
+        '"gripper_events": [], "provenance": ["kinematic"], "direction": "forward", "fps": 10.0}\n'
     )
 
 
@@ -119,11 +121,12 @@ def test_write_csv_exact_content(tmp_path: Path) -> None:
     path = write_csv(tmp_path / "rows.csv", table_rows(_episodes()))
     expected = (
         "episode_index,episode_id,stream,start_frame,end_frame,start_s,end_s,kind,verb,verbs,object,event,"
-        "description,direction,phase_ids,gripper_events,provenance\n"
-        '3,ep-3,base,0,10,0.0,1.0,navigate,drive,drive,,OTHERS,"Drive, then stop.",forward,0,,kinematic\n'
+        "description,direction,phase_ids,gripper_events,provenance,extra,fps\n"
+        '3,ep-3,base,0,10,0.0,1.0,navigate,drive,drive,,OTHERS,"Drive, then stop.",forward,0,,kinematic,,10.0\n'
         "3,ep-3,right,10,25,1.0,2.5,grasp,pick up,pick up;lift,tasse «bleue»,ACQUIRE,"
-        '"Pick up the ""cup"",\ncarefully.",,1;2,right:close@12;right:open@20,llm;R2\n'
-        '7,ep-7,base,0,10,0.0,1.0,navigate,drive,drive,,OTHERS,"Drive, then stop.",forward,0,,kinematic\n'
+        '"Pick up the ""cup"",\ncarefully.",,1;2,right:close@12;right:open@20,llm;R2,'
+        '"{""facing_deg"":12.5,""lemmas"":[""pick up""]}",10.0\n'
+        '7,ep-7,base,0,10,0.0,1.0,navigate,drive,drive,,OTHERS,"Drive, then stop.",forward,0,,kinematic,,10.0\n'
     )
     assert path.read_bytes() == expected.encode("utf-8")
     assert expected.splitlines()[0].split(",") == list(CSV_COLUMNS)
@@ -132,3 +135,12 @@ def test_write_csv_exact_content(tmp_path: Path) -> None:
 def test_write_csv_without_rows_is_the_header(tmp_path: Path) -> None:
     path = write_csv(tmp_path / "empty.csv", [])
     assert path.read_text(encoding="utf-8") == ",".join(CSV_COLUMNS) + "\n"
+
+
+def test_the_csv_has_every_column_of_the_jsonl() -> None:
+    """A row with every field (a base row with ``direction`` and ``extra``, an arm row with gripper events): each
+    key of its JSON Lines object is a CSV column, and the CSV has no column the JSON Lines lack."""
+    base = StreamRow(**{**_base().__dict__, "extra": {"facing_deg": 90.0}})
+    rows = table_rows([streams_document(1, "ep-1", 10.0, 25, {"base": [base], "right": [_right()]})])
+    keys = {k for row in rows for k in row}
+    assert keys == set(CSV_COLUMNS), (sorted(keys - set(CSV_COLUMNS)), sorted(set(CSV_COLUMNS) - keys))

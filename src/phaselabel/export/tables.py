@@ -15,7 +15,8 @@ from phaselabel.export.streams import StreamsFile
 
 __all__ = ["CSV_COLUMNS", "append_jsonl", "csv_cell", "format_table", "table_rows", "write_csv", "write_jsonl"]
 
-#: Column order of :func:`write_csv`; new columns go at the end.
+#: Column order of :func:`write_csv`: every key a table row can have (:func:`table_rows`), so the CSV has the
+#: columns of the JSON Lines; new columns go at the end.
 CSV_COLUMNS: tuple[str, ...] = (
     "episode_index",
     "episode_id",
@@ -34,6 +35,8 @@ CSV_COLUMNS: tuple[str, ...] = (
     "phase_ids",
     "gripper_events",
     "provenance",
+    "extra",
+    "fps",
 )
 
 #: Keys that identify a row's episode and stream; they come first in every table line.
@@ -51,11 +54,15 @@ def table_rows(episodes: Iterable[Episode]) -> list[dict[str, Any]]:
 
     Returns:
         One dict per row, episode by episode and stream by stream in document order, starting with
-        ``episode_index``, ``episode_id`` (None when the document has none) and ``stream``, then the row's fields.
+        ``episode_index``, ``episode_id`` (None when the document has none) and ``stream``, then the row's fields,
+        then the episode's ``fps`` (None when the document has none).
     """
     out: list[dict[str, Any]] = []
     for episode in episodes:
-        doc: Mapping[str, Any] = episode.model_dump() if isinstance(episode, StreamsFile) else episode
+        doc: Mapping[str, Any] = (
+            # what the file holds: fields a reader model defaults (and the file lacks) stay out
+            episode.model_dump(exclude_unset=True) if isinstance(episode, StreamsFile) else episode
+        )
         streams: Mapping[str, Iterable[Mapping[str, Any]]] = doc["streams"]
         for name, rows in streams.items():
             for row in rows:
@@ -64,7 +71,8 @@ def table_rows(episodes: Iterable[Episode]) -> list[dict[str, Any]]:
                     "episode_id": doc.get("episode_id"),
                     "stream": name,
                 }
-                line.update((k, v) for k, v in row.items() if k not in _KEY_FIELDS)
+                line.update((k, v) for k, v in row.items() if k not in _KEY_FIELDS and k != "fps")
+                line["fps"] = doc.get("fps")
                 out.append(line)
     return out
 
@@ -104,11 +112,14 @@ def append_jsonl(path: str | os.PathLike[str], episodes: Iterable[Episode]) -> P
 
 
 def csv_cell(column: str, value: Any) -> str:
-    """One CSV cell: empty for None, gripper events as ``arm:kind@frame;…``, lists joined, the rest as text."""
+    """One CSV cell: empty for None, gripper events as ``arm:kind@frame;…``, lists joined, mappings (``extra``) as
+    compact JSON, the rest as text."""
     if value is None:
         return ""
     if column == "gripper_events":
         return ";".join(f"{e['arm']}:{e['kind']}@{e['frame']}" for e in value)
+    if isinstance(value, Mapping):
+        return json.dumps(value, ensure_ascii=False, sort_keys=True, separators=(",", ":"))
     if isinstance(value, list | tuple):
         return ";".join(str(v) for v in value)
     return str(value)
@@ -118,7 +129,7 @@ def write_csv(path: str | os.PathLike[str], rows: Iterable[Mapping[str, Any]]) -
     """Write table rows as CSV (UTF-8, ``\\n`` line ends, header line first), atomically.
 
     Columns are :data:`CSV_COLUMNS` in that order; other keys are left out. Missing values and None are empty
-    cells; lists are joined with ``;`` (gripper events as ``arm:kind@frame``).
+    cells; lists are joined with ``;`` (gripper events as ``arm:kind@frame``); ``extra`` is compact JSON.
 
     Args:
         path: the ``.csv`` file.
