@@ -302,6 +302,23 @@ def test_quaternions_keep_their_sign_continuous_over_a_full_turn() -> None:
     np.testing.assert_allclose(np.abs(canonical), np.abs(quats), rtol=0, atol=EXACT)
 
 
+def test_long_episodes_go_through_in_chunks_with_continuous_quaternions(pinocchio_placement: Placement) -> None:
+    arm = ArmKinematics("g1_29dof_with_hand_rev_1_0", dataset_joints=unitree_names("left"), side="left")
+    t = np.linspace(0.0, 1.0, 10_001)[:, None]  # more frames than one chunk
+    lo, hi = np.array([arm.robot.limits(p.model) for p in arm.match.pairs]).T
+    q = lo + (hi - lo) * (0.5 + 0.45 * np.sin(2 * np.pi * (3 * t + np.arange(7) / 7)))
+    positions, quaternions = arm.poses(q)
+    assert (np.einsum("ij,ij->i", quaternions[1:], quaternions[:-1]) > 0).all() and quaternions[0, 3] >= 0
+    np.testing.assert_array_equal(positions, arm.positions(q))
+    rotations = arm.rotations(q)
+    for frame in (0, 4095, 4096, 8191, 8192, 10_000):
+        values = {p.model: float(q[frame, i]) for i, p in enumerate(arm.match.pairs)}
+        position, rotation = pinocchio_placement(arm.robot.model, values, arm.reference_frame, arm.ee_frame)
+        np.testing.assert_allclose(positions[frame], position, rtol=0, atol=EXACT)
+        np.testing.assert_allclose(rotations[frame], rotation, rtol=0, atol=EXACT)
+        np.testing.assert_allclose(rotation_of(quaternions[frame]), rotation, rtol=0, atol=EXACT)
+
+
 # ------------------------------------------------------------------------------------------ property
 G1_RIGHT = ArmKinematics("g1_29dof_with_hand_rev_1_0", dataset_joints=unitree_names("right"), side="right")
 G1_LIMITS = [G1_RIGHT.robot.limits(p.model) for p in G1_RIGHT.match.pairs]

@@ -40,6 +40,7 @@ _AXIS_OF = {"X": 0, "Y": 1, "Z": 2}
 # the two columns a rotation about axis k mixes, in the order (a, b) with e_a x e_b = e_k
 _MIXED = {0: (1, 2), 1: (2, 0), 2: (0, 1)}
 _EYE = np.eye(3)
+_CHUNK = 4096  # frames per pass through the chain
 
 
 @dataclass(frozen=True)
@@ -128,6 +129,50 @@ def _path(model: Any, joint: int) -> list[int]:
     return out[::-1]
 
 
+def _quaternions_from_columns(columns: FloatArray) -> FloatArray:
+    """Unit quaternions (x, y, z, w), of either sign, of rotations given by columns: (3, T, 3) -> (T, 4).
+
+    The 4 × 4 matrix 4·qqᵀ is linear in the rotation's entries; its row with the largest diagonal entry,
+    divided by that entry's square root, is ±2q (Shepperd's choice: never divide by a small number).
+    """
+    m = columns  # m[k, t, i] is entry (i, k) of frame t's rotation
+    n = m.shape[1]
+    outer = np.empty((n, 4, 4))
+    outer[:, 0, 0] = 1.0 + m[0, :, 0] - m[1, :, 1] - m[2, :, 2]
+    outer[:, 1, 1] = 1.0 - m[0, :, 0] + m[1, :, 1] - m[2, :, 2]
+    outer[:, 2, 2] = 1.0 - m[0, :, 0] - m[1, :, 1] + m[2, :, 2]
+    outer[:, 3, 3] = 1.0 + m[0, :, 0] + m[1, :, 1] + m[2, :, 2]
+    for (a, b), value in (
+        ((0, 1), m[1, :, 0] + m[0, :, 1]),  # 4xy = r01 + r10
+        ((0, 2), m[2, :, 0] + m[0, :, 2]),  # 4xz = r02 + r20
+        ((1, 2), m[2, :, 1] + m[1, :, 2]),  # 4yz = r12 + r21
+        ((0, 3), m[1, :, 2] - m[2, :, 1]),  # 4xw = r21 - r12
+        ((1, 3), m[2, :, 0] - m[0, :, 2]),  # 4yw = r02 - r20
+        ((2, 3), m[0, :, 1] - m[1, :, 0]),  # 4zw = r10 - r01
+    ):
+        outer[:, a, b] = outer[:, b, a] = value
+    diagonal = np.einsum("tii->ti", outer)
+    pick = np.argmax(diagonal, axis=1)
+    rows = np.take_along_axis(outer, pick[:, None, None], axis=1)[:, 0, :]
+    quaternions = rows / np.sqrt(np.take_along_axis(diagonal, pick[:, None], axis=1))
+    return np.asarray(quaternions / np.linalg.norm(quaternions, axis=1, keepdims=True), dtype=np.float64)
+
+
+def _continuous_signs(quaternions: FloatArray, *, previous: FloatArray | None = None) -> FloatArray:
+    """Flip signs so that consecutive quaternions have non-negative dot products; in place, returned.
+
+    The first follows ``previous`` (the last of an earlier chunk) or, without one, gets w >= 0.
+    """
+    if quaternions.shape[0] == 0:
+        return quaternions
+    flips = np.empty(quaternions.shape[0])
+    first_dot = float(quaternions[0] @ previous) if previous is not None else float(quaternions[0, 3])
+    flips[0] = -1.0 if first_dot < 0 else 1.0
+    flips[1:] = np.where(np.einsum("ij,ij->i", quaternions[1:], quaternions[:-1]) < 0, -1.0, 1.0)
+    quaternions *= np.cumprod(flips)[:, None]
+    return quaternions
+
+
 def quaternions_from_rotations(rotations: ArrayLike, *, continuous: bool = True) -> FloatArray:
     """Unit quaternions (x, y, z, w) of rotation matrices.
 
@@ -139,40 +184,11 @@ def quaternions_from_rotations(rotations: ArrayLike, *, continuous: bool = True)
     Returns:
         (T, 4) quaternions.
     """
-    r = np.asarray(rotations, dtype=np.float64)
-    m00, m11, m22 = r[:, 0, 0], r[:, 1, 1], r[:, 2, 2]
-    trace = m00 + m11 + m22
-    out = np.empty((r.shape[0], 4))
-    # Shepperd's method: divide by the largest of 4w², 4x², 4y², 4z² for accuracy
-    choice = np.argmax(np.stack([trace, m00, m11, m22], axis=1), axis=1)
-    for branch in range(4):
-        sel = choice == branch
-        if not sel.any():
-            continue
-        m = r[sel]
-        if branch == 0:
-            s = 2.0 * np.sqrt(1.0 + trace[sel])
-            q = (m[:, 2, 1] - m[:, 1, 2], m[:, 0, 2] - m[:, 2, 0], m[:, 1, 0] - m[:, 0, 1], 0.25 * s * s)
-        elif branch == 1:
-            s = 2.0 * np.sqrt(1.0 + m[:, 0, 0] - m[:, 1, 1] - m[:, 2, 2])
-            q = (0.25 * s * s, m[:, 0, 1] + m[:, 1, 0], m[:, 0, 2] + m[:, 2, 0], m[:, 2, 1] - m[:, 1, 2])
-        elif branch == 2:
-            s = 2.0 * np.sqrt(1.0 + m[:, 1, 1] - m[:, 0, 0] - m[:, 2, 2])
-            q = (m[:, 0, 1] + m[:, 1, 0], 0.25 * s * s, m[:, 1, 2] + m[:, 2, 1], m[:, 0, 2] - m[:, 2, 0])
-        else:
-            s = 2.0 * np.sqrt(1.0 + m[:, 2, 2] - m[:, 0, 0] - m[:, 1, 1])
-            q = (m[:, 0, 2] + m[:, 2, 0], m[:, 1, 2] + m[:, 2, 1], 0.25 * s * s, m[:, 1, 0] - m[:, 0, 1])
-        out[sel] = np.stack(q, axis=1) / s[:, None]
-    out /= np.linalg.norm(out, axis=1, keepdims=True)
-    if out.shape[0] == 0:
-        return out
-    if not continuous:
-        out[out[:, 3] < 0] *= -1.0
-        return out
-    flips = np.ones(out.shape[0])
-    flips[0] = -1.0 if out[0, 3] < 0 else 1.0
-    flips[1:] = np.where(np.einsum("ij,ij->i", out[1:], out[:-1]) < 0, -1.0, 1.0)
-    return np.asarray(out * np.cumprod(flips)[:, None], dtype=np.float64)
+    quaternions = _quaternions_from_columns(np.transpose(np.asarray(rotations, dtype=np.float64), (2, 0, 1)))
+    if continuous:
+        return _continuous_signs(quaternions)
+    quaternions[quaternions[:, 3] < 0] *= -1.0
+    return quaternions
 
 
 class ArmKinematics:
@@ -343,13 +359,34 @@ class ArmKinematics:
             columns = np.tensordot(step.after.rotation, columns, axes=(0, 0))
         return positions, columns
 
-    def _frames(self, values: FloatArray) -> tuple[FloatArray, FloatArray]:
+    def _chunk(self, values: FloatArray) -> tuple[FloatArray, FloatArray]:
         positions, columns = self._evaluate(self._ee, values)
         if self._ref.steps:  # a driven joint moves the reference frame too: express the chain in it
             ref_positions, ref_columns = self._evaluate(self._ref, values)
             positions = np.einsum("itm,tm->ti", ref_columns, positions - ref_positions)
             columns = np.einsum("itm,jtm->jti", ref_columns, columns)
         return positions, columns
+
+    def _frames(self, values: FloatArray, *, quaternions: bool) -> tuple[FloatArray, FloatArray]:
+        """Positions (T, 3) and either sign-continuous quaternions (T, 4) or rotations (T, 3, 3).
+
+        Frames go through the chain in chunks of ``_CHUNK``: the running arrays of a chunk stay in the CPU
+        cache, which is what bounds the speed (measured by bench/kinematics.py).
+        """
+        n = values.shape[0]
+        positions = np.empty((n, 3))
+        orientations = np.empty((n, 4) if quaternions else (n, 3, 3))
+        previous: FloatArray | None = None
+        for start in range(0, n, _CHUNK):
+            stop = min(start + _CHUNK, n)
+            positions[start:stop], columns = self._chunk(values[start:stop])
+            if quaternions:
+                chunk = _continuous_signs(_quaternions_from_columns(columns), previous=previous)
+                orientations[start:stop] = chunk
+                previous = chunk[-1]
+            else:
+                orientations[start:stop] = np.transpose(columns, (1, 2, 0))
+        return positions, orientations
 
     def positions(self, q: ArrayLike) -> FloatArray:
         """End-effector positions in the reference frame.
@@ -360,20 +397,23 @@ class ArmKinematics:
         Returns:
             (T, 3) positions, m.
         """
-        return self._frames(self._values(q))[0]
+        values = self._values(q)
+        positions = np.empty((values.shape[0], 3))
+        for start in range(0, values.shape[0], _CHUNK):
+            positions[start : start + _CHUNK] = self._chunk(values[start : start + _CHUNK])[0]
+        return positions
 
     def rotations(self, q: ArrayLike) -> FloatArray:
         """End-effector rotation matrices in the reference frame: (T, 3, 3) for (T, k) joint positions (rad)."""
-        return np.transpose(self._frames(self._values(q))[1], (1, 2, 0))
+        return self._frames(self._values(q), quaternions=False)[1]
 
     def orientations(self, q: ArrayLike) -> FloatArray:
         """End-effector orientations in the reference frame: (T, 4) quaternions x, y, z, w, sign-continuous."""
-        return quaternions_from_rotations(self.rotations(q))
+        return self._frames(self._values(q), quaternions=True)[1]
 
     def poses(self, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Positions (T, 3) m and orientations (T, 4) x, y, z, w of the end effector, from (T, k) q (rad)."""
-        positions, columns = self._frames(self._values(q))
-        return positions, quaternions_from_rotations(np.transpose(columns, (1, 2, 0)))
+        return self._frames(self._values(q), quaternions=True)
 
     # ------------------------------------------------------------------------------------------ reference
     def configuration(self, row: ArrayLike) -> FloatArray:
