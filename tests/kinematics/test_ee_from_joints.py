@@ -40,7 +40,7 @@ def test_g1_arms_fill_the_episode_fields_and_say_where_they_came_from() -> None:
     np.testing.assert_array_equal(fields["left_ee"], direct.positions(left_q))
     assert fields["left_ee"][:, 1].mean() > 0 > fields["right_ee"][:, 1].mean()  # y points to the robot's left
     provenance = poses.arms["right"].provenance
-    assert provenance["robot"] == "g1_29dof_with_hand_rev_1_0"
+    assert (provenance["robot"], provenance["source"]) == ("g1_29dof_with_hand_rev_1_0", "example-robot-data")
     assert (provenance["reference_frame"], provenance["ee_frame"]) == ("torso_link", "right_hand_palm_link")
     assert provenance["joints"] == {
         f"kRight{j}": f"right_{n}_joint"

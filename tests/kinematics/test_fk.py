@@ -107,6 +107,19 @@ def test_so_arm_matches_pinocchio(robot: str, ee: str, reference: str, pinocchio
     assert_matches_pinocchio(arm, random_within_limits(arm, 60, seed=5), pinocchio_placement)
 
 
+def test_the_provenance_names_the_model_the_frames_and_the_joints() -> None:
+    arm = ArmKinematics("so101", dataset_joints=[f"{j}.pos" for j in SO], side="right")
+    assert arm.describe() == {
+        "robot": "so101",
+        "source": "example-robot-data",
+        "reference_frame": "base_link",
+        "ee_frame": "gripper_frame_link",
+        "joints": {f"{j}.pos": j for j in SO},
+        "chain": ["shoulder_pan", "shoulder_lift", "elbow_flex", "wrist_flex", "wrist_roll"],
+        "held": {},
+    }
+
+
 def test_the_pinocchio_loop_gives_the_same_poses() -> None:
     arm = ArmKinematics("so101", dataset_joints=[f"{j}.pos" for j in SO])
     q = random_within_limits(arm, 25, seed=6)
@@ -207,6 +220,7 @@ def test_a_planar_arm_has_the_positions_of_its_geometry(tmp_path: Path) -> None:
         write(tmp_path, "planar.urdf", PLANAR), dataset_joints=["shoulder_pan.pos", "elbow_flex.pos"], ee_frame="tip"
     )
     assert arm.reference_frame == "base"  # the root link when the robot has no defaults
+    assert arm.describe()["source"] == str(tmp_path / "planar.urdf")
     assert [(p.model, p.how) for p in arm.match.pairs] == [("Rotation", "synonym"), ("Elbow", "synonym")]
     q = np.array([[0.0, 0.0], [np.pi / 2, 0.0], [np.pi / 2, -np.pi / 2], [np.pi, np.pi / 2]])
     np.testing.assert_allclose(

@@ -456,10 +456,14 @@ class ArmKinematics:
         return positions, rotations
 
     def describe(self) -> dict[str, object]:
-        """What ``phases.json`` records for an ``arm_signal: "fk"`` arm: the model, the frames, the joints."""
+        """What ``phases.json`` records for an ``arm_signal: "fk"`` arm: the model, the frames, the joints.
+
+        ``source`` is ``example-robot-data`` for a built-in description, else the file it was read from;
+        ``held`` gives the chain joints the dataset does not drive and the value they were held at.
+        """
         return {
             "robot": self.robot.name,
-            "description": str(self.robot.path),
+            "source": "example-robot-data" if self.robot.builtin else str(self.robot.path),
             "reference_frame": self.reference_frame,
             "ee_frame": self.ee_frame,
             "joints": self.match.as_dict(),

@@ -45,12 +45,14 @@ class RobotModel:
         path: the description file it was read from.
         model: the ``pinocchio.Model``.
         defaults: the arms' frames of a built-in description, where known.
+        builtin: whether it is one of the built-in descriptions (example-robot-data).
     """
 
     name: str
     path: Path
     model: Any
     defaults: ArmDefaults | None = None
+    builtin: bool = False
     _frame_ids: dict[str, int] = field(default_factory=dict, init=False, repr=False)
 
     @property
@@ -149,7 +151,7 @@ def load_robot(robot: str | Path) -> RobotModel:
     pin = import_pinocchio()
     text = str(robot)
     is_path = isinstance(robot, Path) or text.lower().endswith((".urdf", *_MJCF_SUFFIXES))
-    defaults = None
+    defaults, builtin = None, not is_path
     if is_path:
         path = Path(text).expanduser()
         if not path.is_file():
@@ -165,4 +167,4 @@ def load_robot(robot: str | Path) -> RobotModel:
             model = pin.buildModelFromUrdf(str(path))
     except (RuntimeError, ValueError) as exc:
         raise KinematicsError(f"pinocchio cannot read the robot description {str(path)!r}: {exc}") from exc
-    return RobotModel(name=name, path=path, model=model, defaults=defaults)
+    return RobotModel(name=name, path=path, model=model, defaults=defaults, builtin=builtin)
