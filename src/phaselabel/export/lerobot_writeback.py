@@ -62,6 +62,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import inspect
 import json
 import logging
 import os
@@ -732,7 +733,13 @@ def _convert_to_v30(parent: Path, name: str) -> None:
             f"cannot import LeRobot's converter {_CONVERTER} ({exc}); pip install 'lerobot>=0.4'"
         ) from exc
     keep = {path: (parent / name / path).read_bytes() for path in SUBTASK_TABLES.values()}
-    converter.convert_dataset(repo_id=name, root=str(parent), push_to_hub=False)
+    # lerobot 0.4.x takes the folder holding the dataset (``root / repo_id``); later releases take the
+    # dataset folder itself (``Path(root)``)
+    try:
+        joins = "/ repo_id" in inspect.getsource(converter.convert_dataset)
+    except (OSError, TypeError):
+        joins = True
+    converter.convert_dataset(repo_id=name, root=str(parent if joins else parent / name), push_to_hub=False)
     shutil.rmtree(parent / f"{name}_old", ignore_errors=True)
     for path, data in keep.items():  # the converter rebuilds meta/ without the subtask tables
         (parent / name / path).write_bytes(data)
