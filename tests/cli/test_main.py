@@ -12,7 +12,19 @@ import pytest
 import phaselabel
 from phaselabel.cli import build_parser, main
 
-COMMANDS = ("segment", "reason", "label", "demo", "review", "review-export", "stability", "review-stats", "compare")
+COMMANDS = (
+    "segment",
+    "reason",
+    "label",
+    "demo",
+    "review",
+    "review-export",
+    "stability",
+    "review-stats",
+    "compare",
+    "export",
+    "import",
+)
 SRC = Path(phaselabel.__file__).parent
 CLI = SRC / "cli"
 
