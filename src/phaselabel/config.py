@@ -19,6 +19,7 @@ __all__ = [
     "FramesConfig",
     "KinematicReasonerConfig",
     "LabelConfig",
+    "PossessionConfig",
     "ReasonConfig",
     "SegmentConfig",
     "frames",
@@ -35,6 +36,12 @@ def odd_frames(seconds: float, fps: float, *, minimum: int = 3) -> int:
     """Like :func:`frames` but rounded up to an odd count (filter windows need a centre)."""
     n = frames(seconds, fps, minimum=minimum)
     return n if n % 2 == 1 else n + 1
+
+
+def _plain(value: object) -> object:
+    """A nested config as its ``to_dict()``, any other value unchanged."""
+    to_dict = getattr(value, "to_dict", None)
+    return to_dict() if callable(to_dict) else value
 
 
 def _check_positive(obj: object, *names: str, allow_zero: bool = False) -> None:
@@ -68,6 +75,64 @@ class EpisodeConfig:
 
 
 @dataclass(frozen=True, kw_only=True)
+class PossessionConfig:
+    """Whether an arm holds something (design §2.3): how a close is judged from command and measured state.
+
+    A close is judged once its closing ramp has ended and ``settle_s`` has passed, on the median of the
+    ``judge_window_s`` after that (both cut at the next event). All closures are normalised like the
+    command (0 = closed … 1 = open).
+
+    Attributes:
+        blocked_margin: the close ended blocked (on an object) when the measured closure stays at least this
+            far more open than the command, normalised units, in (0, 1).
+        fully_closed_below: a parallel gripper whose measured closure is at or below this closed on nothing,
+            normalised units, in [0, 1).
+        aperture_margin: a parallel gripper that stopped above ``fully_closed_below`` and at least this far
+            more open than the command (but less than ``blocked_margin``) stopped on something thin (aperture
+            evidence); one that reached its command is empty, whatever the command (a partial close on
+            nothing), normalised units, in [0, ``blocked_margin``].
+        settle_s: after the command's closing ramp ends, the measured closure is given this long to catch
+            up before it is judged, seconds.
+        judge_window_s: the judged closure is the median over this long, seconds (> 0).
+        approach_window_s: a close that ends on nothing is a missed grasp when the hand opened for it or the
+            arm moved by itself within this long before it (the withdrawal after a release, its first run
+            of motion, does not count); otherwise the hand (or gripper) is relaxing, seconds.
+        regrasp_within_s: an open while holding, followed within this long by a close that ends on
+            something, loosens the grip for a regrasp: the hold goes on, seconds.
+        state_range_tolerance: the measured state is compared with the command only when every value lies
+            within ``[-tol, 1 + tol]`` (it was normalised with known ends), normalised units.
+    """
+
+    blocked_margin: float = 0.1
+    fully_closed_below: float = 0.05
+    aperture_margin: float = 0.02
+    settle_s: float = 0.5
+    judge_window_s: float = 0.3
+    approach_window_s: float = 1.0
+    regrasp_within_s: float = 1.0
+    state_range_tolerance: float = 0.05
+
+    def __post_init__(self) -> None:
+        _check_positive(self, "judge_window_s")
+        _check_positive(self, "settle_s", "approach_window_s", "regrasp_within_s", allow_zero=True)
+        _check_positive(self, "state_range_tolerance", allow_zero=True)
+        if not (isinstance(self.blocked_margin, (int, float)) and 0 < self.blocked_margin < 1):
+            raise ConfigError(f"PossessionConfig.blocked_margin must be in (0, 1), got {self.blocked_margin!r}")
+        if not (isinstance(self.fully_closed_below, (int, float)) and 0 <= self.fully_closed_below < 1):
+            raise ConfigError(f"PossessionConfig.fully_closed_below must be in [0, 1), got {self.fully_closed_below!r}")
+        margin = self.aperture_margin
+        if not (isinstance(margin, (int, float)) and 0 <= margin <= self.blocked_margin):
+            raise ConfigError(
+                f"PossessionConfig.aperture_margin must be in [0, blocked_margin ({self.blocked_margin!r})], "
+                f"got {margin!r}"
+            )
+
+    def to_dict(self) -> dict[str, object]:
+        """All fields as a plain dict (for provenance in output files)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+@dataclass(frozen=True, kw_only=True)
 class SegmentConfig:
     """Kinematic segmentation (design §2).
 
@@ -97,6 +162,7 @@ class SegmentConfig:
         gripper_onset_tolerance: a closing/opening run starts at the first frame after the command
             last lay within this of its previous extreme (normalised units); absorbs plateau tremor.
         min_phase_s: minimum phase duration after shaping, seconds.
+        possession: how each close is judged (on an object or not) for the possession tracks (design §2.3).
     """
 
     sg_window_s: float = 0.6
@@ -116,6 +182,7 @@ class SegmentConfig:
     gripper_deadband: float = 1e-3
     gripper_onset_tolerance: float = 0.05
     min_phase_s: float = 1.0
+    possession: PossessionConfig = field(default_factory=PossessionConfig)
 
     def __post_init__(self) -> None:
         _check_positive(
@@ -147,10 +214,14 @@ class SegmentConfig:
                 f"SegmentConfig.gripper_deadband ({self.gripper_deadband!r}) must be smaller than "
                 f"gripper_min_change ({self.gripper_min_change!r})"
             )
+        if not isinstance(self.possession, PossessionConfig):
+            raise ConfigError(
+                f"SegmentConfig.possession must be a PossessionConfig, got {type(self.possession).__name__}"
+            )
 
     def to_dict(self) -> dict[str, object]:
-        """All fields as a plain dict (for provenance in output files)."""
-        return {f.name: getattr(self, f.name) for f in fields(self)}
+        """All fields as a plain dict (for provenance in output files); nested configs as dicts too."""
+        return {f.name: _plain(getattr(self, f.name)) for f in fields(self)}
 
 
 @dataclass(frozen=True, kw_only=True)

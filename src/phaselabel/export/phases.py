@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Literal
 
@@ -12,16 +13,22 @@ from phaselabel._shared.atomic import atomic_write_json
 from phaselabel._shared.runs import true_runs
 from phaselabel._version import __version__
 from phaselabel.export.document import read_document
+from phaselabel.segment.gripper import CloseEvidence, EventRole, HoldEvidence
 from phaselabel.segment.pipeline import Segmentation
+from phaselabel.segment.possession import PossessionTrack, Sources
 
 __all__ = [
     "PHASES_SCHEMA_VERSION",
     "EventRecord",
+    "HoldRecord",
     "PhaseRecord",
     "PhaseSpan",
     "PhasesFile",
+    "PossessionSourceRecord",
     "activity_runs",
+    "hold_records",
     "phases_document",
+    "possession_sources",
     "read_phases",
     "write_phases",
 ]
@@ -31,13 +38,39 @@ PHASES_SCHEMA_VERSION = 1
 
 
 class EventRecord(BaseModel):
-    """A gripper event: arm, kind, frame and time (seconds)."""
+    """A gripper event: arm, kind, frame and time (seconds); ``role`` and ``evidence`` once classified (design §2.3)."""
 
     model_config = ConfigDict(extra="allow")
     arm: Literal["left", "right"]
     kind: Literal["close", "open"]
     frame: int = Field(ge=0)
     t_s: float
+    role: EventRole | None = None
+    evidence: CloseEvidence | None = None
+
+
+class HoldRecord(BaseModel):
+    """One interval in which an arm holds something, ``[start_frame, end_frame)``, with its evidence.
+
+    ``object`` is the held object's name as the arm's rows give it (``streams.json``; None in ``phases.json``).
+    """
+
+    model_config = ConfigDict(extra="allow")
+    start_frame: int = Field(ge=0)
+    end_frame: int = Field(ge=1)
+    start_s: float
+    end_s: float
+    evidence: HoldEvidence
+    object: str | None = None
+
+
+class PossessionSourceRecord(BaseModel):
+    """What one arm's possession track was inferred from: the effector, the signals used, notes in words."""
+
+    model_config = ConfigDict(extra="allow")
+    effector: Literal["gripper", "hand"]
+    sources: Sources
+    notes: list[str]
 
 
 class PhaseSpan(BaseModel):
@@ -69,6 +102,32 @@ class PhasesFile(BaseModel):
     n_frames: int
     phases: list[PhaseRecord]
     events: list[EventRecord]
+    possession: dict[str, list[HoldRecord]] = Field(default_factory=dict)
+    possession_sources: dict[str, PossessionSourceRecord] = Field(default_factory=dict)
+
+
+def hold_records(track: PossessionTrack, objects: Sequence[str | None] | None = None) -> list[dict[str, object]]:
+    """The JSON records of a track's holds (:class:`HoldRecord`), each with its object (None unless given)."""
+    names = list(objects) if objects is not None else [None] * len(track.holds)
+    return [
+        HoldRecord(
+            start_frame=h.start_frame,
+            end_frame=h.end_frame,
+            start_s=round(h.start_s, 6),
+            end_s=round(h.end_s, 6),
+            evidence=h.evidence,
+            object=name,
+        ).model_dump()
+        for h, name in zip(track.holds, names, strict=True)
+    ]
+
+
+def possession_sources(tracks: Mapping[str, PossessionTrack]) -> dict[str, dict[str, object]]:
+    """Per arm, the JSON record of what its track was inferred from (:class:`PossessionSourceRecord`)."""
+    return {
+        arm: PossessionSourceRecord(effector=t.effector, sources=t.sources, notes=list(t.notes)).model_dump()
+        for arm, t in tracks.items()
+    }
 
 
 def activity_runs(seg: Segmentation) -> dict[str, list[list[int]]]:
@@ -100,6 +159,8 @@ def phases_document(seg: Segmentation, *, extra: dict[str, object] | None = None
         "arm_signal": seg.arm_signal,
         "phases": [p.to_dict() for p in seg.phases],
         "events": [e.to_dict() for e in seg.events],
+        "possession": {arm: hold_records(track) for arm, track in seg.possession.items()},
+        "possession_sources": possession_sources(seg.possession),
         "activity": activity_runs(seg),
         "segment_config": seg.config.to_dict(),
         "generator": f"phaselabel {__version__}",

@@ -1,4 +1,9 @@
-"""Gripper close/open events from the normalised command (design §2.3)."""
+"""Gripper close/open events from the normalised command (design §2.3).
+
+An event found here has no ``role`` yet; :mod:`phaselabel.segment.possession` classifies it (grasp,
+release, pre-grasp opening, missed grasp, …) from the gripper's evidence, and the segmentation carries
+the classified events from then on.
+"""
 
 from __future__ import annotations
 
@@ -8,7 +13,19 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["GripperEvent", "gripper_events"]
+__all__ = ["CloseEvidence", "EventRole", "GripperEvent", "HoldEvidence", "gripper_events"]
+
+#: What a classified event is to the arm's possession (design §2.3): ``grasp`` (a close that starts a hold),
+#: ``missed_grasp`` (a close on nothing after an approach), ``relax`` (a close on nothing with no approach
+#: before it), ``release`` (an open that ends a hold), ``pre_grasp`` (an open with nothing held), ``regrasp``
+#: (an open while holding that a close on the object soon follows, and that close: the hold goes on).
+EventRole = Literal["grasp", "missed_grasp", "relax", "release", "pre_grasp", "regrasp"]
+#: What a hold rests on: ``blocked`` (measured closure stopped short of the command), ``aperture`` (a
+#: parallel gripper stopped before fully closed), ``command-only`` / ``state-only`` (only one recorded).
+HoldEvidence = Literal["blocked", "aperture", "command-only", "state-only"]
+#: What the judgement of a close rests on: a hold's evidence, or ``unblocked`` (the measured closure
+#: reached the command, and a parallel gripper closed fully).
+CloseEvidence = Literal["blocked", "aperture", "unblocked", "command-only", "state-only"]
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -20,16 +37,24 @@ class GripperEvent:
         kind: ``"close"`` (command decreasing towards 0) or ``"open"``.
         frame: first frame of the closing/opening run.
         t_s: time of that frame, seconds.
+        role: what the event is to the arm's possession, once classified (None: not classified).
+        evidence: for a classified close, what its judgement rests on (None for opens and unclassified events).
     """
 
     arm: Literal["left", "right"]
     kind: Literal["close", "open"]
     frame: int
     t_s: float
+    role: EventRole | None = None
+    evidence: CloseEvidence | None = None
 
     def to_dict(self) -> dict[str, object]:
-        """JSON-ready dict with the design §7 keys."""
-        return {"arm": self.arm, "kind": self.kind, "frame": self.frame, "t_s": round(self.t_s, 6)}
+        """JSON-ready dict with the design §7 keys, plus ``role`` and ``evidence`` (null for opens) once classified."""
+        out: dict[str, object] = {"arm": self.arm, "kind": self.kind, "frame": self.frame, "t_s": round(self.t_s, 6)}
+        if self.role is not None:
+            out["role"] = self.role
+            out["evidence"] = self.evidence
+        return out
 
 
 def gripper_events(

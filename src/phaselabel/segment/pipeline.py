@@ -15,6 +15,7 @@ from phaselabel.config import SegmentConfig, frames
 from phaselabel.episode import ARMS, Episode
 from phaselabel.segment.combine import ArmState, PhaseLabel, RawPhase, combine_streams
 from phaselabel.segment.gripper import GripperEvent, gripper_events
+from phaselabel.segment.possession import PossessionTrack, comparable_state, possession_track
 from phaselabel.segment.shape import shape_phases
 from phaselabel.segment.signed import (
     SignalSegmentation,
@@ -117,7 +118,7 @@ class Segmentation:
     Attributes:
         episode_id, episode_index, fps, timestamps: copied from the episode.
         phases: the shaped phases P.
-        events: every gripper event, sorted by frame.
+        events: every gripper event, sorted by frame, classified by the possession tracks (``role`` set).
         initial_phases: phases before duration-aware shaping.
         arms: per arm, its signed segmentation (end-effector or joints).
         arm_signal: per arm, ``"ee"`` or ``"joints"``: which signal was segmented.
@@ -125,6 +126,8 @@ class Segmentation:
         base: the base's signed segmentation, or ``None`` without a base.
         torso: torso speed, activity and the torso-only mask.
         config: the settings used.
+        possession: per arm (``left``, ``right``), what it holds when (design §2.3); every user of
+            "holding" reads it.
     """
 
     episode_id: str
@@ -140,6 +143,7 @@ class Segmentation:
     base: SignalSegmentation | None
     torso: TorsoSegmentation
     config: SegmentConfig
+    possession: dict[str, PossessionTrack] = field(default_factory=dict)
 
     @property
     def n_frames(self) -> int:
@@ -311,6 +315,45 @@ def _segment_base(episode: Episode, cfg: SegmentConfig) -> SignalSegmentation | 
     return None
 
 
+def _possession(episode: Episode, arm_active: dict[str, BoolArray], cfg: SegmentConfig) -> dict[str, PossessionTrack]:
+    """Per arm, the gripper events and the possession track they are classified by (design §2.3).
+
+    The events come from the command; an arm with only a measured state that reads as a normalised
+    closure gets them from the state.
+    """
+    ts, fps = episode.timestamps, episode.fps
+    out: dict[str, PossessionTrack] = {}
+    for arm in ARMS:
+        command = episode.gripper(arm)
+        state = episode.left_gripper_state if arm == "left" else episode.right_gripper_state
+        signal = command if command is not None else comparable_state(None, state, config=cfg.possession)[0]
+        found = (
+            []
+            if signal is None
+            else gripper_events(
+                signal,
+                ts,
+                arm=arm,
+                min_change=cfg.gripper_min_change,
+                deadband=cfg.gripper_deadband,
+                onset_tolerance=cfg.gripper_onset_tolerance,
+            )
+        )
+        out[arm] = possession_track(
+            found,
+            ts,
+            fps,
+            arm=arm,
+            moving=arm_active[arm],
+            command=command,
+            state=state,
+            effector=episode.left_effector if arm == "left" else episode.right_effector,
+            ramp_tolerance=cfg.gripper_onset_tolerance,
+            config=cfg.possession,
+        )
+    return out
+
+
 def segment_episode(episode: Episode, config: SegmentConfig | None = None) -> Segmentation:
     """Kinematic segmentation of one episode into dense, exclusive, event-preserving phases.
 
@@ -351,19 +394,8 @@ def segment_episode(episode: Episode, config: SegmentConfig | None = None) -> Se
     arm_active: dict[str, BoolArray] = {
         a: remove_torso_carried(arms[a].mask, torso.torso_only, frag) if a in arms else none for a in ARMS
     }
-    events: list[GripperEvent] = []
-    for arm in ARMS:
-        g = episode.gripper(arm)
-        if g is not None:
-            events += gripper_events(
-                g,
-                ts,
-                arm=arm,
-                min_change=cfg.gripper_min_change,
-                deadband=cfg.gripper_deadband,
-                onset_tolerance=cfg.gripper_onset_tolerance,
-            )
-    events.sort(key=lambda e: (e.frame, e.arm))
+    possession = _possession(episode, arm_active, cfg)
+    events = sorted((e for track in possession.values() for e in track.events), key=lambda e: (e.frame, e.arm))
     nav = base.mask if base is not None else none
     initial, shaped = build_phases(
         left=arm_active["left"],
@@ -391,4 +423,5 @@ def segment_episode(episode: Episode, config: SegmentConfig | None = None) -> Se
         base=base,
         torso=torso,
         config=cfg,
+        possession=possession,
     )
