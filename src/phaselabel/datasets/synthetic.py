@@ -600,10 +600,11 @@ class _ArmTrack:
 class _Script:
     """Continuous-time script of one episode, written by the scenario builders.
 
-    ``rng`` draws everything the parallel-gripper script has always drawn; ``effector_rng`` draws
-    what only hands do (pre-shapes, releases to a partial opening, the relax) and the moves of
-    :data:`POSSESSION_SCENARIOS` that no suite scenario makes (reopening after a missed grasp,
-    regrasps). A scenario with hands therefore moves its arms exactly as with grippers.
+    ``rng`` draws everything the parallel-gripper script has always drawn, and the timing of a
+    regrasp; ``effector_rng`` draws what only hands do (pre-shapes, releases to a partial opening,
+    the relax), the reopening of a gripper inside the reach after a missed grasp, and how far a
+    regrasp opens. None of these moves an arm or shifts a later action, so a scenario with hands
+    moves its arms exactly as with grippers.
     """
 
     def __init__(
@@ -945,7 +946,9 @@ class _Script:
     def regrasp(self, arm: Arm, t: float) -> float:
         """Loosen the grip on the held object (open until clear of it) and close on it again; returns the end, s.
 
-        The hold goes on throughout (no label changes): both ramps are ``regrasp`` events.
+        The hold goes on throughout (no label changes): both ramps are ``regrasp`` events. Its timing
+        comes from the script stream (grippers and hands regrasp at the same times), only the opening
+        from the effector stream.
         """
         track = self.arms[arm]
         width_mm = track.contacts[-1][2]
@@ -954,9 +957,9 @@ class _Script:
             loosen = _hand_contact(width_mm) + _HAND_FINGER_SPREAD + self.eu(0.08, 0.14)
         else:
             loosen = min(1.0, width_mm / _GRIPPER_MAX_MM + self.eu(0.10, 0.20))
-        _, end = self.ramp(arm, t, loosen, role="regrasp", duration_s=self.eu(*_HAND_RAMP_S))
-        _, end = self.ramp(arm, end + self.eu(0.2, 0.5), closed, role="regrasp", duration_s=self.eu(*_HAND_RAMP_S))
-        ready = end + self.eu(0.2, 0.5)
+        _, end = self.ramp(arm, t, loosen, role="regrasp", duration_s=self.u(*_HAND_RAMP_S))
+        _, end = self.ramp(arm, end + self.u(0.2, 0.5), closed, role="regrasp", duration_s=self.u(*_HAND_RAMP_S))
+        ready = end + self.u(0.2, 0.5)
         self._occupy(arm, ready)
         return ready
 
