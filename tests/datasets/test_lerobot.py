@@ -9,6 +9,7 @@ pandas index.
 from __future__ import annotations
 
 import json
+import logging
 import math
 import os
 from collections.abc import Callable, Sequence
@@ -24,9 +25,12 @@ from phaselabel.config import EpisodeConfig
 from phaselabel.datasets.behavior import load_annotation_file, open_behavior1k, parse_annotations
 from phaselabel.datasets.galaxea import open_galaxea
 from phaselabel.datasets.lerobot import SUPPORTED_VERSIONS, LeRobotDataset, open_lerobot
+from phaselabel.datasets.lerobot_meta import near_path
 from phaselabel.datasets.mapping import builtin_profile, load_mapping, parse_mapping
 from phaselabel.errors import ConfigError, DatasetError, EpisodeError
+from phaselabel.export.episode import phases_extra
 from phaselabel.segment.pipeline import segment_episode
+from support.named_datasets import write_dataset
 
 SO_NAMES = [
     "shoulder_pan.pos",
@@ -907,3 +911,175 @@ def test_so101_segment_events_alternate() -> None:
         events = segment_episode(ds.load(episode)).events
         assert [e.kind for e in events] == ["open", "close", "open", "close"]
         assert all(e.arm == "right" for e in events)
+
+
+# ---------------------------------------------------------------------- optional parts stay optional
+def _galaxea_v3(root: Path, *, n_episodes: int = 2, t: int = 40, videos: dict[int, list[str]] | None = None) -> Path:
+    """A LeRobot v3.0 dataset in the Galaxea layout without ``coarse_task_index`` (a real published variant)."""
+    f64 = "float64"
+    features = {
+        "observation.state.left_arm": _feature(f64, [6]),
+        "observation.state.right_arm": _feature(f64, [6]),
+        "observation.state.left_ee_pose": _feature(f64, [7]),
+        "observation.state.right_ee_pose": _feature(f64, [7]),
+        "observation.state.left_gripper": _feature(f64, [1]),
+        "observation.state.right_gripper": _feature(f64, [1]),
+        "action.left_gripper": _feature(f64, [1]),
+        "action.right_gripper": _feature(f64, [1]),
+        "observation.images.head_rgb": _video_feature(720, 1280, 15.0),
+    }
+    episodes = []
+    for _ in range(n_episodes):
+        pose = np.tile([0.3, 0.2, 0.9, 0.0, 0.0, 0.0, 1.0], (t, 1))
+        pose[:, 0] = _ramp(t, 5, 30, 0.3, 0.6)
+        episodes.append(
+            {
+                "observation.state.left_arm": np.zeros((t, 6)),
+                "observation.state.right_arm": np.zeros((t, 6)),
+                "observation.state.left_ee_pose": pose,
+                "observation.state.right_ee_pose": pose,
+                "observation.state.left_gripper": np.full(t, 80.0),
+                "observation.state.right_gripper": np.full(t, 80.0),
+                "action.left_gripper": _ramp(t, 20, 25, 100.0, 0.0),
+                "action.right_gripper": np.full(t, 100.0),
+            }
+        )
+    return write_dataset(root, features=features, episodes=episodes, version="v3.0", fps=15.0, videos=videos)
+
+
+def _warnings(caplog: pytest.LogCaptureFixture, text: str) -> list[str]:
+    return [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING and text in r.getMessage()]
+
+
+def test_galaxea_v3_without_coarse_task_index_loads_every_episode(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    root = _galaxea_v3(tmp_path / "gv3", n_episodes=3)
+    ds = open_lerobot(root, profile="galaxea")  # the built-in profile asks for coarse_task_index, base and torso
+    with caplog.at_level(logging.INFO):
+        episodes = [ds.load(i) for i in ds.indices()]
+    assert [ep.n_frames for ep in episodes] == [40, 40, 40]
+    ep = episodes[0]
+    assert ep.left_ee is not None and ep.left_gripper is not None and ep.task == "pick up the cup"
+    assert [r.level for r in ep.reference] == ["subtask"]  # task_index is there, coarse_task_index is not
+    assert ep.repairs == (
+        "base_velocity: column observation.state.chassis.velocities / action.chassis.velocities absent; not loaded",
+        "torso: column observation.state.torso absent; not loaded",
+        "reference task: column coarse_task_index absent; not read",
+    )
+    assert ep.base_velocity is None and ep.torso is None
+    assert len(_warnings(caplog, "coarse_task_index")) == 1  # once per dataset, not once per episode
+    assert len(_warnings(caplog, "base_velocity")) == 1 and _warnings(caplog, "torso") == []  # torso is optional
+    assert (
+        "reference task: column 'coarse_task_index' is not in the data (e.g. data/chunk-000/file-000.parquet); "
+        "episodes without it load without these annotations" in ds.notes
+    )
+    assert phases_extra("gv3", ep)["repairs"] == list(ep.repairs)  # what phases.json records
+
+
+def test_galaxea_v3_guessed_profile_leaves_the_absent_reference_out(tmp_path: Path) -> None:
+    ds = open_lerobot(_galaxea_v3(tmp_path / "gv3"))
+    assert ds.mapping.origin == "guessed: profile galaxea"
+    assert [r.column for r in ds.mapping.reference] == ["task_index"]
+    assert "reference task: column coarse_task_index not in the dataset; not mapped" in ds.notes
+    assert ds.load(1).n_frames == 40
+
+
+def test_absent_gripper_state_torso_and_base_are_notes_but_an_absent_arm_is_an_error(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    root = make_galaxea(tmp_path / "g", lengths=(60, 60))
+    absent = {
+        "left_arm_q": {"column": "observation.state.left_arm"},
+        "left_gripper": {"column": "action.left_gripper", "closed": 0.0, "open": 100.0},
+        "left_gripper_state": {"column": "observation.state.left_gripper_position"},
+        "right_gripper": {"column": "action.right_gripper"},
+        "torso": {"column": "observation.state.waist"},
+        "base_velocity": {"column": "observation.base_velocity"},
+        "cameras": {"head": "observation.images.front"},
+    }
+    ds = open_lerobot(root, mapping=parse_mapping(absent, origin="absent.toml"))
+    with caplog.at_level(logging.INFO):
+        ep0, ep1 = ds.load(0), ds.load(1)
+    assert ep0.left_arm_q is not None and ep0.left_gripper is not None and ep0.left_gripper_state is None
+    assert ep0.right_gripper is None  # the right arm has no motion signal: its gripper is left out
+    assert ep0.torso is None and ep0.base_velocity is None and ep0.cameras == {}
+    assert (
+        ep1.repairs
+        == ep0.repairs
+        == (
+            "left_gripper_state: column observation.state.left_gripper_position absent; not loaded",
+            "base_velocity: column observation.base_velocity absent; not loaded",
+            "torso: column observation.state.waist absent; not loaded",
+            "right_gripper: not loaded, the right arm has no motion signal in this episode",
+        )
+    )
+    for stream in ("left_gripper_state", "torso", "base_velocity"):
+        assert len(_warnings(caplog, f"{stream}: column")) == 1
+    assert "camera head: observation.images.front is not a video feature of this dataset; not used" in ds.notes
+    missing_arm = parse_mapping({"left_ee": {"column": "observation.state.left_hand_pose"}}, origin="arm.toml")
+    with pytest.raises(DatasetError, match=r"left_ee: column 'observation\.state\.left_hand_pose' not in"):
+        open_lerobot(root, mapping=missing_arm).load(0)
+
+
+def test_a_missing_video_is_a_warning_once_and_a_note(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    root = make_galaxea(tmp_path / "g", lengths=(30, 30, 30), videos=(0,))
+    ds = open_galaxea(root)
+    with caplog.at_level(logging.WARNING):
+        eps = [ds.load(i) for i in ds.indices()]
+    assert set(eps[0].cameras) == {"head", "left_wrist"} and eps[1].cameras == {} and eps[2].cameras == {}
+    assert eps[1].repairs == (
+        "camera head: video videos/chunk-000/observation.images.head_rgb/episode_000001.mp4 missing; not used",
+        "camera left_wrist: video videos/chunk-000/observation.images.left_wrist_rgb/episode_000001.mp4 missing; "
+        "not used",
+    )
+    assert len(_warnings(caplog, "camera head")) == 1 and len(_warnings(caplog, "camera left_wrist")) == 1
+
+
+@pytest.mark.parametrize(("version", "folder"), [("v2.1", "video"), ("v3.0", "Videos")])
+def test_videos_under_a_near_named_folder_are_found_with_a_warning(
+    tmp_path: Path,
+    caplog: pytest.LogCaptureFixture,
+    video_calls: list[tuple[Path, dict[str, Any]]],
+    version: str,
+    folder: str,
+) -> None:
+    features = {
+        "observation.state": _feature("float32", [6], SO_NAMES),
+        "action": _feature("float32", [6], SO_NAMES),
+        "observation.images.top": _video_feature(480, 640, 30.0),
+    }
+    values = np.zeros((20, 6))
+    root = write_dataset(
+        tmp_path / "near",
+        features=features,
+        episodes=[{"observation.state": values, "action": values}] * 2,
+        version=version,  # type: ignore[arg-type]
+        video_dir=folder,
+    )
+    ds = open_lerobot(root)
+    with caplog.at_level(logging.WARNING):
+        assert set(ds.load(0).cameras) == {"head"} and set(ds.load(1).cameras) == {"head"}
+    found = _warnings(caplog, "video_path")
+    assert found == [
+        f"near: video_path in meta/info.json leads to videos/, which does not exist; the videos are read from "
+        f"{folder}/ (the folder found)"
+    ]
+    assert all(folder in path.parts for path, _ in video_calls) and len(video_calls) == 2
+    assert ds.load(0).repairs == ()
+
+
+def test_near_names_never_swap_one_chunk_for_another(tmp_path: Path) -> None:
+    (tmp_path / "videos/chunk-001/cam").mkdir(parents=True)
+    (tmp_path / "videos/chunk-001/cam/episode_000000.mp4").write_bytes(b"")
+    assert near_path(tmp_path, "videos/chunk-000/cam/episode_000000.mp4") is None
+    (tmp_path / "Video/chunk-000/cam").mkdir(parents=True)
+    (tmp_path / "Video/chunk-000/cam/episode_000000.mp4").write_bytes(b"")
+    assert near_path(tmp_path, "videos/chunk-000/cam/episode_000001.mp4") is None  # the file name must match
+    assert near_path(tmp_path, "videos/chunk-000/cam/episode_000000.mp4") is None  # two near folders: no guess
+    (tmp_path / "videos/chunk-001/cam/episode_000000.mp4").unlink()
+    (tmp_path / "videos/chunk-001/cam").rmdir()
+    (tmp_path / "videos/chunk-001").rmdir()
+    (tmp_path / "videos").rmdir()
+    found = near_path(tmp_path, "videos/chunk-000/cam/episode_000000.mp4")
+    assert found == (tmp_path / "Video/chunk-000/cam/episode_000000.mp4", [("videos", "Video")])

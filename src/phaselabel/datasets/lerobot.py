@@ -422,6 +422,32 @@ class LeRobotDataset(EpisodeSource):
             )
         return table
 
+    def read_columns(self, index: int, columns: Sequence[str]) -> dict[str, FloatArray]:
+        """Raw (T, w) values of some numeric columns of one episode, whatever the mapping says (for inspection).
+
+        Columns not in the episode's data file, or not numeric, are left out of the result.
+
+        Raises:
+            DatasetError: the episode is not in the dataset, or its data file is missing or unreadable.
+        """
+        e = self.entry(index)
+        path = self.data_path(index)
+        rel = path.relative_to(self.root).as_posix() if path.is_relative_to(self.root) else str(path)
+        if not path.is_file():
+            raise DatasetError(f"data file {rel} is missing", dataset=self.name, episode=index, field=rel)
+        names = self._schema_names(path, rel, index)
+        wanted = [c for c in dict.fromkeys(columns) if c in names]
+        if not wanted:
+            return {}
+        table = self._read_rows(path, rel, e, wanted, names)
+        out: dict[str, FloatArray] = {}
+        for col in wanted:
+            try:
+                out[col] = _matrix(table[col])
+            except _ColumnError:
+                continue
+        return out
+
     def load(self, index: int) -> Episode:
         """Load one episode as a validated :class:`Episode`.
 

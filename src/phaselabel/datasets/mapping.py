@@ -831,6 +831,9 @@ class _KeyError(ValueError):
 
 
 # ---------------------------------------------------------------------- loading
+_UNION_MEMBER = re.compile(r"(float|int|str|bool|list\[.*\]|literal\[.*\])")
+
+
 def parse_mapping(data: Mapping[str, Any], *, origin: str) -> FieldMapping:
     """Validate a mapping given as a dict (parsed TOML).
 
@@ -847,8 +850,14 @@ def parse_mapping(data: Mapping[str, Any], *, origin: str) -> FieldMapping:
         return FieldMapping.model_validate(content)
     except ValidationError as exc:
         problems = []
+        seen: set[str] = set()
         for err in exc.errors():
-            loc = ".".join(str(p) for p in err["loc"]) or "(top level)"
+            # the members of a union (float | list[float]) add their type to the location: one problem per key
+            parts = [str(p) for p in err["loc"] if not _UNION_MEMBER.fullmatch(str(p))]
+            loc = ".".join(parts) or "(top level)"
+            if loc in seen and err["type"] != "value_error":
+                continue
+            seen.add(loc)
             msg = err["msg"].removeprefix("Value error, ")
             cause = (err.get("ctx") or {}).get("error")
             if isinstance(cause, _KeyError):
@@ -1033,7 +1042,11 @@ def _angle_unit(
 def _describe_run(run: Sequence[Component]) -> str:
     first, last = run[0], run[-1]
     names = first.name if len(run) == 1 else f"{first.name}…{last.name}"
-    return f"{first.feature}[{first.position}:{last.position + 1}] ({names})"
+    return f"{first.feature}[{first.position}:{last.position + 1}] " + (f"({names})" if first.named else "(no names)")
+
+
+def _by(run: Sequence[Component]) -> str:
+    return "(guessed from names)" if run[0].named else "(guessed from the feature key)"
 
 
 def _detect_profile(features: Mapping[str, Any]) -> str | None:
@@ -1120,20 +1133,20 @@ class _Guess:
                 f, a, b = joints[0].feature, joints[0].position, joints[-1].position + 1
                 unit, why = _angle_unit(self.stats, joints, self.robot)
                 self.streams[f"{side}_arm_q"] = {"column": f, "slice": [a, b], "unit": unit}
-                self.notes.append(f"{_describe_run(joints)} -> {side}_arm_q in {why} (guessed from names)")
+                self.notes.append(f"{_describe_run(joints)} -> {side}_arm_q in {why} {_by(joints)}")
             ee = self.pick(("ee",), side, command=False)
             if ee is not None and len(ee) >= 3:
                 f, a = ee[0].feature, ee[0].position
                 peak = max((abs(v) for v in (_stat(self.stats, f, "max") or [])[a : a + 3]), default=0.0)
                 unit_ee = "mm" if peak > 10.0 else "m"
                 self.streams[f"{side}_ee"] = {"column": f, "slice": [a, a + 3], "unit": unit_ee}
-                self.notes.append(f"{_describe_run(ee[:3])} -> {side}_ee in {unit_ee} (guessed from names)")
+                self.notes.append(f"{_describe_run(ee[:3])} -> {side}_ee in {unit_ee} {_by(ee)}")
             quat = self.pick(("quat",), side, command=False)
             if quat is not None and len(quat) == 4:
                 f, a = quat[0].feature, quat[0].position
                 order = "wxyz" if quat[0].name.lower().endswith("w") else "xyzw"
                 self.streams[f"{side}_ee_quat"] = {"column": f, "slice": [a, a + 4], "quat_order": order}
-                self.notes.append(f"{_describe_run(quat)} -> {side}_ee_quat, order {order} (guessed from names)")
+                self.notes.append(f"{_describe_run(quat)} -> {side}_ee_quat, order {order} {_by(quat)}")
         if not self.sided and any(s in self.streams for s in (f"{SINGLE_ARM}_arm_q", f"{SINGLE_ARM}_ee")):
             self.notes.append(
                 "one arm, and its names give no side: it is called the right arm (phaselabel maps a single arm to "
@@ -1161,21 +1174,21 @@ class _Guess:
             self.streams[f"{side}_gripper"] = spec
             source = "command" if not cmd[0].measured else "measured value (no command found)"
             what = "hand" if spec.get("effector") == "hand" else "gripper"
-            self.notes.append(f"{_describe_run(cmd)} -> {side}_gripper ({what} {source}), {why} (guessed)")
+            self.notes.append(f"{_describe_run(cmd)} -> {side}_gripper ({what} {source}), {why} {_by(cmd)}")
             if state is None:
                 continue
             if same_joints:
                 state_spec = {**spec, "column": state[0].feature, "slice": [state[0].position, state[-1].position + 1]}
                 self.streams[f"{side}_gripper_state"] = state_spec
                 ends = "normalised with the command's ends" if "closed" in spec or "reduce" in spec else "raw units"
-                self.notes.append(f"{_describe_run(state)} -> {side}_gripper_state, {ends} (guessed)")
+                self.notes.append(f"{_describe_run(state)} -> {side}_gripper_state, {ends} {_by(state)}")
             else:
                 state_spec, why = self.gripper_spec(state, [r for r in [_stat_range(self.stats, state)] if r])
                 if len(state) == 1:
                     state_spec = {k: v for k, v in state_spec.items() if k not in ("closed", "open")}
                     why = "raw units (its joint is not named like the command's)"
                 self.streams[f"{side}_gripper_state"] = state_spec
-                self.notes.append(f"{_describe_run(state)} -> {side}_gripper_state, {why} (guessed)")
+                self.notes.append(f"{_describe_run(state)} -> {side}_gripper_state, {why} {_by(state)}")
 
     def gripper_spec(
         self, run: list[Component], ranges: list[tuple[list[float], list[float]]]
@@ -1193,9 +1206,9 @@ class _Guess:
             if lo is not None and hi is not None and hi[0] > lo[0]:
                 closed, opened, why = lo[0], hi[0], "from meta/stats.json min/max"
             elif run[0].name.endswith(".pos"):
-                closed, opened, why = 0.0, 100.0, "0 … 100 (LeRobot '.pos' gripper convention; no statistics)"
+                closed, opened, why = 0.0, 100.0, "(LeRobot's '.pos' gripper convention; no statistics)"
             else:
-                closed, opened, why = 0.0, 1.0, "0 … 1 (assumed; no statistics)"
+                closed, opened, why = 0.0, 1.0, "(assumed normalised; no statistics)"
             spec.update(closed=closed, open=opened)
             if hand:
                 spec["effector"] = "hand"
@@ -1214,7 +1227,10 @@ class _Guess:
         open_at: OpenAt = "zero" if model == "dex3" else "max"
         if lo is not None and hi is not None:
             flat = [i for i in keep if not hi[i] > lo[i]]
-            if flat and all(run[i].named for i in flat):
+            if len(flat) == len(keep):
+                why_parts.append("it never moves in meta/stats.json")
+                lo = hi = None
+            elif flat and all(run[i].named for i in flat):
                 spec["exclude"] = [*spec.get("exclude", []), *(run[i].name for i in flat)]
                 keep = [i for i in keep if i not in flat]
                 why_parts.append(f"without {', '.join(run[i].name for i in flat)} (never moves in meta/stats.json)")
@@ -1257,7 +1273,7 @@ class _Guess:
             f, a, b = torso[0].feature, torso[0].position, torso[-1].position + 1
             unit, why = _angle_unit(self.stats, torso, self.robot)
             self.streams["torso"] = {"column": f, "slice": [a, b], "unit": unit}
-            self.notes.append(f"{_describe_run(torso)} -> torso in {why} (guessed from names)")
+            self.notes.append(f"{_describe_run(torso)} -> torso in {why} {_by(torso)}")
         base = self.base()
         for part, what in (("leg", "leg joints"), ("head", "head joints")):
             runs = [r for r in _runs([c for c in self.comps if c.part == part]) if r[0].measured]
@@ -1304,9 +1320,7 @@ class _Guess:
         else:
             angle, why = "rad", f"rad{per_s}" + (" (assumed; no statistics)" if rng is None else "")
         self.streams[stream] = {"column": f, "slice": [a, a + 3], "unit": "m", "angle_unit": angle}
-        self.notes.append(
-            f"{_describe_run(trio)} -> {stream}: x, y in m{per_s} (assumed), yaw in {why} (guessed from names)"
-        )
+        self.notes.append(f"{_describe_run(trio)} -> {stream}: x, y in m{per_s} (assumed), yaw in {why} {_by(trio)}")
         return stream
 
 
