@@ -8,12 +8,19 @@ import numpy as np
 import pytest
 
 from phaselabel.config import EvidenceConfig, KinematicReasonerConfig, ReasonConfig
-from phaselabel.datasets.synthetic import GroundTruth, benchmark_suite, generate
+from phaselabel.datasets.synthetic import (
+    DEX3_LEFT_HAND,
+    INSPIRE_HAND,
+    POSSESSION_SCENARIOS,
+    GroundTruth,
+    benchmark_suite,
+    generate,
+)
 from phaselabel.episode import ARMS, Episode
 from phaselabel.errors import ConfigError, EpisodeError
 from phaselabel.reason.backends.base import Backend
 from phaselabel.reason.backends.kinematic import NOT_VISUAL, KinematicBackend, kinematic_answer, nav_phrase
-from phaselabel.reason.evidence import ArmEvidence, PhaseEvidence, build_evidence
+from phaselabel.reason.evidence import ArmEvidence, PhaseEvidence, build_evidence, possession_text
 from phaselabel.reason.prompt import build_request
 from phaselabel.reason.schema import UNNAMED_OBJECT, ArmAnswer, Holding, PhaseAnswer, parse_answer
 from phaselabel.segment.gripper import GripperEvent
@@ -513,3 +520,183 @@ def test_the_label_pipeline_passes_the_reasoner_thresholds_on() -> None:
     assert "retract" in verbs(LabelConfig())
     blunt = LabelConfig(reason=ReasonConfig(kinematic=KinematicReasonerConfig(motion_evidence_m=10.0)))
     assert not {"approach", "retract"} & verbs(blunt)  # no hand moves 10 m toward a grasp
+
+
+# ------------------------------------------------------------------ the possession track decides what is held
+def _role(kind: str, role: str, arm: str, t_s: float, evidence: str | None = None) -> GripperEvent:
+    return GripperEvent(arm=arm, kind=kind, frame=round(t_s * 15), t_s=t_s, role=role, evidence=evidence)  # type: ignore[arg-type]
+
+
+def test_a_pre_grasp_opening_is_part_of_the_approach_never_a_release() -> None:
+    still = kinematic_answer(_ev(_arm(events=(_role("open", "pre_grasp", "left", 1.0),))))
+    assert _arm_tuple(still.left) == ("OTHERS", "approach", False, None)
+    assert still.holding.left is None
+    assert still.summary == f"The left arm opens before grasping; the right arm stays idle {NOT_VISUAL}"
+    then_grasp = _arm(
+        events=(_role("open", "pre_grasp", "left", 1.0), _role("close", "grasp", "left", 3.0, "blocked")),
+        moving=True,
+    )
+    ans = kinematic_answer(_ev(then_grasp))
+    assert _arm_tuple(ans.left) == ("ACQUIRE", "grasp", True, UNNAMED_OBJECT)
+    assert ans.holding.left == UNNAMED_OBJECT
+    assert ans.summary.startswith("The left arm opens before grasping and then grasps an object; ")
+
+
+def test_a_missed_grasp_grasps_nothing() -> None:
+    missed = _arm(events=(_role("close", "missed_grasp", "left", 2.0, "unblocked"),), moving=True)
+    ans = kinematic_answer(_ev(missed, previous=_previous(left="cup")))
+    assert _arm_tuple(ans.left) == ("OTHERS", "grasp", False, None)
+    assert ans.holding.left is None
+    assert ans.summary == f"The left arm closes on nothing (a missed grasp); the right arm stays idle {NOT_VISUAL}"
+
+
+def test_a_hand_relaxing_is_idle_and_holds_nothing() -> None:
+    relax = _arm(events=(_role("close", "relax", "right", 3.0, "unblocked"),), closed_at_end=True)
+    ans = kinematic_answer(_ev(right=relax))
+    assert _arm_tuple(ans.right) == ("STABLE", "idle", False, None)
+    assert ans.holding.right is None
+    assert ans.summary == f"The left arm stays idle; the right arm relaxes (closes on nothing) {NOT_VISUAL}"
+    after_release = _arm(
+        events=(_role("open", "release", "right", 1.0), _role("close", "relax", "right", 3.0, "unblocked")),
+        holding_before=True,
+    )
+    released = kinematic_answer(_ev(right=after_release, previous=_previous(right="box")))
+    assert _arm_tuple(released.right) == ("RELEASE", "release", True, "box")
+    assert released.holding.right is None
+    assert "the right arm releases and then relaxes (closes on nothing) " in released.summary
+
+
+def test_a_regrasp_keeps_the_held_object() -> None:
+    events = (_role("open", "regrasp", "left", 1.0), _role("close", "regrasp", "left", 1.6, "blocked"))
+    still = kinematic_answer(_ev(_arm(events=events, holding_before=True), previous=_previous(left="cup")))
+    assert _arm_tuple(still.left) == ("STABLE", "hold", True, "cup")
+    assert still.holding.left == "cup"
+    assert still.summary.startswith("The left arm regrasps and then regrasps; ")
+    moving = _arm(events=events, holding_before=True, moving=True)
+    carry = kinematic_answer(_ev(moving, previous=_previous(left="cup")))
+    assert _arm_tuple(carry.left) == ("OTHERS", "carry", True, "cup")
+
+
+def _hand_pick_episode(*, with_state: bool = True) -> Episode:
+    """A left hand at 15 Hz: rest 0.7; reach 0.5–3.0 s, opening wider at 1.2 s; close on a cup at 3.0 s (it stops
+    the fingers at 0.4); carry 4.0–6.0 s; let go at 6.5 s; withdraw 7.0–8.5 s; still; relax to 0.4 at 11.5 s."""
+    fps = 15.0
+    t = np.arange(int(13 * fps)) / fps
+
+    def ramp(t0: float, t1: float) -> np.ndarray:
+        u = np.clip((t - t0) / (t1 - t0), 0.0, 1.0)
+        return np.asarray(u * u * u * (10 - 15 * u + 6 * u * u))
+
+    ee = np.zeros((t.shape[0], 3))
+    ee[:, 0] = 0.3 * ramp(0.5, 3.0) - 0.2 * ramp(7.0, 8.5)
+    ee[:, 2] = 0.15 * ramp(4.0, 6.0)
+    grip = 0.7 + 0.3 * ramp(1.2, 1.5) - 1.0 * ramp(3.0, 3.3) + 0.7 * ramp(6.5, 6.8) - 0.3 * ramp(11.5, 11.8)
+    state = np.where((t >= 3.0) & (t < 6.6), np.maximum(grip, 0.4), grip)
+    return Episode.build(
+        episode_id="hand-pick",
+        fps=fps,
+        timestamps=t,
+        left_ee=ee,
+        right_ee=np.zeros((t.shape[0], 3)),
+        left_gripper=grip,
+        left_gripper_state=state if with_state else None,
+        left_effector="hand",
+        objects=("cup",),
+    )
+
+
+def test_build_evidence_reads_holding_from_the_possession_track() -> None:
+    episode = _hand_pick_episode()
+    seg = segment_episode(episode)
+    track = seg.possession["left"]
+    assert [(e.role, round(e.t_s, 2)) for e in track.events] == [
+        ("pre_grasp", 1.27),
+        ("grasp", 3.07),
+        ("release", 6.53),
+        ("relax", 11.53),
+    ]
+    (hold,) = track.holds
+    evidence = build_evidence(episode, seg)
+    for e in evidence:
+        left = e.arms["left"]
+        p = e.phase
+        assert left.holding_before == (hold.start_frame < p.start_frame <= hold.end_frame)
+        assert left.hold_evidence == ("blocked" if left.holding_before else None)
+        if left.holding_before:
+            assert (
+                left.possession[0]
+                == f"holds something since {hold.start_s:.2f} s (the measured closure stopped short of the command)"
+            )
+        # the relax is no attempt to grasp: moving toward it is not an approach
+        if p.start_frame > hold.end_frame:
+            assert left.toward_next_close_m is None
+    sentences = [s for e in evidence for s in e.arms["left"].possession if not s.startswith("holds")]
+    assert sentences == [
+        "1.27 s: the hand opens before grasping, with nothing held (part of the approach)",
+        "3.07 s: closes on an object (the measured closure stopped short of the command)",
+        "6.53 s: opens and lets go of what it held",
+        "11.53 s: the hand relaxes, closing on nothing with no approach before it"
+        " (the measured closure reached the command)",
+    ]
+    letting_go = next(e for e in evidence if e.phase.start_frame < hold.end_frame < e.phase.end_frame)
+    assert possession_text(letting_go.arms["left"]) == (
+        "holds something since 3.07 s (the measured closure stopped short of the command); "
+        "6.53 s: opens and lets go of what it held"
+    )
+    answers = [kinematic_answer(e) for e in evidence]
+    assert [(a.left.event, a.left.verb) for a in answers if a.left.event in ("ACQUIRE", "RELEASE")] == [
+        ("ACQUIRE", "grasp"),
+        ("RELEASE", "release"),
+    ]
+    assert all(
+        a.holding.left is None for e, a in zip(evidence, answers, strict=True) if e.phase.end_frame > hold.end_frame
+    )
+
+
+def test_build_evidence_with_the_command_only_says_so() -> None:
+    episode = _hand_pick_episode(with_state=False)
+    evidence = build_evidence(episode, segment_episode(episode))
+    sentences = [s for e in evidence for s in e.arms["left"].possession]
+    assert "3.07 s: closes on an object (only the command is recorded)" in sentences
+    assert any(s.startswith("holds something since 3.07 s (only the command is recorded)") for s in sentences)
+
+
+def _truth_possession_event(truth: GroundTruth, arm: str, start: int, end: int) -> str | None:
+    """The event of the last true act of ``arm`` in ``[start, end)``: grasp, release or missed grasp."""
+    acts = {"grasp": "ACQUIRE", "release": "RELEASE", "missed_grasp": "OTHERS"}
+    inside = [e for e in truth.events if e.arm == arm and start <= e.frame < end and e.role in acts]
+    return acts[inside[-1].role] if inside else None
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("hand", ["gripper", "inspire", "dex3"])
+def test_kinematic_answers_follow_possession_on_hands_and_possession_scenarios(hand: str) -> None:
+    """Pre-grasp openings, missed grasps, regrasps and relaxing hands: the event and what is held at each phase
+    end agree with the generator's roles and possession intervals (a gripper's state normalised by its 100 mm)."""
+    models = {"gripper": None, "inspire": INSPIRE_HAND, "dex3": DEX3_LEFT_HAND}
+    tally: Counter[str] = Counter()
+    disagreements: list[str] = []
+    for scenario in (*POSSESSION_SCENARIOS, "pick_place", "handover", "kitchen"):
+        for seed, fps in ((0, 15.0), (1, 30.0), (2, 15.0)):
+            sample = generate(scenario, seed=seed, fps=fps, hand=models[hand])
+            episode, truth = sample.episode, sample.truth
+            if hand == "gripper":
+                left, right = episode.left_gripper_state, episode.right_gripper_state
+                assert left is not None and right is not None
+                episode = replace(episode, left_gripper_state=left / 100.0, right_gripper_state=right / 100.0)
+            previous: PhaseAnswer | None = None
+            for ev in build_evidence(episode, segment_episode(episode)):
+                answer = kinematic_answer(replace(ev, previous=previous))
+                previous = answer
+                p = ev.phase
+                for arm in ARMS:
+                    got: ArmAnswer = getattr(answer, arm)
+                    expected = _truth_possession_event(truth, arm, p.start_frame, p.end_frame)
+                    event_ok = got.event == expected if expected else got.event in ("OTHERS", "STABLE")
+                    last = p.end_frame - 1
+                    holds = any(h.start_frame <= last < h.end_frame for h in truth.possession[arm])
+                    tally[expected or "no act"] += 1
+                    if not (event_ok and (getattr(answer.holding, arm) is not None) == holds):
+                        disagreements.append(f"{episode.episode_id} phase {p.index} {arm}: {got.event} vs {expected}")
+    assert not disagreements, "\n".join(disagreements[:20])
+    assert tally["ACQUIRE"] >= 20 and tally["RELEASE"] >= 20 and tally["OTHERS"] >= 3

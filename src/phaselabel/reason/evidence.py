@@ -17,10 +17,11 @@ from phaselabel.config import EvidenceConfig
 from phaselabel.episode import ARMS, Arm, Episode
 from phaselabel.errors import EpisodeError
 from phaselabel.reason.schema import PhaseAnswer
-from phaselabel.segment.gripper import GripperEvent
+from phaselabel.segment.gripper import GripperEvent, HoldEvidence
 from phaselabel.segment.pipeline import Phase, Segmentation
+from phaselabel.segment.possession import EVIDENCE_WORDS, PossessionTrack, track_from_events
 
-__all__ = ["ArmEvidence", "PhaseEvidence", "build_evidence"]
+__all__ = ["ArmEvidence", "PhaseEvidence", "build_evidence", "possession_sentences", "possession_text"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -33,13 +34,19 @@ class ArmEvidence:
         closed_at_start: gripper command below :attr:`EvidenceConfig.gripper_closed_below` at the phase
             start (None without a gripper).
         closed_at_end: the same at the phase end.
-        events: this arm's gripper events inside the phase.
-        holding_before: the gripper closed on something earlier (an acquire) and has not opened since.
-        toward_next_close_m: decrease of the distance to where the gripper next closes, m (positive =
-            approaching; None when it never closes again or the arm has no end-effector position).
-        away_from_last_open_m: increase of the distance to where the gripper last opened, m (positive =
-            retracting; None when it never opened before).
+        events: this arm's gripper events inside the phase (classified: each has its ``role``).
+        holding_before: the arm's possession track holds something at the frame before the phase (design
+            §2.3): a grasp earlier, not released since.
+        toward_next_close_m: decrease of the distance to where the gripper next tries to grasp (its next close
+            that is a grasp or a missed grasp), m (positive = approaching; None when it never does again or
+            the arm has no end-effector position).
+        away_from_last_open_m: increase of the distance to where the gripper last released something, m
+            (positive = retracting; None when it never released before).
         displacement_m: net end-effector displacement over the phase, m (None for joint-driven arms).
+        hold_evidence: what the hold under way before the phase rests on (None when nothing is held).
+        possession: what the possession track says about the phase, in words, for the prompt: what is held
+            since when and on what evidence, and what each event in the phase is (a pre-grasp opening, a
+            grasp, a missed grasp, a hand relaxing, a regrasp, a release).
     """
 
     present: bool
@@ -51,6 +58,8 @@ class ArmEvidence:
     toward_next_close_m: float | None = None
     away_from_last_open_m: float | None = None
     displacement_m: float | None = None
+    hold_evidence: HoldEvidence | None = None
+    possession: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -110,12 +119,49 @@ def _distance_change(
     return [float(c) if v else None for c, v in zip(change.tolist(), valid.tolist(), strict=True)]
 
 
+def possession_sentences(track: PossessionTrack, start_frame: int, end_frame: int) -> tuple[str, ...]:
+    """What ``track`` says about the frames ``[start_frame, end_frame)``, in words (the prompt's possession facts).
+
+    Example: ``("holds something since 4.53 s (the measured closure stopped short of the command)",
+    "9.00 s: opens and lets go of what it held")``. Unclassified events say nothing.
+    """
+    who = "hand" if track.effector == "hand" else "gripper"
+    out: list[str] = []
+    hold = track.hold_at(start_frame - 1) if start_frame > 0 else None
+    if hold is not None:
+        out.append(f"holds something since {hold.start_s:.2f} s ({EVIDENCE_WORDS[hold.evidence]})")
+    for e in track.events:
+        if not start_frame <= e.frame < end_frame or e.role is None:
+            continue
+        because = f" ({EVIDENCE_WORDS[e.evidence]})" if e.evidence is not None else ""
+        text = {
+            "grasp": f"closes on an object{because}",
+            "regrasp": (
+                "closes on it again (a regrasp: still holding)"
+                if e.kind == "close"
+                else "loosens its grip to regrasp (still holding)"
+            ),
+            "missed_grasp": f"closes on nothing: a missed grasp{because}",
+            "relax": f"the {who} relaxes, closing on nothing with no approach before it{because}",
+            "release": "opens and lets go of what it held",
+            "pre_grasp": f"the {who} opens before grasping, with nothing held (part of the approach)",
+        }[e.role]
+        out.append(f"{e.t_s:.2f} s: {text}")
+    return tuple(out)
+
+
+def possession_text(evidence: ArmEvidence) -> str:
+    """The possession facts of one arm in one phase as one clause (empty when there are none)."""
+    return "; ".join(evidence.possession)
+
+
 def _arm_evidence(
     arm: Arm, episode: Episode, seg: Segmentation, starts: IntArray, ends: IntArray, *, closed_below: float
 ) -> list[ArmEvidence]:
     """The evidence of one arm for every phase of ``seg`` (phases start at ``starts``, end before ``ends``).
 
-    ``closed_below`` is the normalised gripper command below which the gripper counts as closed.
+    ``closed_below`` is the normalised gripper command below which the gripper counts as closed. Holding
+    comes from the arm's possession track (rebuilt from the events when the segmentation has none).
     """
     n = starts.shape[0]
     lasts = ends - 1
@@ -127,20 +173,27 @@ def _arm_evidence(
     if g is not None:
         closed_start = [bool(v) for v in (g[starts] < closed_below).tolist()]
         closed_end = [bool(v) for v in (g[lasts] < closed_below).tolist()]
-    arm_events = [e for e in seg.events if e.arm == arm]
+    track = seg.possession.get(arm) or track_from_events(arm, seg.events, seg.timestamps, seg.fps)
+    arm_events = list(track.events)
     frames = np.array([e.frame for e in arm_events], dtype=np.intp)
-    is_close = np.array([e.kind == "close" for e in arm_events], dtype=bool)
-    # holding before the phase: the last event before its first frame is a close (events alternate, so
-    # the gripper has not reopened since). The command itself is not tested: a phase may start while
-    # the closing ramp is still under way, with the command above closed_below but the object in hand.
-    prior = np.searchsorted(frames, starts, side="left") - 1
-    holding_before = ((prior >= 0) & is_close[np.maximum(prior, 0)] if frames.size else np.zeros(n, bool)).tolist()
+    # holding before the phase: the track holds something at the frame before its first frame. The
+    # command itself is not tested: a phase may start while the closing ramp is still under way, with the
+    # command above closed_below but the object in hand.
+    held = np.r_[False, track.held_mask()]
+    holding_before = held[starts].tolist()
+    hold_evidence: list[HoldEvidence | None] = []
+    for s, h in zip(starts.tolist(), holding_before, strict=True):
+        hold = track.hold_at(s - 1) if h else None
+        hold_evidence.append(None if hold is None else hold.evidence)
+    # the approach heads for the next attempt to grasp; the withdrawal leaves the last release
+    tries = np.array([e.kind == "close" and e.role in (None, "grasp", "missed_grasp") for e in arm_events], bool)
+    lets_go = np.array([e.kind == "open" and e.role in (None, "release") for e in arm_events], bool)
     toward: list[float | None] = [None] * n
     away: list[float | None] = [None] * n
     displacement: list[float | None] = [None] * n
     if seg.arm_signal.get(arm) == "ee":
         pos = seg.arms[arm].smoothed[:, :3]
-        closes, opens = frames[is_close], frames[~is_close]
+        closes, opens = frames[tries], frames[lets_go]
         nxt = np.searchsorted(closes, starts, side="left")  # first close at or after the phase start
         has_next = nxt < closes.size
         toward = _distance_change(pos, starts, lasts, _pick(closes, nxt, has_next), has_next)
@@ -161,6 +214,8 @@ def _arm_evidence(
             toward_next_close_m=toward[i],
             away_from_last_open_m=away[i],
             displacement_m=displacement[i],
+            hold_evidence=hold_evidence[i],
+            possession=possession_sentences(track, phase.start_frame, phase.end_frame),
         )
         for i, phase in enumerate(seg.phases)
     ]
@@ -178,12 +233,13 @@ def build_evidence(episode: Episode, seg: Segmentation, *, config: EvidenceConfi
 
     Per arm: ``moving`` from the arm's activity (after torso filtering) anywhere in the phase; gripper
     closed when the normalised command is below ``config.gripper_closed_below`` at the phase's first / last frame;
-    the arm's gripper events in the phase; ``holding_before`` when its last event before the phase is
-    a close; the change of the (smoothed) end-effector distance to where the gripper next closes (first
-    close at or after the phase start) and to where it last opened (last open before the phase end),
-    between the phase's first and last frame; the net end-effector displacement. Base and torso facts
-    come from the phase's labels and motion summary. ``previous`` is left ``None``: the caller fills it
-    with :func:`dataclasses.replace` as the answers come in.
+    the arm's (classified) gripper events in the phase; ``holding_before`` when its possession track holds
+    something at the frame before the phase, with the hold's evidence; the change of the (smoothed)
+    end-effector distance to where the gripper next tries to grasp (first grasp or missed-grasp close at
+    or after the phase start) and to where it last released (last release before the phase end), between
+    the phase's first and last frame; the net end-effector displacement; the possession facts in words.
+    Base and torso facts come from the phase's labels and motion summary. ``previous`` is left ``None``:
+    the caller fills it with :func:`dataclasses.replace` as the answers come in.
 
     Args:
         episode: the episode that was segmented.

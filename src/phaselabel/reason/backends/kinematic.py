@@ -4,17 +4,22 @@ It never looks at images and never names an object it cannot know: a held object
 earlier answer gave it, or is :data:`~phaselabel.reason.schema.UNNAMED_OBJECT`. Every summary ends
 with :data:`NOT_VISUAL` so no reader mistakes it for a visual description.
 
-Rules, per arm (:func:`kinematic_answer`):
+Rules, per arm (:func:`kinematic_answer`). What is held follows the arm's possession track (design
+§2.3): ``holding_before`` and the roles of the events in the phase; an unclassified event is read as
+before (a close grasps, an open releases).
 
-* a gripper event in the phase decides the event: the last one wins (``close`` → ``ACQUIRE``, verb
-  ``grasp``; ``open`` → ``RELEASE``, verb ``release``); both kinds in one phase are named in the summary;
+* an event that acts on what is held decides the event: the last one wins (a grasp → ``ACQUIRE``,
+  verb ``grasp``; a release → ``RELEASE``, verb ``release``; a missed grasp → ``OTHERS``, verb ``grasp``,
+  no object, no contact); every event of the phase is named in the summary;
+* otherwise a pre-grasp opening with nothing held → ``OTHERS``, verb ``approach`` (never a release); a
+  hand relaxing or a regrasp (loosening and closing again) change nothing held and are read like no event;
 * no event and not moving → ``STABLE``, verb ``hold`` while holding, else ``idle``;
 * moving without an event → ``OTHERS``, verb ``carry`` while holding; otherwise ``approach`` when the
   hand got more than ``motion_evidence_m`` closer to where the gripper next closes, ``retract``
   when it got that much farther from where it last opened (the larger change wins when both hold),
   else ``move``;
-* holding at the phase end: the last event in the phase is a close, or there is none and the arm held
-  before the phase; the held object is the name carried over from the previous answer, else
+* holding at the phase end: the track's holding after the phase's events (a grasp starts a hold, a
+  release ends it, the others leave it); the held object is the name carried over from the previous answer, else
   :data:`~phaselabel.reason.schema.UNNAMED_OBJECT`; ``contact`` is true while anything is held or
   an event happens;
 * ``same_object`` (kept simple; it only ever claims a shared object on positive evidence): both
@@ -41,6 +46,8 @@ from phaselabel.episode import ARMS
 from phaselabel.reason.backends.base import BackendReply, PhaseRequest
 from phaselabel.reason.evidence import ArmEvidence, PhaseEvidence
 from phaselabel.reason.schema import UNNAMED_OBJECT, ArmAnswer, Holding, PhaseAnswer
+from phaselabel.segment.gripper import GripperEvent
+from phaselabel.segment.possession import ACT_ROLES, HOLDING_ROLES
 
 __all__ = [
     "MODEL",
@@ -67,12 +74,30 @@ _DIRECTION_WORDS = {
 
 @dataclass(frozen=True)
 class _ArmFacts:
-    """What the rules conclude about one arm, before it is written as an answer."""
+    """What the rules conclude about one arm, before it is written as an answer.
+
+    ``kinds`` are the kinds of the events that act on what is held; ``events`` every event in the phase.
+    """
 
     answer: ArmAnswer
     holding_end: str | None
     kinds: tuple[str, ...]
     close_t_s: float | None
+    events: tuple[GripperEvent, ...] = ()
+
+
+def _acts(event: GripperEvent) -> bool:
+    """Whether ``event`` acts on what is held (a grasp, a missed grasp, a release, or unclassified)."""
+    return event.role is None or event.role in ACT_ROLES
+
+
+def _holds_after(holding: bool, event: GripperEvent) -> bool:
+    """Whether the arm holds something after ``event``, holding ``holding`` before it."""
+    if event.role is None:
+        return event.kind == "close"
+    if event.role in HOLDING_ROLES:
+        return True
+    return False if event.role == "release" else holding
 
 
 def nav_phrase(direction: str | None, displacement: tuple[float, float, float] | None) -> str:
@@ -124,25 +149,38 @@ def _arm_facts(evidence: PhaseEvidence, arm: str, cfg: KinematicReasonerConfig) 
     if ev is None or not ev.present:
         return _ArmFacts(ArmAnswer(verb="idle", object=None, contact=False, event="STABLE"), None, (), None)
     events = tuple(sorted(ev.events, key=lambda e: e.frame))
-    kinds = tuple(e.kind for e in events)
-    close_t = events[-1].t_s if kinds and kinds[-1] == "close" else None
+    done = tuple(e for e in events if _acts(e))
+    kinds = tuple(e.kind for e in done)
+    holding = ev.holding_before
+    for e in events:
+        holding = _holds_after(holding, e)
     carried = (_previous_name(evidence, arm) or UNNAMED_OBJECT) if ev.holding_before else None
-    if events:
+    if done:
+        last = done[-1]
         # an object taken in this phase is new, so its name is unknown; a released one keeps its name
         # when it was held since before the phase
-        if kinds[-1] == "close":
+        if last.role == "missed_grasp":
+            answer = ArmAnswer(verb="grasp", object=None, contact=False, event="OTHERS")
+            return _ArmFacts(answer, UNNAMED_OBJECT if holding else None, kinds, None, events)
+        if last.kind == "close":
             answer = ArmAnswer(verb="grasp", object=UNNAMED_OBJECT, contact=True, event="ACQUIRE")
-            return _ArmFacts(answer, UNNAMED_OBJECT, kinds, close_t)
+            return _ArmFacts(answer, UNNAMED_OBJECT, kinds, last.t_s, events)
         released = carried if kinds[0] == "open" and carried is not None else UNNAMED_OBJECT
-        return _ArmFacts(ArmAnswer(verb="release", object=released, contact=True, event="RELEASE"), None, kinds, None)
+        answer = ArmAnswer(verb="release", object=released, contact=True, event="RELEASE")
+        return _ArmFacts(answer, None, kinds, None, events)
+    if not holding and any(e.role == "pre_grasp" for e in events):
+        answer = ArmAnswer(verb="approach", object=None, contact=False, event="OTHERS")
+        return _ArmFacts(answer, None, (), None, events)
     if not ev.moving:
         verb = "hold" if carried is not None else "idle"
-        return _ArmFacts(
-            ArmAnswer(verb=verb, object=carried, contact=carried is not None, event="STABLE"), carried, (), None
-        )
+        answer = ArmAnswer(verb=verb, object=carried, contact=carried is not None, event="STABLE")
+        return _ArmFacts(answer, carried, (), None, events)
     if carried is not None:
-        return _ArmFacts(ArmAnswer(verb="carry", object=carried, contact=True, event="OTHERS"), carried, (), None)
-    return _ArmFacts(ArmAnswer(verb=_moving_verb(ev, cfg), object=None, contact=False, event="OTHERS"), None, (), None)
+        return _ArmFacts(
+            ArmAnswer(verb="carry", object=carried, contact=True, event="OTHERS"), carried, (), None, events
+        )
+    answer = ArmAnswer(verb=_moving_verb(ev, cfg), object=None, contact=False, event="OTHERS")
+    return _ArmFacts(answer, None, (), None, events)
 
 
 def _moved_together(evidence: PhaseEvidence, cfg: KinematicReasonerConfig) -> bool:
@@ -192,14 +230,30 @@ def _object_words(name: str | None) -> str:
     return f"the {name}"
 
 
+#: What each classified event does, in the summary (an unclassified one by its kind).
+_EVENT_WORDS = {
+    "grasp": "grasps",
+    "release": "releases",
+    "missed_grasp": "closes on nothing (a missed grasp)",
+    "relax": "relaxes (closes on nothing)",
+    "pre_grasp": "opens before grasping",
+    "regrasp": "regrasps",
+    "close": "grasps",
+    "open": "releases",
+}
+
+
 def _arm_clause(arm: str, evidence: PhaseEvidence, facts: _ArmFacts) -> str:
     ev = evidence.arms.get(arm)
     if ev is None or not ev.present:
         return f"there is no {arm} arm"
     ans = facts.answer
-    if "close" in facts.kinds and "open" in facts.kinds:  # both kinds of event: say them in order
-        words = ["grasps" if k == "close" else "releases" for k in facts.kinds]
-        return f"the {arm} arm {', '.join(words[:-1])} and then {words[-1]} an object"
+    words = [_EVENT_WORDS[e.role or e.kind] for e in facts.events]
+    if len(words) > 1:  # several events: say them in order
+        tail = " an object" if words[-1] in ("grasps", "releases") else ""
+        return f"the {arm} arm {', '.join(words[:-1])} and then {words[-1]}{tail}"
+    if facts.events and facts.events[0].role not in (None, "grasp", "release"):
+        return f"the {arm} arm {words[0]}"
     return f"the {arm} arm " + _PRESENT[ans.verb].format(obj=_object_words(ans.object))
 
 
