@@ -326,14 +326,14 @@ class ArmKinematics:
         values = np.asarray(q, dtype=np.float64).reshape(-1, len(self.dataset_joints))
         pairs = self.match.pairs
         limits = [self.robot.limits(p.model) for p in pairs]
-        prismatic = [_joint_motion(self.robot.model.joints[self.robot.joint_id(p.model)], p.model)[0] for p in pairs]
+        joints = [self.robot.model.joints[self.robot.joint_id(p.model)] for p in pairs]
         check_joint_limits(
             values[:, [self._column_of[p.model] for p in pairs]],
             [f"{p.dataset}" if p.dataset == p.model else f"{p.dataset} ({p.model})" for p in pairs],
             [lo for lo, _ in limits],
             [hi for _, hi in limits],
             tolerance=self.config.limit_tolerance_rad,
-            prismatic=[k == "prismatic" for k in prismatic],
+            prismatic=[str(j.shortname()).startswith("JointModelP") for j in joints],
         )
 
     @staticmethod
