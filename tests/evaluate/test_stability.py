@@ -137,7 +137,9 @@ def test_missing_repeat_and_config_errors(tmp_path: Path) -> None:
         stability_from_dir(tmp_path)
     with pytest.raises(ConfigError, match="repeats"):
         StabilityConfig(repeats=1)
-    assert main(["stability", DATASET, "--out", str(tmp_path), "--repeat", "2"]) == 2
+    with pytest.raises(SystemExit) as exit_info:  # stability numbers its own repeats: --repeat is not a flag of it
+        main(["stability", DATASET, "--out", str(tmp_path), "--repeat", "2"])
+    assert exit_info.value.code == 2
 
 
 def test_kinematic_backend_runs_offline(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
