@@ -21,6 +21,10 @@ def build_parser() -> argparse.ArgumentParser:
     # the order of the commands in --help: the pipeline's stages, then the review app, then evaluation
     for group in (inspect, segment, reason, label, render, review, evaluate, export):
         group.register(sub)
+    # no abbreviated flags: `stability --repeat 2` must be an error, not a silent `--repeats 2`
+    parser.allow_abbrev = False
+    for command in sub.choices.values():
+        command.allow_abbrev = False
     return parser
 
 
