@@ -252,6 +252,16 @@ class LeRobotDataset(EpisodeSource):
             self.notes = [*self.notes, note]
         log.log(level, "%s: %s", self.name, note)
 
+    def __getstate__(self) -> dict[str, Any]:
+        """Everything but the lock: a dataset object travels to batch worker processes by pickling."""
+        state = dict(self.__dict__)
+        del state["_lock"]
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._lock = threading.Lock()
+
     # ------------------------------------------------------------------ listing
     @property
     def fps(self) -> float:
