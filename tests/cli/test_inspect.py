@@ -13,6 +13,7 @@ from phaselabel.cli import main
 from phaselabel.datasets.inspection import inspect_lerobot
 from phaselabel.datasets.lerobot import open_lerobot
 from phaselabel.datasets.mapping import load_mapping
+from phaselabel.datasets.source import sample_path
 from phaselabel.episode import Episode
 from phaselabel.errors import ConfigError
 from support.named_datasets import (
@@ -129,6 +130,7 @@ def _aloha(tmp_path: Path) -> Path:
 
 
 LAYOUTS: dict[str, Callable[[Path], Path]] = {
+    "sample-galaxea-profile": lambda _: sample_path(),
     "so101-fixture": lambda _: FIXTURE,
     "g1-inspire": _g1,
     "g1-dex3": _dex3,

@@ -73,6 +73,15 @@ def test_open_at_zero_takes_the_end_nearer_zero() -> None:
     assert ends == JointEnds(closed=(-1.57, 1.75, 1.05), open=(0.0, 0.0, -0.6), source="statistics")
 
 
+def test_open_at_start_takes_the_end_the_episode_starts_nearer() -> None:
+    # device units, direction per joint undocumented: joint 0 closes upwards, joint 1 downwards; the hand starts open
+    values = np.array([[10.0, 240.0], [130.0, 120.0], [250.0, 0.0], [10.0, 240.0]])
+    spec = StreamSpec(column="c", reduce="mean", open_at="start")
+    ends = spec.ends("left_gripper", values, stats=([0.0, 0.0], [250.0, 250.0]))
+    assert ends == JointEnds(closed=(250.0, 0.0), open=(0.0, 250.0), source="statistics")
+    np.testing.assert_allclose(spec.extract("left_gripper", values), [1.0, 0.5, 0.0, 1.0])  # the episode's own range
+
+
 def test_ends_from_the_episode_when_nothing_is_given() -> None:
     values = np.array([[10.0, 5.0, 7.0], [30.0, 15.0, 7.0], [20.0, 10.0, 7.0]])
     spec = StreamSpec(column="c", reduce="mean")
@@ -125,7 +134,7 @@ def test_selection_errors_say_what_is_wrong() -> None:
         ('closed = [0.0, 1.0]\nopen = [1.0, 1.0]\nreduce = "mean"\n', "left_gripper", "differ at position(s) [1]"),
         ('closed = 0.0\nopen = 1.0\nopen_at = "min"\n', "left_gripper", "only without 'closed'/'open'"),
         ('closed = [0.0, 0.0]\nopen = [1.0, 1.0]\nreduce = "sum"\n', "left_gripper", "one 'closed' and one 'open'"),
-        ('open_at = "middle"\n', "left_gripper.open_at", "'max', 'min' or 'zero'"),
+        ('open_at = "middle"\n', "left_gripper.open_at", "'max', 'min', 'zero' or 'start'"),
     ],
 )
 def test_hand_mapping_validation(tmp_path: Path, body: str, key: str, words: str) -> None:

@@ -15,6 +15,15 @@ A mapping is a TOML file; every top-level table is one Episode stream::
     closed = 0.0                     # raw value when fully closed
     open = 100.0                     # raw value when fully open
 
+    [left_gripper]                   # a dexterous hand: several finger joints reduced to one closure
+    column = "action"
+    slice = [14, 20]                 # or names = ["kLeftHandPinky", ...] (meta/info.json names)
+    exclude = ["kLeftHandThumbRotation"]
+    reduce = "mean"                  # or "min", "max" (each joint normalised first), "sum" (raw values)
+    closed = 0.0                     # one value for all joints, or a list with one per joint
+    open = 1.0                       # without closed/open: meta/stats.json min/max, else the episode's
+    effector = "hand"                # range, with open_at = "max" (default) | "min" | "zero" | "start"
+
     [cameras]
     head = "observation.images.top"
 
@@ -25,12 +34,16 @@ A mapping is a TOML file; every top-level table is one Episode stream::
 Units are converted to SI on load: positions ``m``/``cm``/``mm`` to metres, angles ``deg``/``rad``
 to radians (for ``base_velocity`` the same names mean per second). Gripper commands are
 normalised with ``(v - closed) / (open - closed)``; values slightly outside [0, 1] are clipped
-with :attr:`phaselabel.config.EpisodeConfig.gripper_range_tolerance`. Quaternions are stored
-``x, y, z, w``.
+with :attr:`phaselabel.config.EpisodeConfig.gripper_range_tolerance`. A gripper of several values
+(a hand's finger joints, or two finger positions) is reduced to one closure (:class:`StreamSpec`);
+a measured state with ``closed``/``open`` (or, over the same joints, the command's ends) is
+normalised the same way, so command and state are comparable. Quaternions are stored ``x, y, z, w``.
 
 Built-in profiles live as TOML files beside this module (:data:`PROFILES`); ``generic`` is not a
-file but :func:`guess_mapping`, which guesses a mapping from ``meta/info.json`` feature names and
-returns a note for every guess. A single-arm dataset is always mapped to the **right** arm.
+file but :func:`guess_mapping`, which guesses a mapping from ``meta/info.json`` feature names (read
+by :mod:`phaselabel.datasets.names`) and returns a note for every guess; :func:`mapping_to_toml`
+writes any mapping back as a file :func:`load_mapping` reads. A single-arm dataset is always mapped
+to the **right** arm.
 """
 
 from __future__ import annotations
@@ -140,7 +153,7 @@ class _Model(BaseModel):
 
 
 Reduce = Literal["mean", "sum", "min", "max"]
-OpenAt = Literal["max", "min", "zero"]
+OpenAt = Literal["max", "min", "zero", "start"]
 Effector = Literal["gripper", "hand"]
 _GRIPPER_KINDS: frozenset[StreamKind] = frozenset({"gripper", "gripper_state"})
 #: Relative span below which a joint's range (statistics or episode) counts as "never moved".
@@ -253,8 +266,8 @@ class StreamSpec(_Model):
     open_at: OpenAt | list[OpenAt] | None = Field(
         default=None,
         description="gripper without closed/open: which end of each value's range is open: 'max' (default), "
-        "'min', or 'zero' (the end nearer 0: joint angles whose zero pose is the open hand); one for all "
-        "values, or one per value",
+        "'min', 'zero' (the end nearer 0: joint angles whose zero pose is the open hand) or 'start' (the end "
+        "nearer the episode's first frame: hands that start open); one for all values, or one per value",
     )
     quat_order: Literal["xyzw", "wxyz"] | None = Field(
         default=None, description="quaternion component order in the data; stored as x, y, z, w"
@@ -475,7 +488,8 @@ class StreamSpec(_Model):
                 hi = tuple(float(v) for v in np.nanmax(selected, axis=0))
             source = "episode"
         at = _per_value(self.open_at or "max", k, "open_at")
-        pairs = [_oriented(low, high, a) for low, high, a in zip(lo, hi, at, strict=True)]
+        first = [float(v[np.isfinite(v)][0]) if np.isfinite(v).any() else math.nan for v in selected.T]
+        pairs = [_oriented(low, high, a, f) for low, high, a, f in zip(lo, hi, at, first, strict=True)]
         return JointEnds(
             closed=tuple(c for c, _ in pairs),
             open=tuple(o for _, o in pairs),
@@ -609,9 +623,13 @@ class StreamSpec(_Model):
             )
 
 
-def _oriented(low: float, high: float, open_at: OpenAt) -> tuple[float, float]:
-    """``(closed, open)`` of a range ``[low, high]`` whose open end is ``open_at``."""
-    if open_at == "min" or (open_at == "zero" and abs(low) < abs(high)):
+def _oriented(low: float, high: float, open_at: OpenAt, first: float = math.nan) -> tuple[float, float]:
+    """``(closed, open)`` of a range ``[low, high]`` whose open end is ``open_at``.
+
+    ``first`` is the value in the episode's first frame (``open_at = "start"``: the end nearer it is open).
+    """
+    nearer_low = {"zero": abs(low) < abs(high), "start": abs(first - low) < abs(first - high)}
+    if open_at == "min" or nearer_low.get(open_at, False):
         return high, low
     return low, high
 
