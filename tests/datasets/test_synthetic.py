@@ -11,9 +11,18 @@ from hypothesis import strategies as st
 
 from phaselabel.datasets.synthetic import (
     ARM_LABELS,
+    DEX3_LEFT_HAND,
+    DEX3_RIGHT_HAND,
+    DEX10_HAND,
+    EVENT_ROLES,
+    HANDS,
+    INSPIRE_HAND,
     NAV_DIRECTIONS,
+    POSSESSION_SCENARIOS,
     SCENARIOS,
+    Finger,
     GroundTruth,
+    HandModel,
     SyntheticEpisode,
     benchmark_suite,
     generate,
@@ -354,3 +363,249 @@ def test_tremor_is_band_limited_with_the_requested_rms() -> None:
     default = _a(_gen("tremor_still", 0, 30.0, None, 0.0).episode.ee(still_arm))
     assert 0.0015 < float(np.sqrt(((default - default.mean(axis=0)) ** 2).mean())) < 0.006
     assert _gen("pick_place", 0, 30.0, None, 0.0).episode.source.count("tremor_m=0 ") == 1
+
+
+# ------------------------------------------------------------------ dexterous hands, event roles, possession
+HANDS_BY_NAME = {
+    "gripper": None,
+    "inspire": INSPIRE_HAND,
+    "dex10": DEX10_HAND,
+    "dex3": {"left": DEX3_LEFT_HAND, "right": DEX3_RIGHT_HAND},
+}
+STILL_STREAMS = ("left_ee", "right_ee", "left_arm_q", "right_arm_q", "base_velocity", "base_pose", "torso")
+
+
+@cache
+def _hand(
+    scenario: str, seed: int = 0, fps: float = 30.0, hand: str = "inspire", noise_m: float = 0.0005
+) -> SyntheticEpisode:
+    return generate(scenario, seed=seed, fps=fps, hand=HANDS_BY_NAME[hand], noise_m=noise_m)  # type: ignore[arg-type]
+
+
+def _state(sample: SyntheticEpisode, arm: str) -> np.ndarray:
+    """Measured closure normalised like the command: hands' mean openness, grippers' mm / 100."""
+    ep = sample.episode
+    raw = _a(ep.left_gripper_state if arm == "left" else ep.right_gripper_state)
+    return raw if arm in sample.truth.hands else raw / 100.0
+
+
+def _check_roles_and_possession(sample: SyntheticEpisode) -> None:
+    """Every event's role agrees with what is held; possession runs from each grasp to its release."""
+    ep, gt = sample.episode, sample.truth
+    n = ep.n_frames
+    last_activity = max(b for intervals in gt.activity.values() for _, b in intervals)
+    assert set(gt.possession) == set(ARMS)
+    for e in gt.events:  # first frame of a ramp, visible through a 1e-3 dead band, a change >= 0.2
+        g = _a(ep.gripper(e.arm))
+        assert g[e.frame] != g[e.frame - 1] and g[e.frame - 1] == g[e.frame - 2]
+        assert abs(g[e.frame] - g[e.frame - 1]) > 1e-3
+        change = g[min(e.frame + math.ceil(0.6 * ep.fps), n - 1)] - g[e.frame - 1]
+        assert abs(change) >= 0.2 and (change < 0) == (e.kind == "close")
+        assert e.role in EVENT_ROLES
+    for arm in ARMS:
+        held: str | None = None
+        intervals = []
+        start = 0
+        for e in (e for e in gt.events if e.arm == arm):
+            row = next(r for r in gt.labels[arm] if r.start_s <= e.t_s < r.end_s)
+            kind_of = {"grasp": "close", "release": "open", "pre_grasp": "open", "missed_grasp": "close"}
+            if e.role in kind_of:
+                assert e.kind == kind_of[e.role]
+            if e.role == "grasp":
+                assert held is None and row.label == "grasp"
+                held, start = row.target, e.frame
+            elif e.role == "release":
+                assert held is not None and row.label == "release"
+                intervals.append((held, start, e.frame))
+                held = None
+            elif e.role == "regrasp":
+                assert held is not None and row.label == "hold"
+            elif e.role == "pre_grasp":
+                assert held is None and row.label == "approach"
+            elif e.role == "missed_grasp":
+                assert held is None and row.label == "grasp"
+            else:  # relax: a hand, after everything, on nothing
+                assert e.kind == "close" and held is None and arm in gt.hands and e.t_s > last_activity
+        assert held is None  # every grasp is released
+        truth = [(p.target, p.start_frame, p.end_frame) for p in gt.possession[arm]]
+        assert truth == intervals
+        for p in gt.possession[arm]:
+            assert p.arm == arm and p.start_s == p.start_frame / ep.fps and p.end_s == p.end_frame / ep.fps
+            assert p.target in ep.objects
+        flat = [x for p in gt.possession[arm] for x in (p.start_frame, p.end_frame)]
+        assert flat == sorted(flat) and all(0 < x <= n for x in flat)  # disjoint, inside the episode
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    scenario=st.sampled_from(SCENARIOS + POSSESSION_SCENARIOS),
+    seed=st.integers(0, 2**31),
+    fps=st.sampled_from([10.0, 15.0, 20.0, 30.0]),
+    hand=st.sampled_from(sorted(HANDS_BY_NAME)),
+)
+def test_roles_and_possession_hold_for_any_seed(scenario: str, seed: int, fps: float, hand: str) -> None:
+    _check_roles_and_possession(generate(scenario, seed=seed, fps=fps, hand=HANDS_BY_NAME[hand]))  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_suite_grippers_grasp_and_release_only(scenario: str) -> None:
+    sample = _gen(scenario, 0, 15.0)
+    assert {e.role for e in sample.truth.events} <= {"grasp", "release"}
+    assert all(e.role == ("grasp" if e.kind == "close" else "release") for e in sample.truth.events)
+    assert sample.truth.hands == {} and sample.episode.left_effector == sample.episode.right_effector == "gripper"
+    _check_roles_and_possession(sample)
+
+
+@pytest.mark.parametrize("scenario", [*SCENARIOS, *POSSESSION_SCENARIOS])
+def test_hands_play_the_same_script(scenario: str) -> None:
+    """With hands the arms, base and torso move exactly as with grippers; labels and holds are the same."""
+    grip, hand = generate(scenario, seed=1, fps=15.0), _hand(scenario, 1, 15.0, "inspire")
+    for name in STILL_STREAMS:
+        np.testing.assert_array_equal(getattr(grip.episode, name), getattr(hand.episode, name))
+    assert (grip.truth.labels, grip.truth.activity) == (hand.truth.labels, hand.truth.activity)
+    assert grip.truth.possession == hand.truth.possession
+    assert hand.episode.left_effector == hand.episode.right_effector == "hand"
+    assert hand.truth.hands == {"left": INSPIRE_HAND, "right": INSPIRE_HAND}
+    assert "left_hand=inspire right_hand=inspire" in hand.episode.source
+    grasps = [(e.arm, e.frame) for e in grip.truth.events if e.role == "grasp"]
+    assert grasps == [(e.arm, e.frame) for e in hand.truth.events if e.role == "grasp"]
+
+
+def test_possession_scenarios_are_outside_the_suite() -> None:
+    assert POSSESSION_SCENARIOS == ("missed_grasp", "regrasp")
+    assert not set(POSSESSION_SCENARIOS) & {sc for sc, _, _ in benchmark_suite()}
+    with pytest.raises(ConfigError, match="missed_grasp, regrasp"):
+        generate("juggling")
+
+
+def test_hand_pre_shapes_stops_short_releases_partly_and_relaxes() -> None:
+    """pick_place seed 0, Inspire hands at 30 Hz, read from the episode and the per-joint signals."""
+    sample = _hand("pick_place", 0, 30.0, "inspire")
+    ep, gt = sample.episode, sample.truth
+    assert [(e.arm, e.role) for e in gt.events] == [
+        ("right", "pre_grasp"),
+        ("right", "grasp"),
+        ("right", "release"),
+        ("left", "pre_grasp"),
+        ("left", "grasp"),
+        ("left", "release"),
+        ("right", "pre_grasp"),
+        ("right", "grasp"),
+        ("right", "release"),
+        ("left", "relax"),
+        ("right", "relax"),
+    ]
+    for arm in ARMS:
+        cmd, state = _a(ep.gripper(arm)), _state(sample, arm)
+        fingers = sample.fingers[arm]
+        assert fingers.command.shape == fingers.measured.shape == (ep.n_frames, 6)
+        flex = list(INSPIRE_HAND.flex_indices)
+        assert flex == [0, 1, 2, 3, 4]
+        np.testing.assert_array_equal(fingers.command[:, flex], np.repeat(cmd[:, None], 5, axis=1))
+        np.testing.assert_allclose(fingers.measured[:, flex].mean(axis=1), state, atol=1e-12)
+        rest = cmd[0]
+        assert 0.60 <= rest <= 0.72
+        events = [e for e in gt.events if e.arm == arm]
+        for pre, grasp, release in zip(events[0::3], events[1::3], events[2::3], strict=False):
+            if grasp.role != "grasp":
+                break
+            assert pre.role == "pre_grasp" and release.role == "release"
+            assert cmd[grasp.frame - 1] >= 0.97 > rest + 0.25  # wider than at rest
+            assert cmd[grasp.frame + 20] <= 0.15  # the grasp command
+            hold = slice(grasp.frame + 25, release.frame)
+            assert (state[hold] - cmd[hold]).min() > 0.1  # stopped short by the object
+            assert (fingers.measured[hold][:, flex] - fingers.command[hold][:, flex]).min() > 0.05  # every finger
+            assert 0.62 <= cmd[release.frame + 20] <= 0.72  # a partial opening
+        relax = events[-1]
+        assert relax.role == "relax" and relax.t_s > max(b for iv in gt.activity.values() for _, b in iv)
+        assert cmd[relax.frame - 1] - cmd[-1] >= 0.28
+        assert abs(state[-1] - cmd[-1]) < 0.02  # nothing blocks it: the measurement follows
+        rotation = fingers.command[:, 5]
+        first_pre = events[0].frame
+        assert 0.80 <= rotation[0] <= 0.95 and rotation[first_pre + 15] <= 0.35  # turns while the fingers open
+        assert rotation[-1] == pytest.approx(rotation[0])  # back at rest after the relax
+
+
+def test_missed_grasp_closes_on_nothing_then_holds() -> None:
+    for hand in ("gripper", "inspire"):
+        sample = _hand("missed_grasp", 0, 30.0, hand)
+        gt = sample.truth
+        arm = gt.events[0].arm
+        roles = [e.role for e in gt.events if e.arm == arm]
+        first = roles[: roles.index("release") + 1]
+        assert first == (["missed_grasp", "pre_grasp", "grasp", "release"] if hand == "gripper" else
+                         ["pre_grasp", "missed_grasp", "pre_grasp", "grasp", "release"])  # fmt: skip
+        missed = next(e for e in gt.events if e.role == "missed_grasp")
+        grasp = next(e for e in gt.events if e.role == "grasp" and e.arm == arm)
+        cmd, state = _a(sample.episode.gripper(arm)), _state(sample, arm)
+        k = missed.frame + 35
+        assert abs(state[k] - cmd[k]) < 0.05  # closed on nothing: the measurement reaches the command
+        assert state[grasp.frame + 30] - cmd[grasp.frame + 30] > 0.1  # the second close is stopped
+        assert [r.label for r in gt.labels[arm][:6]] == ["idle", "approach", "grasp", "approach", "grasp", "hold"]
+
+
+def test_regrasp_loosens_and_closes_while_holding() -> None:
+    for hand in ("gripper", "inspire"):
+        sample = _hand("regrasp", 0, 30.0, hand)
+        gt = sample.truth
+        regrasps = [e for e in gt.events if e.role == "regrasp"]
+        assert len(regrasps) == 4  # seed 0: on the table, then lifted
+        opening, closing = regrasps[:2]
+        assert [e.kind for e in regrasps] == ["open", "close"] * 2 and {e.arm for e in regrasps} == {opening.arm}
+        (held, *_) = gt.possession[opening.arm]
+        assert held.start_frame < opening.frame < closing.frame < held.end_frame and held.target == "bottle"
+        cmd, state = _a(sample.episode.gripper(opening.arm)), _state(sample, opening.arm)
+        assert cmd[opening.frame - 1] == cmd[closing.frame + 15]  # back to the same grasp command
+        assert state[closing.frame - 1] > state[opening.frame - 1] + 0.04  # the fingers left the object
+
+
+def test_device_units_and_directions() -> None:
+    sample = _hand("handover", 1, 30.0, "dex10")
+    fingers = sample.fingers["left"]
+    rest = sample.episode.left_gripper[0]  # type: ignore[index]
+    assert sample.truth.hands["left"] is DEX10_HAND and fingers.command.shape[1] == 10
+    assert fingers.command[0, 1] == pytest.approx(250.0 * (1.0 - rest))  # joint_2: 0 open ... 250 closed
+    assert fingers.command[0, 2] == pytest.approx(250.0 * rest)  # joint_3 inverted: 250 open
+    assert fingers.command[0, 8] == pytest.approx(250.0 * rest)  # joint_9 inverted
+    assert 0.0 <= fingers.measured.min() and fingers.measured.max() <= 250.0
+    for f in DEX10_HAND.fingers:
+        np.testing.assert_allclose(f.openness(f.to_device([0.0, 0.3, 1.0])), [0.0, 0.3, 1.0])
+    dex3 = _hand("pick_place", 0, 30.0, "dex3")
+    assert dex3.truth.hands == {"left": DEX3_LEFT_HAND, "right": DEX3_RIGHT_HAND}
+    left, right = dex3.fingers["left"].command, dex3.fingers["right"].command
+    assert (
+        left[:, 3].min() < -1.0 < 1.0 < right[:, 5].max()
+    )  # the left middle finger closes negative, the right positive
+
+
+def test_one_hand_and_one_gripper() -> None:
+    sample = generate("handover", seed=1, fps=30.0, hand={"right": INSPIRE_HAND})
+    ep = sample.episode
+    assert (ep.left_effector, ep.right_effector) == ("gripper", "hand") and set(sample.fingers) == {"right"}
+    assert _a(ep.left_gripper_state).max() > 90.0  # still mm
+    assert {e.role for e in sample.truth.events if e.arm == "left"} == {"grasp", "release"}
+    assert "relax" in {e.role for e in sample.truth.events if e.arm == "right"}
+
+
+def test_hand_arguments_are_checked() -> None:
+    with pytest.raises(ConfigError, match="synthetic hand must be a HandModel"):
+        generate("pick_place", hand="inspire")  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="needs at least one 'flex' joint"):
+        HandModel(name="thumb", fingers=(Finger(name="r", role="rotation", open_value=0.0, closed_value=1.0),))
+    with pytest.raises(ConfigError, match="joint 'x': open_value and closed_value must be finite and differ"):
+        HandModel(name="bad", fingers=(Finger(name="x", open_value=1.0, closed_value=1.0),))
+    assert HANDS["inspire"] is INSPIRE_HAND and INSPIRE_HAND.n_joints == 6
+
+
+def test_ee_in_shoulder_is_what_the_joints_follow() -> None:
+    sample = _gen("pick_place", 0, 15.0, 0.0, 0.0)
+    for arm in ARMS:
+        p = sample.ee_in_shoulder_m[arm]
+        assert p.shape == (sample.episode.n_frames, 3)
+        active = sample.truth.activity_mask(arm, sample.episode.timestamps)
+        edges = np.flatnonzero(np.diff(active.astype(int))) + 1
+        for run in np.split(np.arange(active.size), edges):
+            if not active[run[0]]:  # exactly still between activities (no tremor, no noise)
+                assert np.ptp(p[run], axis=0).max() < 1e-12
+            else:
+                assert np.ptp(p[run], axis=0).max() > 0.08
