@@ -25,6 +25,7 @@ from phaselabel.reason.prompt import build_request
 from phaselabel.reason.schema import UNNAMED_OBJECT, ArmAnswer, Holding, PhaseAnswer, parse_answer
 from phaselabel.segment.gripper import GripperEvent
 from phaselabel.segment.pipeline import Phase, segment_episode
+from support.hands import hand_pick_episode
 
 
 # ------------------------------------------------------------------ hand-built evidence
@@ -577,36 +578,8 @@ def test_a_regrasp_keeps_the_held_object() -> None:
     assert _arm_tuple(carry.left) == ("OTHERS", "carry", True, "cup")
 
 
-def _hand_pick_episode(*, with_state: bool = True) -> Episode:
-    """A left hand at 15 Hz: rest 0.7; reach 0.5–3.0 s, opening wider at 1.2 s; close on a cup at 3.0 s (it stops
-    the fingers at 0.4); carry 4.0–6.0 s; let go at 6.5 s; withdraw 7.0–8.5 s; still; relax to 0.4 at 11.5 s."""
-    fps = 15.0
-    t = np.arange(int(13 * fps)) / fps
-
-    def ramp(t0: float, t1: float) -> np.ndarray:
-        u = np.clip((t - t0) / (t1 - t0), 0.0, 1.0)
-        return np.asarray(u * u * u * (10 - 15 * u + 6 * u * u))
-
-    ee = np.zeros((t.shape[0], 3))
-    ee[:, 0] = 0.3 * ramp(0.5, 3.0) - 0.2 * ramp(7.0, 8.5)
-    ee[:, 2] = 0.15 * ramp(4.0, 6.0)
-    grip = 0.7 + 0.3 * ramp(1.2, 1.5) - 1.0 * ramp(3.0, 3.3) + 0.7 * ramp(6.5, 6.8) - 0.3 * ramp(11.5, 11.8)
-    state = np.where((t >= 3.0) & (t < 6.6), np.maximum(grip, 0.4), grip)
-    return Episode.build(
-        episode_id="hand-pick",
-        fps=fps,
-        timestamps=t,
-        left_ee=ee,
-        right_ee=np.zeros((t.shape[0], 3)),
-        left_gripper=grip,
-        left_gripper_state=state if with_state else None,
-        left_effector="hand",
-        objects=("cup",),
-    )
-
-
 def test_build_evidence_reads_holding_from_the_possession_track() -> None:
-    episode = _hand_pick_episode()
+    episode = hand_pick_episode()
     seg = segment_episode(episode)
     track = seg.possession["left"]
     assert [(e.role, round(e.t_s, 2)) for e in track.events] == [
@@ -654,7 +627,7 @@ def test_build_evidence_reads_holding_from_the_possession_track() -> None:
 
 
 def test_build_evidence_with_the_command_only_says_so() -> None:
-    episode = _hand_pick_episode(with_state=False)
+    episode = hand_pick_episode(with_state=False)
     evidence = build_evidence(episode, segment_episode(episode))
     sentences = [s for e in evidence for s in e.arms["left"].possession]
     assert "3.07 s: closes on an object (only the command is recorded)" in sentences

@@ -5,7 +5,8 @@ Rules (each application is recorded in the merged row's provenance and counted):
 * ``merge:compatible``: adjacent rows of the same class with the same target become one row.
   Compatible means equal classes (approach/approach, hold/hold, idle/idle, retract/retract, contact/contact,
   tool-use/tool-use, grasp/grasp, release/release), except that two grasp rows, or two release rows, that
-  each carry a gripper event of the arm stay apart: they are two distinct acts. Targets agree when the
+  each carry a gripper event of the arm stay apart: they are two distinct acts; and a missed grasp
+  (:attr:`~phaselabel.aggregate.rows.StreamRow.missed_grasp`) merges with no row that is not one. Targets agree when the
   objects are equal, or when either is None or :data:`~phaselabel.reason.schema.UNNAMED_OBJECT` (an
   unknown target agrees with any).
 * ``approach+acquire->grasp``: the approach rows right before a grasp row whose event is ``ACQUIRE``,
@@ -75,6 +76,8 @@ def same_target(a: StreamRow, b: StreamRow) -> bool:
 def compatible(a: StreamRow, b: StreamRow) -> bool:
     """Whether two adjacent arm rows may merge (see the module docstring)."""
     if a.kind != b.kind or not same_target(a, b):
+        return False
+    if a.missed_grasp != b.missed_grasp:
         return False
     return not (a.kind in ("grasp", "release") and a.gripper_events and b.gripper_events)
 

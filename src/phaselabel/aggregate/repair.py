@@ -5,11 +5,14 @@
   ``ACQUIRE`` grasp; otherwise it becomes retract when the row right before the run is a retract that
   (over any further retract rows) follows a release. Without such an anchor it stays contact.
 * ``R2``: a place row (verb normalised to ``place``) next to a hold row, with neither a ``RELEASE`` event
-  nor an opening of this arm's gripper, becomes hold.
+  nor an opening of this arm's gripper that releases something, becomes hold.
 * ``R3``: release–hold–release where the hold row has no gripper event becomes one release row.
 * ``R4:retract`` / ``R4:hold``: in hold–release–hold, when the release row holds an opening event of
-  this arm the later hold becomes retract; without one the release is unsupported and becomes hold
-  (event ``STABLE``), to be merged with its neighbours.
+  this arm that releases something the later hold becomes retract; without one the release is
+  unsupported and becomes hold (event ``STABLE``), to be merged with its neighbours.
+
+An opening counts only when the arm's possession track calls it a release (design §2.3): a pre-grasp
+opening or the loosening of a regrasp lets nothing go (an unclassified open still counts).
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from collections.abc import Sequence
 
 from phaselabel.aggregate.lexicon import AMBIGUOUS, PLACE
 from phaselabel.aggregate.merge import combine, with_rule
+from phaselabel.aggregate.possession import releases
 from phaselabel.aggregate.rows import StreamRow
 
 __all__ = ["is_ambiguous", "is_place", "repair_r1", "repair_r2", "repair_r3", "repair_r4"]
@@ -30,7 +34,8 @@ def _lemma(row: StreamRow) -> str:
 
 
 def _opens(row: StreamRow) -> bool:
-    return any(e.kind == "open" for e in row.gripper_events)
+    """Whether ``row`` holds an opening of this arm that releases something."""
+    return bool(releases(row.gripper_events))
 
 
 def is_ambiguous(row: StreamRow) -> bool:

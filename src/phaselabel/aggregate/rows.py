@@ -7,12 +7,14 @@ from typing import Any, Literal
 
 from phaselabel.segment.gripper import GripperEvent
 
-__all__ = ["ARM_KINDS", "STREAMS", "Stream", "StreamRow"]
+__all__ = ["ARM_KINDS", "MISSED_GRASP_RULE", "STREAMS", "Stream", "StreamRow"]
 
 Stream = Literal["base", "left", "right"]
 STREAMS: tuple[Stream, Stream, Stream] = ("base", "left", "right")
 #: Canonical classes of an arm row.
 ARM_KINDS = ("approach", "grasp", "hold", "release", "retract", "contact", "tool-use", "idle")
+#: Provenance entry of a missed-grasp row: kind ``grasp``, event ``OTHERS``, a close on nothing (design §2.3).
+MISSED_GRASP_RULE = "possession:missed-grasp"
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -55,3 +57,8 @@ class StreamRow:
     def verb(self) -> str:
         """The row's main verb (the first of :attr:`verbs`)."""
         return self.verbs[0] if self.verbs else ""
+
+    @property
+    def missed_grasp(self) -> bool:
+        """Whether the row is a missed grasp (the gripper closed on nothing after an approach)."""
+        return MISSED_GRASP_RULE in self.provenance

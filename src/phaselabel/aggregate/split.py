@@ -2,14 +2,21 @@
 
 Shaping (design §2.5) folds the short pause in which a gripper closes or opens into the motion around
 it, so one phase of a moving arm can hold a reach, a grasp, a carry and a release. The events inside
-it are kinematic facts, so the row is cut at them and each piece gets the class the events imply:
+it are kinematic facts, so the row is cut at the events that act on what is held (grasps, missed
+grasps, releases: the roles the arm's possession track gave them) and each piece gets the class the
+events and the track imply:
 
-- a piece that contains an open event: ``release`` (event ``RELEASE``);
-- a piece that contains a close event: ``grasp`` (event ``ACQUIRE``); the grasp piece runs from the
-  close event for :attr:`~phaselabel.config.AggregateConfig.grasp_settle_s`;
-- otherwise, while the object is held (after a close, before an open): ``hold``;
-- before a close event with nothing held: ``approach``;
-- after an open event: ``retract``.
+- a piece that contains a release: ``release`` (event ``RELEASE``);
+- a piece that contains a grasp: ``grasp`` (event ``ACQUIRE``); the grasp piece runs from the close
+  event for :attr:`~phaselabel.config.AggregateConfig.grasp_settle_s`;
+- a piece that contains a missed grasp: the same span, a missed-grasp row (kind ``grasp``, event
+  ``OTHERS``, no object, :data:`~phaselabel.aggregate.possession.MISSED_GRASP_RULE`);
+- otherwise, while the track holds something: ``hold`` (a regrasp inside a hold makes no cut);
+- before a grasp, a missed grasp or a pre-grasp opening with nothing held: ``approach`` (a pre-grasp
+  opening is part of the approach, never a release);
+- otherwise (after a release; a hand relaxing): ``retract``.
+
+Unclassified events (no track) are read as before: a close is a grasp, an open a release.
 
 No cut leaves a piece shorter than ``min_piece_s``. Pieces keep the phase id, object and
 description; their verb is the answer's verb when it names the piece's class, else the class's
@@ -27,9 +34,12 @@ from dataclasses import replace
 import numpy as np
 from numpy.typing import NDArray
 
+from phaselabel.aggregate.possession import acts, missed_grasp_row
 from phaselabel.aggregate.rows import StreamRow
 from phaselabel.config import AggregateConfig, frames
+from phaselabel.episode import Arm
 from phaselabel.segment.gripper import GripperEvent
+from phaselabel.segment.possession import PossessionTrack, track_from_events
 
 __all__ = ["SPLIT_RULE", "split_at_events"]
 
@@ -41,9 +51,9 @@ _EVENT = {"grasp": "ACQUIRE", "release": "RELEASE", "approach": "OTHERS", "hold"
 
 
 def _cuts(row: StreamRow, events: Sequence[GripperEvent], settle: int, min_len: int) -> list[int]:
-    """Frames at which to cut ``row`` (sorted, each piece at least ``min_len`` frames)."""
+    """Frames at which to cut ``row`` at its acts (sorted, each piece at least ``min_len`` frames)."""
     wanted: list[int] = []
-    for e in events:
+    for e in acts(events):
         wanted.append(e.frame)
         if e.kind == "close":
             wanted.append(e.frame + settle)
@@ -56,12 +66,21 @@ def _cuts(row: StreamRow, events: Sequence[GripperEvent], settle: int, min_len: 
     return cuts
 
 
-def _piece_kind(inside: Sequence[GripperEvent], holding: bool, next_event: GripperEvent | None) -> str:
-    if inside:
-        return "release" if inside[-1].kind == "open" else "grasp"
+def _leads_to_grasp(event: GripperEvent) -> bool:
+    """Whether an approach leads to ``event``: a try to grasp (hit or miss) or the opening before one."""
+    if event.kind == "close":
+        return event.role in (None, "grasp", "missed_grasp")
+    return event.role == "pre_grasp"
+
+
+def _piece_kind(inside: Sequence[GripperEvent], holding: bool, ahead: GripperEvent | None) -> str:
+    """The class of one piece from its acts, whether the track holds something, and the next act ahead."""
+    done = acts(inside)
+    if done:
+        return "release" if done[-1].kind == "open" else "grasp"
     if holding:
         return "hold"
-    if next_event is not None and next_event.kind == "close":
+    if ahead is not None and _leads_to_grasp(ahead):
         return "approach"
     return "retract"
 
@@ -74,6 +93,7 @@ def split_at_events(
     active: Sequence[bool],
     config: AggregateConfig | None = None,
     counts: Counter[str] | None = None,
+    track: PossessionTrack | None = None,
 ) -> list[StreamRow]:
     """Cut every row of an active phase at its gripper events (rules in the module docstring).
 
@@ -84,7 +104,9 @@ def split_at_events(
         active: per row, whether this arm moves in the row's phase; rows of still phases (where a
             pause of one second or more was kept as its own phase) are left whole.
         config: the settle time and minimum piece length.
-        counts: rule counter (``split:gripper-event`` += one per row cut).
+        counts: rule counter (``split:gripper-event`` += one per row cut, and the missed grasps).
+        track: this arm's possession track (what is held, the events' roles); None: rebuilt from the
+            rows' events (:func:`~phaselabel.segment.possession.track_from_events`).
 
     Returns:
         The rows, cut; rows without events or of inactive phases unchanged.
@@ -92,6 +114,10 @@ def split_at_events(
     cfg = config or AggregateConfig()
     if not cfg.split_at_events:
         return list(rows)
+    if track is None:
+        arm: Arm = "right" if rows and rows[0].stream == "right" else "left"
+        track = track_from_events(arm, [e for r in rows for e in r.gripper_events], times[:-1], fps)
+    held = track.held_mask()
     settle = frames(cfg.grasp_settle_s, fps)
     min_len = frames(cfg.min_piece_s, fps)
     out: list[StreamRow] = []
@@ -102,30 +128,29 @@ def split_at_events(
             out.append(row)
             continue
         bounds = [row.start_frame, *cuts, row.end_frame]
-        # held at the row start when the first event is an open
-        holding = events[0].kind == "open"
         for s, e in itertools.pairwise(bounds):
             inside = [ev for ev in events if s <= ev.frame < e]
-            kind = _piece_kind(inside, holding, next((ev for ev in events if ev.frame >= e), None))
-            if inside:
-                holding = inside[-1].kind == "close"
+            ahead = next((ev for ev in events if ev.frame >= e and (acts([ev]) or _leads_to_grasp(ev))), None)
+            kind = _piece_kind(inside, bool(held[s]), ahead)
             same = row.kind == kind
             verb = row.verb if same else _PLAIN_VERB[kind]
-            out.append(
-                replace(
-                    row,
-                    start_frame=s,
-                    end_frame=e,
-                    start_s=float(times[s]),
-                    end_s=float(times[e]),
-                    kind=kind,
-                    verbs=(verb,),
-                    event=_EVENT[kind],
-                    gripper_events=tuple(inside),
-                    provenance=(*row.provenance, SPLIT_RULE),
-                    extra=row.extra if same else {**row.extra, "lemmas": (verb,)},
-                )
+            piece = replace(
+                row,
+                start_frame=s,
+                end_frame=e,
+                start_s=float(times[s]),
+                end_s=float(times[e]),
+                kind=kind,
+                verbs=(verb,),
+                event=_EVENT[kind],
+                gripper_events=tuple(inside),
+                provenance=(*row.provenance, SPLIT_RULE),
+                extra=row.extra if same else {**row.extra, "lemmas": (verb,)},
             )
+            done = acts(inside)
+            if done and done[-1].role == "missed_grasp":
+                piece = missed_grasp_row(piece, done[-1], track, counts)
+            out.append(piece)
         if counts is not None:
             counts[SPLIT_RULE] += 1
     return out

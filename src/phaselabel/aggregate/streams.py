@@ -7,11 +7,18 @@ Each stream is aggregated independently. Arm streams (``left``, ``right``):
    the answer's provenance (``lexicon:unknown`` added for an unknown verb); then (beyond the paper, on by
    default) the rows of phases in which the arm moves are cut at its gripper events
    (:mod:`phaselabel.aggregate.split`, :class:`~phaselabel.config.AggregateConfig`);
-2. repairs R1 (ambiguous press/touch/adjust) and R2 (place next to hold) on the raw rows;
+2. the rows that contradict the arm's possession track are repaired (:mod:`phaselabel.aggregate.possession`:
+   a missed grasp is a row of its own; no release of nothing held, no hold or grasp of nothing);
+   then repairs R1 (ambiguous press/touch/adjust) and R2 (place next to hold);
 3. ``merge:compatible``; repairs R4 (hold–release–hold) then R3 (release–hold–release); ``merge:compatible``.
    R4 goes first because it checks a release against the gripper: a release the gripper never made
    (a hallucination inside a long hold) must become hold, not be joined by R3 to the real release after it;
-4. ``approach+acquire->grasp``, then ``release+retract``, then a last ``merge:compatible``.
+4. ``approach+acquire->grasp``, then ``release+retract``, then a last ``merge:compatible``; grasp, hold and
+   release rows name the evidence of the hold they overlap (``possession:blocked``, …).
+
+One possession track per arm decides what is held: the segmentation's (design §2.3), passed as
+``possession``; without it, one rebuilt from the classified events (an arm without events then has
+nothing to repair against; unclassified events drive the cut as before possession was inferred).
 
 The base stream: one raw row per phase with kind and direction from
 :func:`~phaselabel.aggregate.lexicon.base_class` (``nav_target``, the phase's base label and kinematic
@@ -27,7 +34,7 @@ from __future__ import annotations
 import math
 import re
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -41,6 +48,7 @@ from phaselabel.aggregate.merge import (
     merge_compatible,
     release_absorbs_retract,
 )
+from phaselabel.aggregate.possession import repair_possession, tag_evidence
 from phaselabel.aggregate.repair import repair_r1, repair_r2, repair_r3, repair_r4
 from phaselabel.aggregate.rows import STREAMS, Stream, StreamRow
 from phaselabel.aggregate.split import split_at_events
@@ -48,6 +56,7 @@ from phaselabel.config import AggregateConfig
 from phaselabel.reason.schema import PhaseAnswer
 from phaselabel.segment.gripper import GripperEvent
 from phaselabel.segment.pipeline import Phase
+from phaselabel.segment.possession import PossessionTrack, track_from_events
 
 __all__ = [
     "Aggregation",
@@ -164,14 +173,22 @@ def _raw_arm_rows(
     return rows
 
 
-def aggregate_arm(rows: Sequence[StreamRow], counts: Counter[str] | None = None) -> list[StreamRow]:
-    """Merge and repair the raw rows of one arm (the steps are in the module docstring)."""
-    out = repair_r2(repair_r1(rows, counts), counts)
+def aggregate_arm(
+    rows: Sequence[StreamRow], counts: Counter[str] | None = None, *, track: PossessionTrack | None = None
+) -> list[StreamRow]:
+    """Merge and repair the raw rows of one arm (the steps are in the module docstring).
+
+    ``track`` is the arm's possession track; without one (or with one that is not classified) nothing is
+    repaired against it.
+    """
+    out = list(rows) if track is None else repair_possession(rows, track, counts)
+    out = repair_r2(repair_r1(out, counts), counts)
     out = merge_compatible(out, counts)
     out = repair_r3(repair_r4(out, counts), counts)
     out = merge_compatible(out, counts)
     out = release_absorbs_retract(approach_acquire_to_grasp(out, counts), counts)
-    return merge_compatible(out, counts)
+    out = merge_compatible(out, counts)
+    return out if track is None else tag_evidence(out, track)
 
 
 _AMOUNT_RE = re.compile(r"[-+]?\d+(?:\.\d+)?\s*(?:cm|mm|m|°|deg|degrees|rad)?")
@@ -267,15 +284,19 @@ def aggregate(
     timestamps: ArrayLike,
     fps: float,
     config: AggregateConfig | None = None,
+    possession: Mapping[str, PossessionTrack] | None = None,
 ) -> Aggregation:
     """Aggregate one episode's answered phases into base, left and right rows (design §4).
 
     Args:
         answered: the episode's phases P with their answers, contiguous from frame 0 to ``T``.
-        events: every gripper event of the episode (each arm's stream uses its own).
+        events: every gripper event of the episode (each arm's stream uses its own), classified by the
+            possession tracks (:attr:`~phaselabel.segment.pipeline.Segmentation.events`).
         timestamps: (T,) frame times, seconds.
         fps: frame rate, Hz (the end time of the last frame).
         config: aggregation settings (the gripper-event cut); defaults when None.
+        possession: per arm, its possession track (:attr:`~phaselabel.segment.pipeline.Segmentation.possession`);
+            an arm without one gets a track rebuilt from ``events``.
 
     Returns:
         The rows of each stream (keys ``base``, ``left``, ``right``) and the counts of unknown verbs
@@ -296,10 +317,12 @@ def aggregate(
         if stream == "base":
             rows = aggregate_base(phases, answers, provenance, times, report.rules)
         else:
-            raw = _raw_arm_rows(stream, phases, answers, provenance, events, times, report)
+            given = (possession or {}).get(stream)
+            track = given if given is not None else track_from_events(stream, events, times[:-1], fps)
+            raw = _raw_arm_rows(stream, phases, answers, provenance, track.events, times, report)
             active = [p.arm_state in (stream.upper(), "BOTH") for p in phases]
-            raw = split_at_events(raw, times, fps, active=active, config=config, counts=report.rules)
-            rows = aggregate_arm(raw, report.rules)
+            raw = split_at_events(raw, times, fps, active=active, config=config, counts=report.rules, track=track)
+            rows = aggregate_arm(raw, report.rules, track=track)
         check_cover(rows, n)
         streams[stream] = rows
     return Aggregation(streams=streams, report=report)
