@@ -485,6 +485,26 @@ def test_v30_without_videos(tmp_path: Path, galaxea_items: list[SyntheticEpisode
     assert [r["data/file_index"] for r in rows] == [0, 0]
 
 
+def test_missing_videos_are_declared_but_not_written(tmp_path: Path, galaxea_items: list[SyntheticEpisode]) -> None:
+    """As in published sets: info.json and the statistics describe videos whose files are gone."""
+    root = write_lerobot(galaxea_items, tmp_path / "gone", codec="h264", video_size=(32, 32), missing_videos=[0])
+    info = _info(root)
+    for key in GALAXEA_VIDEOS:
+        assert info["features"][key]["info"]["video.codec"] == "h264"  # read from episode 1's file
+        files = [root / info["video_path"].format(episode_chunk=0, video_key=key, episode_index=i) for i in (0, 1)]
+        assert [f.is_file() for f in files] == [False, True]
+    assert info["total_videos"] == 8
+    stats = _jsonl(root / "meta" / "episodes_stats.jsonl")
+    assert all(key in row["stats"] for row in stats for key in GALAXEA_VIDEOS)
+    v3 = write_lerobot(
+        galaxea_items, tmp_path / "gone3", version="v3.0", codec="h264", video_size=(32, 32), missing_videos=[0, 1]
+    )
+    assert not list(v3.rglob("*.mp4"))
+    assert _info(v3)["features"][GALAXEA_VIDEOS[0]]["info"]["video.width"] == 32  # declared from the options
+    with pytest.raises(ConfigError, match="can only be missing for all of them"):
+        write_lerobot(galaxea_items, tmp_path / "mixed", version="v3.0", video_size=(32, 32), missing_videos=[1])
+
+
 def test_video_size_and_codec_options(tmp_path: Path, galaxea_items: list[SyntheticEpisode]) -> None:
     item = galaxea_items[0]
     root = write_lerobot([item], tmp_path / "small", layout="behavior1k", codec="h264", video_size=(64, 48), gop_s=None)
