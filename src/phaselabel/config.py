@@ -150,6 +150,24 @@ class SegmentConfig:
         refine_boundaries: grow active segments outward while the smoothed speed stays above
             ``refine_ratio`` times the threshold (design §2.1 boundary refinement).
         refine_ratio: lower hysteresis threshold as a fraction of the activity threshold.
+        split_valleys: split an arm's continuous motion at pronounced speed valleys (design §2.7).
+        split_turns: split an arm's continuous motion where its direction signature turns and holds
+            (design §2.7).
+        valley_depth_ratio: a valley's minimum speed must be at most this fraction of the lower of its two
+            neighbouring peaks, in (0, 1].
+        valley_hold_ratio: where a valley's hysteresis level lies between its minimum (0) and its lower
+            peak (1), in (0, 1); 0.5 measures the valley's width at half its depth.
+        valley_min_s: the speed stays below the hysteresis level at least this long around a valley's
+            minimum, seconds.
+        valley_peak_ratio: each of a valley's neighbouring peaks is at least this many times the activity
+            threshold (a real motion on both sides, so tremor never splits), ratio >= 1.
+        valley_min_turn_deg: a valley splits only where the direction of motion turns across it by at least
+            this, degrees in [0, 180] (0: no test); a slowdown that goes on the same way is a hesitation
+            inside one movement.
+        valley_max_pause_s: pauses (inactive runs) strictly shorter than this lie inside one motion region and
+            may be a valley (a hesitation); longer ones are stops, seconds.
+        turn_min_s: a direction turn splits when the signatures before and after it each hold at least this
+            long, seconds.
         torso_theta_radps: torso joint-speed norm above which the torso is active, rad/s.
         arm_still_theta_radps: arm joint-speed norm below which an arm is not moving by
             itself (torso-only test), rad/s.
@@ -175,6 +193,15 @@ class SegmentConfig:
     bridge_max_gap_s: float = 0.4
     refine_boundaries: bool = True
     refine_ratio: float = 0.3
+    split_valleys: bool = True
+    split_turns: bool = False
+    valley_depth_ratio: float = 0.5
+    valley_hold_ratio: float = 0.5
+    valley_min_s: float = 0.6
+    valley_peak_ratio: float = 2.0
+    valley_min_turn_deg: float = 20.0
+    valley_max_pause_s: float = 0.55
+    turn_min_s: float = 0.5
     torso_theta_radps: float = 0.05
     arm_still_theta_radps: float = 0.05
     torso_fragment_s: float = 0.4
@@ -204,6 +231,7 @@ class SegmentConfig:
             raise ConfigError(f"SegmentConfig.sg_order must be an integer >= 1, got {self.sg_order!r}")
         if not 0 < self.refine_ratio <= 1:
             raise ConfigError(f"SegmentConfig.refine_ratio must be in (0, 1], got {self.refine_ratio!r}")
+        self._check_splitting()
         if not self.gripper_deadband <= self.gripper_onset_tolerance < self.gripper_min_change:
             raise ConfigError(
                 f"SegmentConfig.gripper_onset_tolerance ({self.gripper_onset_tolerance!r}) must lie in "
@@ -218,6 +246,24 @@ class SegmentConfig:
             raise ConfigError(
                 f"SegmentConfig.possession must be a PossessionConfig, got {type(self.possession).__name__}"
             )
+
+    def _check_splitting(self) -> None:
+        """Validate the design §2.7 fields (valley and turn splitting)."""
+        for name in ("split_valleys", "split_turns"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"SegmentConfig.{name} must be True or False, got {getattr(self, name)!r}")
+        _check_positive(self, "valley_min_s", "valley_max_pause_s", "turn_min_s", allow_zero=True)
+        depth, hold = self.valley_depth_ratio, self.valley_hold_ratio
+        if not (isinstance(depth, (int, float)) and 0 < depth <= 1):
+            raise ConfigError(f"SegmentConfig.valley_depth_ratio must be in (0, 1], got {depth!r}")
+        if not (isinstance(hold, (int, float)) and 0 < hold < 1):
+            raise ConfigError(f"SegmentConfig.valley_hold_ratio must be in (0, 1), got {hold!r}")
+        turn = self.valley_min_turn_deg
+        if not (isinstance(turn, (int, float)) and 0 <= turn <= 180):
+            raise ConfigError(f"SegmentConfig.valley_min_turn_deg must be in [0, 180] degrees, got {turn!r}")
+        peak = self.valley_peak_ratio
+        if not (isinstance(peak, (int, float)) and math.isfinite(peak) and peak >= 1):
+            raise ConfigError(f"SegmentConfig.valley_peak_ratio must be a finite number >= 1, got {peak!r}")
 
     def to_dict(self) -> dict[str, object]:
         """All fields as a plain dict (for provenance in output files); nested configs as dicts too."""

@@ -94,6 +94,7 @@ from phaselabel.episode import ARMS, Arm, Episode, ReferenceAnnotation
 from phaselabel.errors import ConfigError
 
 __all__ = [
+    "CONTINUOUS_SCENARIOS",
     "DEX3_LEFT_HAND",
     "DEX3_RIGHT_HAND",
     "DEX10_HAND",
@@ -112,6 +113,7 @@ __all__ = [
     "PossessionTruth",
     "SyntheticEpisode",
     "benchmark_suite",
+    "continuous_suite",
     "generate",
     "minimum_jerk",
     "minimum_jerk_rate",
@@ -150,6 +152,17 @@ nothing after the approach, a corrective move, a second close that holds the cup
 pick and place by the other arm) and ``regrasp`` (the hand loosens and closes again while it holds
 the bottle on the table, then places it; maybe a second pick and place by the other arm)."""
 
+CONTINUOUS_SCENARIOS: tuple[str, ...] = ("continuous_pick_place", "continuous_bimanual", "hesitation_substeps")
+"""Scenarios :func:`generate` also accepts, outside the benchmark suite (:func:`continuous_suite`): pick and
+places whose sub-steps (reach, grasp while moving, lift, carry, place, withdraw) flow into each other
+without a stop, their ground truth split at every sub-step change (:attr:`GroundTruth.substeps`).
+``continuous_pick_place`` (two, one arm after the other or the same arm twice) and
+``continuous_bimanual`` (both arms at once, 0.6–2 s apart): between sub-steps the speed dips to 20–40 %
+of the lower neighbouring peak and dwells there (0.25–0.5 s between the sub-steps' own movements, a
+slow movement toward the next one keeps the hand going; the gripper closes and opens in these
+valleys). ``hesitation_substeps``: the hand stops 0.15–0.4 s between sub-steps (a hesitation, not a
+stop of the task), with tremor."""
+
 ARM_LABELS: tuple[str, ...] = ("approach", "grasp", "hold", "release", "retract", "idle")
 """Canonical arm labels used in :attr:`GroundTruth.labels`."""
 
@@ -178,7 +191,15 @@ _NAV_SCALE = np.array([0.05, 0.05, 0.10])  # base thresholds used to pick the do
 _TREMOR_BAND_HZ = (3.0, 8.0)
 _TREMOR_COMPONENTS = 8
 _TREMOR_DEFAULT_M = (0.002, 0.004)
-_TREMOR_SCENARIOS = frozenset({"tremor_still", "hesitation"})
+_TREMOR_SCENARIOS = frozenset({"tremor_still", "hesitation", "hesitation_substeps"})
+# Continuous motion (CONTINUOUS_SCENARIOS): sub-steps flowing into each other.
+_FLOW_LEG_MIN_M = 0.12  # every sub-step's movement covers at least this
+_FLOW_DIP = (0.2, 0.4)  # valley speed between sub-steps, fraction of the lower neighbouring peak
+_FLOW_DWELL_S = (0.25, 0.5)  # from the end of one sub-step's movement to the start of the next
+_FLOW_CREEP_S = (0.8, 1.1)  # the slow movement through a valley lasts the dwell plus this
+_FLOW_PAUSE_S = (0.15, 0.4)  # a hesitation: the hand stops this long between sub-steps
+_FLOW_GRID_HZ = 1000.0  # valley depths are tuned, and their minima located, on this time grid
+_FLOW_TUNE_STEPS = 40
 
 # Dexterous hands, in normalised openness (1 = fully open, 0 = fully closed; see HandModel).
 _HAND_REST = (0.60, 0.72)  # resting opening at the episode start
@@ -488,6 +509,10 @@ class GroundTruth:
             holds an object: from each ``grasp`` event to the ``release`` event that ends it.
         hands: per arm that ends in a dexterous hand, its model (joint order, roles, and each joint's
             open and closed device values, i.e. its direction); arms with a parallel gripper are absent.
+        substeps: per arm, the sorted times (s) inside its activity where one sub-step flows into the
+            next without a stop (the speed minimum between them, or the middle of a hesitation): phase
+            boundaries of the ground truth beside those of the activity (the
+            :data:`CONTINUOUS_SCENARIOS`; empty elsewhere).
     """
 
     scenario: str
@@ -498,6 +523,7 @@ class GroundTruth:
     labels: dict[str, tuple[LabelInterval, ...]]
     possession: dict[str, tuple[PossessionTruth, ...]] = field(default_factory=dict)
     hands: dict[str, HandModel] = field(default_factory=dict)
+    substeps: dict[str, tuple[float, ...]] = field(default_factory=dict)
 
     def activity_mask(self, stream: str, timestamps: ArrayLike) -> NDArray[np.bool_]:
         """Per-frame activity of ``stream``.
@@ -595,6 +621,7 @@ class _ArmTrack:
     rotation_rest: float = 1.0
     rotation_opposed: float = 1.0
     possessions: list[_Held] = field(default_factory=list)
+    substeps: list[float] = field(default_factory=list)  # sub-step changes inside a motion, s
 
 
 class _Script:
@@ -1095,6 +1122,112 @@ def _bimanual_put_down(s: _Script, t: float, lift: FloatArray) -> float:
     return finish
 
 
+# ---------------------------------------------------------------- continuous motion (CONTINUOUS_SCENARIOS)
+def _creep_direction(legs: Sequence[FloatArray], pts: Sequence[FloatArray], k: int) -> FloatArray:
+    """Unit direction of the slow movement through the valley between legs ``k`` and ``k + 1``.
+
+    The part of the next leg's direction across the current one; where the two are (anti)parallel
+    (down onto an object and up again), across both, toward the end of the motion: the hand sweeps
+    on while it reverses, so its speed never passes through zero.
+    """
+    uk = legs[k] / np.linalg.norm(legs[k])
+    un = legs[k + 1] / np.linalg.norm(legs[k + 1])
+    w = un - (un @ uk) * uk
+    if np.linalg.norm(w) >= 0.5:
+        return np.asarray(w / np.linalg.norm(w))
+    for cand in (pts[-1] - pts[k + 1], np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])):
+        w = cand - (cand @ uk) * uk
+        w = w - (w @ un) * un
+        if np.linalg.norm(w) > 1e-3 * max(1.0, float(np.linalg.norm(cand))):
+            return np.asarray(w / np.linalg.norm(w))
+    raise RuntimeError("script bug: no direction across two legs")  # pragma: no cover
+
+
+def _flow(s: _Script, arm: Arm, t: float, waypoints: Sequence[FloatArray], *, pause: bool) -> tuple[float, list[float]]:
+    """Move ``arm`` through ``waypoints`` as one motion unit starting at ``t``, one sub-step (leg) per waypoint.
+
+    Without ``pause``, consecutive legs lie ``_FLOW_DWELL_S`` apart and a slow movement across them
+    (two overlapping minimum-jerk submovements along :func:`_creep_direction`, taken off the next
+    leg) carries the hand through the gap; its size is tuned on a 1 ms grid so that the speed
+    minimum between the legs is ``_FLOW_DIP`` of the lower leg peak. With ``pause``, the hand stops
+    ``_FLOW_PAUSE_S`` between legs. Every leg covers at least ``_FLOW_LEG_MIN_M``.
+
+    Returns:
+        The end of the motion, s, and its sub-step changes, s: the speed minimum between two legs
+        (with ``pause``, the middle of the stop).
+    """
+    track = s.arms[arm]
+    pts = [track.pos, *waypoints]
+    legs = [np.asarray(b - a, dtype=np.float64) for a, b in pairwise(pts)]
+    if min(float(np.linalg.norm(d)) for d in legs) < _FLOW_LEG_MIN_M - 1e-9:
+        raise RuntimeError(f"script bug: a sub-step of the {arm} arm covers less than {_FLOW_LEG_MIN_M} m")
+    durs = [s._duration(float(np.linalg.norm(d))) for d in legs]
+    gaps = [s.u(*(_FLOW_PAUSE_S if pause else _FLOW_DWELL_S)) for _ in legs[1:]]
+    dips = [s.u(*_FLOW_DIP) for _ in gaps]
+    spans = [g + s.u(*_FLOW_CREEP_S) for g in gaps]
+    starts = np.concatenate(([0.0], np.cumsum(np.add(durs[:-1], gaps))))
+    mids = starts[1:] - np.asarray(gaps) / 2
+    dirs = [_creep_direction(legs, pts, k) for k in range(len(gaps))]
+
+    def script(amps: Sequence[float]) -> list[_Sub]:
+        subs = [_Sub(0.0, durs[0], legs[0])]
+        for k, a in enumerate(amps):
+            subs.append(_Sub(float(starts[k + 1]), durs[k + 1], legs[k + 1] - a * dirs[k]))
+            if a > 0.0:  # two halves 0.6 of their duration apart: their sum dips in the middle (one minimum)
+                dc = spans[k] / 1.6
+                subs += [_Sub(float(mids[k]) + off - dc / 2, dc, 0.5 * a * dirs[k]) for off in (-0.3 * dc, 0.3 * dc)]
+        return subs
+
+    grid = np.arange(0.0, float(starts[-1]) + durs[-1] + 1e-9, 1.0 / _FLOW_GRID_HZ)
+    centre = [(grid > a + 0.3 * d) & (grid < a + 0.7 * d) for a, d in zip(starts.tolist(), durs, strict=True)]
+    valley = [(grid > starts[k] + 0.5 * durs[k]) & (grid < starts[k + 1] + 0.5 * durs[k + 1]) for k in range(len(gaps))]
+    amps = [0.0 if pause else 0.03] * len(gaps)
+    ratios = dips
+    for _ in range(0 if pause else _FLOW_TUNE_STEPS):
+        speed = np.linalg.norm(_profile(script(amps), grid, rate=True), axis=1)
+        ratios = [
+            float(speed[valley[k]].min() / min(speed[centre[k]].max(), speed[centre[k + 1]].max()))
+            for k in range(len(gaps))
+        ]
+        amps = [a * r / q for a, r, q in zip(amps, dips, ratios, strict=True)]
+    if max(abs(r - q) for r, q in zip(dips, ratios, strict=True)) > 0.01:
+        raise RuntimeError(f"script bug: valley depths {ratios} missed their targets {dips}")  # pragma: no cover
+    subs = script(amps)
+    if pause:
+        bounds = mids.tolist()
+    else:
+        speed = np.linalg.norm(_profile(subs, grid, rate=True), axis=1)
+        bounds = [float(grid[v][np.argmin(speed[v])]) for v in valley]
+    end = s.apply(arm, t, [x.delta for x in subs], [(x.start_s, x.duration_s) for x in subs])
+    track.substeps += [t + b for b in bounds]
+    return end, [t + b for b in bounds]
+
+
+def _continuous_pick_place(s: _Script, arm: Arm, t: float, obj: str, width_mm: float, *, pause: bool = False) -> float:
+    """Pick ``obj`` from the table and place it elsewhere as one motion of six sub-steps; returns its end, s.
+
+    Reach above the object, come down onto it and close while still moving (the close starts in the
+    descend → lift valley), lift, carry, lower it onto the place point and open (in the place →
+    withdraw valley), withdraw to rest. ``pause``: the hand stops briefly between sub-steps instead.
+    """
+    track = s.arms[arm]
+    grasp = s.table_point(arm)
+    place = s.place_point(arm, grasp)
+    above = grasp + np.array([s.u(-0.04, 0.0), 0.0, s.u(0.12, 0.16)])
+    lifted = grasp + s.up(0.12, 0.18)
+    over = place + s.up(0.12, 0.18)
+    rest = track.start + s.rng.uniform(-0.015, 0.015, size=3)
+    s.mark(arm, t, "approach", obj)
+    end, bounds = _flow(s, arm, t, [above, grasp, lifted, over, place, rest], pause=pause)
+    s.preshape(arm, t, bounds[0])
+    s.close(arm, bounds[1] - s.u(0.45, 0.6), obj, width_mm)
+    ready = s.open(arm, bounds[4] - s.u(0.45, 0.6))
+    s.mark(arm, ready, "retract", obj)
+    s.mark(arm, end, "idle", None)
+    s._occupy(arm, end)  # close and open booked the arm only until their own end
+    return end
+
+
 # ---------------------------------------------------------------- scenarios
 def _sc_pick_place(s: _Script) -> None:
     s.task, s.objects = "move the cup and the box on the table", ("cup", "box", "table")
@@ -1253,6 +1386,29 @@ def _sc_regrasp(s: _Script) -> None:
         s.pick_place(_other(arm), t + s.gap(), "cup", s.u(55.0, 75.0))
 
 
+def _sc_continuous_pick_place(s: _Script) -> None:
+    s.task, s.objects = "move the cup, then the box", ("cup", "box", "table")
+    arm = s.pick_arm()
+    t = _continuous_pick_place(s, arm, s.u(1.0, 3.0), "cup", s.u(55.0, 75.0))
+    second = arm if s.rng.random() < 0.5 else _other(arm)
+    _continuous_pick_place(s, second, max(t + s.gap(), s.arms[second].busy_until), "box", s.u(60.0, 85.0))
+
+
+def _sc_continuous_bimanual(s: _Script) -> None:
+    s.task, s.objects = "move the cup and the box at the same time", ("cup", "box", "table")
+    first = s.pick_arm()
+    t = s.u(1.0, 3.0)
+    _continuous_pick_place(s, first, t, "cup", s.u(55.0, 75.0))
+    _continuous_pick_place(s, _other(first), t + s.u(0.6, 2.0), "box", s.u(60.0, 85.0))
+
+
+def _sc_hesitation_substeps(s: _Script) -> None:
+    s.task, s.objects = "move the cup, then the box", ("cup", "box", "table")
+    first = s.pick_arm()
+    t = _continuous_pick_place(s, first, s.u(1.0, 3.0), "cup", s.u(55.0, 75.0), pause=True)
+    _continuous_pick_place(s, _other(first), t + s.gap(), "box", s.u(60.0, 85.0), pause=True)
+
+
 _BUILDERS: dict[str, Callable[[_Script], None]] = {
     "pick_place": _sc_pick_place,
     "handover": _sc_handover,
@@ -1267,6 +1423,9 @@ _BUILDERS: dict[str, Callable[[_Script], None]] = {
     "kitchen": _sc_kitchen,
     "missed_grasp": _sc_missed_grasp,
     "regrasp": _sc_regrasp,
+    "continuous_pick_place": _sc_continuous_pick_place,
+    "continuous_bimanual": _sc_continuous_bimanual,
+    "hesitation_substeps": _sc_hesitation_substeps,
 }
 
 
@@ -1458,7 +1617,8 @@ def generate(
     """
     if scenario not in _BUILDERS:
         raise ConfigError(
-            f"unknown synthetic scenario {scenario!r}; valid scenarios: {', '.join(SCENARIOS + POSSESSION_SCENARIOS)}"
+            f"unknown synthetic scenario {scenario!r}; valid scenarios: "
+            f"{', '.join(SCENARIOS + POSSESSION_SCENARIOS + CONTINUOUS_SCENARIOS)}"
         )
     hands = _hands_by_arm(hand)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
@@ -1536,6 +1696,7 @@ def generate(
         labels=labels,
         possession=possession,
         hands={arm: model for arm, model in hands.items()},
+        substeps={arm: tuple(sorted(script.arms[arm].substeps)) for arm in ARMS if script.arms[arm].substeps},
     )
     reference = [
         ReferenceAnnotation(start_s=row.start_s, end_s=row.end_s, text=f"{row.label} {row.target}", level=stream)
@@ -1588,3 +1749,21 @@ def benchmark_suite(
         ``[(scenario, seed, fps), ...]`` over :data:`SCENARIOS` × ``seeds`` × ``fps_values``.
     """
     return [(sc, int(seed), float(fps)) for sc, seed, fps in product(SCENARIOS, seeds, fps_values)]
+
+
+def continuous_suite(
+    *, seeds: Sequence[int] = (0, 1, 2), fps_values: Sequence[float] = (15.0, 30.0)
+) -> list[tuple[str, int, float]]:
+    """Every ``(scenario, seed, fps)`` combination of :data:`CONTINUOUS_SCENARIOS`, scenario-major.
+
+    The benchmark of design §2.7 beside :func:`benchmark_suite` (continuous motion and hesitations
+    between sub-steps; ground truth split at :attr:`GroundTruth.substeps`).
+
+    Args:
+        seeds: script seeds.
+        fps_values: frame rates, Hz.
+
+    Returns:
+        ``[(scenario, seed, fps), ...]`` over :data:`CONTINUOUS_SCENARIOS` × ``seeds`` × ``fps_values``.
+    """
+    return [(sc, int(seed), float(fps)) for sc, seed, fps in product(CONTINUOUS_SCENARIOS, seeds, fps_values)]

@@ -1,7 +1,8 @@
 """Scores on the synthetic benchmark suite against exact ground truth: what the benches print and the tests pin.
 
 Segmentation (:func:`score_segmentation`): phase-boundary precision / recall / F1 at each margin
-against the ground-truth phases (:func:`~phaselabel.evaluate.truth.truth_boundaries_s`), false arm
+against the ground-truth phases (:func:`~phaselabel.evaluate.truth.truth_boundaries_s`; on the
+continuous-motion suite, :func:`continuous_episodes`, split at every sub-step change too), false arm
 segments per minute of still hand (overall and on ``tremor_still`` episodes), gripper-event recall,
 per-stream activity IoU, and the segmenter's run time.
 
@@ -28,7 +29,7 @@ from phaselabel._shared.runs import true_runs
 from phaselabel.aggregate.rows import STREAMS, Stream
 from phaselabel.aggregate.streams import raw_class
 from phaselabel.config import AggregateConfig, LabelConfig, SegmentConfig, frames
-from phaselabel.datasets.synthetic import SyntheticEpisode, benchmark_suite, generate
+from phaselabel.datasets.synthetic import SyntheticEpisode, benchmark_suite, continuous_suite, generate
 from phaselabel.episode import ARMS
 from phaselabel.errors import ConfigError
 from phaselabel.evaluate.boundaries import BoundaryScore, activity_iou, boundary_score, event_recall, phase_boundaries
@@ -45,6 +46,7 @@ __all__ = [
     "RowScore",
     "SegmentationScore",
     "SuiteConfig",
+    "continuous_episodes",
     "false_segments",
     "raw_rows",
     "row_score",
@@ -89,6 +91,26 @@ def suite_episodes(
 ) -> list[SyntheticEpisode]:
     """Every episode of :func:`~phaselabel.datasets.synthetic.benchmark_suite`, generated, scenario-major."""
     return [generate(s, seed=seed, fps=fps) for s, seed, fps in benchmark_suite(seeds=seeds, fps_values=fps_values)]
+
+
+def continuous_episodes(
+    *,
+    seeds: Sequence[int] = (0, 1, 2),
+    fps_values: Sequence[float] = (15.0, 30.0),
+    scenarios: Sequence[str] | None = None,
+) -> list[SyntheticEpisode]:
+    """Every episode of :func:`~phaselabel.datasets.synthetic.continuous_suite`, generated, scenario-major.
+
+    Args:
+        seeds: script seeds.
+        fps_values: frame rates, Hz.
+        scenarios: only these of :data:`~phaselabel.datasets.synthetic.CONTINUOUS_SCENARIOS` (default: all).
+    """
+    return [
+        generate(s, seed=seed, fps=fps)
+        for s, seed, fps in continuous_suite(seeds=seeds, fps_values=fps_values)
+        if scenarios is None or s in scenarios
+    ]
 
 
 # ---------------------------------------------------------------------------------------------- segmentation

@@ -39,9 +39,16 @@ def truth_events(truth: GroundTruth) -> list[GripperEvent]:
 
 
 def truth_phases(truth: GroundTruth, episode: Episode, config: SegmentConfig | None = None) -> list[RawPhase]:
-    """The phases design §2.4–§2.5 give for the exact activity and events of a synthetic episode."""
+    """The phases design §2.4–§2.5 give for the exact activity and events of a synthetic episode.
+
+    Every sub-step change (:attr:`GroundTruth.substeps`, at its nearest frame) splits the phases as a
+    detected valley does (design §2.7), whatever ``config`` says about splitting.
+    """
     cfg = config or SegmentConfig()
     m = truth_masks(truth, episode.timestamps)
+    ts = episode.timestamps
+    times = np.array(sorted(t for arm_times in truth.substeps.values() for t in arm_times), dtype=np.float64)
+    splits = np.searchsorted(ts, times - 0.5 / episode.fps)
     _, shaped = build_phases(
         left=m["left"],
         right=m["right"],
@@ -49,9 +56,10 @@ def truth_phases(truth: GroundTruth, episode: Episode, config: SegmentConfig | N
         torso_active=m["torso"],
         nav=m["base"],
         events=truth_events(truth),
-        timestamps=episode.timestamps,
+        timestamps=ts,
         fps=episode.fps,
         config=cfg,
+        splits=splits[splits < ts.shape[0]],
     )
     return shaped
 

@@ -16,7 +16,7 @@ from phaselabel.episode import ARMS, Episode
 from phaselabel.segment.combine import ArmState, PhaseLabel, RawPhase, combine_streams
 from phaselabel.segment.gripper import GripperEvent, gripper_events
 from phaselabel.segment.possession import PossessionTrack, comparable_state, possession_track
-from phaselabel.segment.shape import shape_phases
+from phaselabel.segment.shape import shape_phases, split_at
 from phaselabel.segment.signed import (
     SignalSegmentation,
     filtered_velocity,
@@ -188,16 +188,22 @@ def build_phases(
     timestamps: FloatArray,
     fps: float,
     config: SegmentConfig,
+    splits: Sequence[int] | NDArray[np.intp] = (),
 ) -> tuple[list[RawPhase], list[RawPhase]]:
     """Cross-stream combination then shaping, on per-frame activity masks.
 
     Used by :func:`segment_episode` and, on exact activity, for ground-truth phases.
 
+    Args:
+        splits: frames where an arm's continuous motion changes sub-step (design §2.7): each starts a
+            new initial phase and shaping keeps it where it can.
+
     Returns:
         ``(initial, shaped)`` raw phases.
     """
-    initial = combine_streams(left, right, torso_only, torso_active, nav, events)
-    shaped = shape_phases(initial, frames(config.min_phase_s, fps, minimum=0))
+    cut = [int(c) for c in splits]
+    initial = split_at(combine_streams(left, right, torso_only, torso_active, nav, events), cut)
+    shaped = shape_phases(initial, frames(config.min_phase_s, fps, minimum=0), cut)
     return initial, shaped
 
 
@@ -354,6 +360,12 @@ def _possession(episode: Episode, arm_active: dict[str, BoolArray], cfg: Segment
     return out
 
 
+def _arm_splits(arms: dict[str, SignalSegmentation], torso_only: BoolArray) -> NDArray[np.intp]:
+    """Sorted frames where an arm's continuous motion changes sub-step (design §2.7), outside torso-only frames."""
+    found: NDArray[np.intp] = np.unique(np.concatenate([seg.splits for seg in arms.values()] or [np.zeros(0, np.intp)]))
+    return found[~torso_only[found]]
+
+
 def segment_episode(episode: Episode, config: SegmentConfig | None = None) -> Segmentation:
     """Kinematic segmentation of one episode into dense, exclusive, event-preserving phases.
 
@@ -373,7 +385,9 @@ def segment_episode(episode: Episode, config: SegmentConfig | None = None) -> Se
         if kind == "ee":
             ee = episode.ee(arm)
             assert ee is not None
-            arms[arm] = segment_signal(ee, ts, fps, [cfg.arm_theta_mps] * 3, axes=("x", "y", "z"), config=cfg)
+            arms[arm] = segment_signal(
+                ee, ts, fps, [cfg.arm_theta_mps] * 3, axes=("x", "y", "z"), config=cfg, split=True
+            )
         elif kind == "joints":
             q = episode.arm_q(arm)
             assert q is not None
@@ -384,6 +398,7 @@ def segment_episode(episode: Episode, config: SegmentConfig | None = None) -> Se
                 [cfg.arm_joint_theta_radps] * q.shape[1],
                 axes=tuple(f"q{j}" for j in range(q.shape[1])),
                 config=cfg,
+                split=True,
             )
         if kind is not None:
             arm_signal[arm] = kind
@@ -407,6 +422,7 @@ def segment_episode(episode: Episode, config: SegmentConfig | None = None) -> Se
         timestamps=ts,
         fps=fps,
         config=cfg,
+        splits=_arm_splits(arms, torso.torso_only),
     )
     phases = _finalise(shaped, episode, arms, arm_signal, base)
     return Segmentation(

@@ -1,8 +1,11 @@
 """Per-signal signed segmentation (design §2.1), one pure function per step.
 
-filter chain → signed labels → constant-signature runs → bridging → boundary refinement.
+filter chain → signed labels → constant-signature runs → bridging → boundary refinement
+(→ for arms, the splits of continuous motion of design §2.7, :mod:`phaselabel.segment.valleys`).
 The same procedure serves the arms (x, y, z end-effector positions, or joint
 positions when no pose is recorded) and the base (forward, lateral, yaw).
+
+``compatible`` (the bridging test) is defined with the splitting step and re-exported here.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from scipy.signal import savgol_filter
 from phaselabel._shared.arrays import FloatArray
 from phaselabel._shared.runs import mask_from_runs, value_runs
 from phaselabel.config import SegmentConfig, frames, odd_frames
+from phaselabel.segment.valleys import Valley, compatible, split_frames, split_motion
 
 __all__ = [
     "MotionSegment",
@@ -35,6 +39,8 @@ __all__ = [
     "signature_runs",
     "signature_text",
     "signed_labels",
+    "split_continuous",
+    "threshold_speed",
 ]
 
 Signature = tuple[int, ...]
@@ -128,6 +134,8 @@ class SignalSegmentation:
         labels: (T, k) int8 signed labels in {-1, 0, +1}.
         pieces: the final segments and their pieces, as arrays.
         mask: (T,) frames covered by a final active segment.
+        valleys: the candidate splits of continuous motion (design §2.7), used and refused, in time
+            order; empty when splitting is off or for a signal that is not split (the base).
     """
 
     axes: tuple[str, ...]
@@ -137,6 +145,7 @@ class SignalSegmentation:
     labels: NDArray[np.int8]
     pieces: PieceArrays
     mask: NDArray[np.bool_]
+    valleys: tuple[Valley, ...] = ()
 
     @cached_property
     def segments(self) -> tuple[MotionSegment, ...]:
@@ -152,6 +161,16 @@ class SignalSegmentation:
     def normalised_speed(self) -> FloatArray:
         """(T,) largest per-axis ``|v| / threshold``; 1 is the activity threshold."""
         return np.asarray(np.max(np.abs(self.velocity) / self.thresholds, axis=1), dtype=np.float64)
+
+    @property
+    def speed(self) -> FloatArray:
+        """(T,) norm of the per-axis ``v / threshold`` (direction-free speed; a single axis at θ gives 1)."""
+        return threshold_speed(self.velocity, self.thresholds)
+
+    @property
+    def splits(self) -> NDArray[np.intp]:
+        """Sorted frames where a used valley or turn splits the motion (design §2.7)."""
+        return split_frames(self.valleys)
 
 
 def filtered_velocity(
@@ -198,6 +217,11 @@ def filtered_velocity(
     return smoothed_out, vel.T
 
 
+def threshold_speed(velocity: FloatArray, thresholds: FloatArray) -> FloatArray:
+    """(T,) norm of the (T, k) velocity divided per axis by its (k,) threshold: speed in threshold units."""
+    return np.asarray(np.sqrt(np.square(velocity / thresholds).sum(axis=1)), dtype=np.float64)
+
+
 def signed_labels(velocity: FloatArray, thresholds: FloatArray) -> NDArray[np.int8]:
     """ℓ = sign(v̄)·[|v̄| > θ] per axis: (T, k) int8 in {-1, 0, +1}."""
     out = np.sign(velocity).astype(np.int8)
@@ -212,13 +236,6 @@ def signature_runs(labels: NDArray[np.int8]) -> tuple[Piece, ...]:
     return tuple(
         Piece(int(s), int(e), tuple(int(v) for v in sig)) for s, e, sig in zip(starts, ends, sigs, strict=True)
     )
-
-
-def compatible(a: Signature, b: Signature) -> bool:
-    """Bridging test: some axis has the same non-zero sign in both, and no axis has opposite signs."""
-    share = any(x == y != 0 for x, y in zip(a, b, strict=True))
-    conflict = any(x * y < 0 for x, y in zip(a, b, strict=True))
-    return share and not conflict
 
 
 def bridge_segments(runs: Sequence[Piece], max_gap_frames: int) -> tuple[MotionSegment, ...]:
@@ -337,6 +354,42 @@ def signature_text(signature: Signature, axes: Sequence[str]) -> str:
     return " ".join(f"{a}{_SIGN[v]}" for a, v in zip(axes, signature, strict=True))
 
 
+def split_continuous(
+    velocity: FloatArray,
+    thresholds: FloatArray,
+    labels: NDArray[np.int8],
+    mask: NDArray[np.bool_],
+    fps: float,
+    config: SegmentConfig,
+) -> tuple[Valley, ...]:
+    """Design §2.7: the valley and turn candidates of one arm, with the thresholds of ``config`` in frames.
+
+    Args:
+        velocity: (T, k) filtered velocity, units/s.
+        thresholds: (k,) activity thresholds, units/s.
+        labels: (T, k) signed labels.
+        mask: (T,) activity after bridging and refinement.
+        fps: frame rate, Hz.
+        config: ``split_valleys``, ``split_turns`` and the ``valley_*`` / ``turn_min_s`` settings.
+    """
+    if not (config.split_valleys or config.split_turns):
+        return ()
+    return split_motion(
+        velocity / thresholds,
+        labels,
+        mask,
+        valleys=config.split_valleys,
+        turns=config.split_turns,
+        max_pause_frames=frames(config.valley_max_pause_s, fps, minimum=0),
+        depth_ratio=config.valley_depth_ratio,
+        hold_ratio=config.valley_hold_ratio,
+        min_hold_frames=frames(config.valley_min_s, fps, minimum=1),
+        peak_min=config.valley_peak_ratio,
+        min_turn_deg=config.valley_min_turn_deg,
+        min_turn_frames=frames(config.turn_min_s, fps, minimum=1),
+    )
+
+
 def segment_signal(
     signal: FloatArray,
     timestamps: FloatArray,
@@ -346,6 +399,7 @@ def segment_signal(
     axes: Sequence[str],
     config: SegmentConfig,
     is_velocity: bool = False,
+    split: bool = False,
 ) -> SignalSegmentation:
     """Run the whole design §2.1 chain on one (T, k) signal.
 
@@ -357,6 +411,7 @@ def segment_signal(
         axes: k axis names used in signatures.
         config: segmentation settings.
         is_velocity: the signal is already a velocity (base recorded as velocity).
+        split: look for the splits of continuous motion (design §2.7; arms), as ``config`` says.
     """
     smoothed, vel = filtered_velocity(
         signal,
@@ -367,7 +422,7 @@ def segment_signal(
         ma_window_s=config.ma_window_s,
         is_velocity=is_velocity,
     )
-    return segment_velocity(smoothed, vel, fps, thresholds, axes=axes, config=config)
+    return segment_velocity(smoothed, vel, fps, thresholds, axes=axes, config=config, split=split)
 
 
 def segment_velocity(
@@ -378,6 +433,7 @@ def segment_velocity(
     *,
     axes: Sequence[str],
     config: SegmentConfig,
+    split: bool = False,
 ) -> SignalSegmentation:
     """Signed labels, runs, bridging and refinement of an already filtered (T, k) velocity.
 
@@ -388,6 +444,7 @@ def segment_velocity(
         thresholds: (k,) activity thresholds, units/s.
         axes: k axis names.
         config: segmentation settings.
+        split: look for the splits of continuous motion (design §2.7; arms), as ``config`` says.
     """
     thr = np.asarray(thresholds, dtype=np.float64)
     labels = signed_labels(vel, thr)
@@ -400,4 +457,5 @@ def segment_velocity(
         )
         pieces = replace(pieces, segment_start=s1, segment_end=e1)
     mask = mask_from_runs(pieces.segment_start, pieces.segment_end, vel.shape[0])
-    return SignalSegmentation(tuple(axes), smoothed, vel, thr, labels, pieces, mask)
+    valleys = split_continuous(vel, thr, labels, mask, fps, config) if split else ()
+    return SignalSegmentation(tuple(axes), smoothed, vel, thr, labels, pieces, mask, valleys)
