@@ -1,20 +1,28 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
 
-from phaselabel.aggregate.rows import StreamRow
+import phaselabel
+from phaselabel.aggregate.rows import MISSED_GRASP_RULE, StreamRow
 from phaselabel.errors import PhaselabelError
+from phaselabel.export.episode import streams_model
 from phaselabel.export.streams import (
     STREAMS_SCHEMA_VERSION,
     StreamsFile,
+    held_object,
     read_streams,
+    rows_from_file,
     streams_document,
     write_streams,
 )
+from phaselabel.reason.schema import UNNAMED_OBJECT
 from phaselabel.segment.gripper import GripperEvent
+from phaselabel.segment.possession import Hold, PossessionTrack
+from support.hands import hand_pick_episode
 
 CONTRACT_ROW_KEYS = {
     "start_frame",
@@ -176,3 +184,101 @@ def test_invalid_json_and_missing_fields_are_phaselabel_errors(tmp_path: Path) -
     )
     with pytest.raises(PhaselabelError, match="verb"):
         read_streams(partial)
+
+
+# ------------------------------------------------------------------ possession (design §2.3)
+def _right_track() -> PossessionTrack:
+    close = GripperEvent(arm="right", kind="close", frame=50, t_s=50 / 30, role="grasp", evidence="blocked")
+    return PossessionTrack(
+        arm="right",
+        effector="hand",
+        sources="command+state",
+        n_frames=75,
+        events=(close,),
+        holds=(Hold(start_frame=50, end_frame=75, start_s=50 / 30, end_s=2.5, evidence="blocked"),),
+        notes=("possession from the hand command and its measured state (blocked at a shortfall of 0.1)",),
+    )
+
+
+def test_possession_is_written_per_arm_with_evidence_and_object(tmp_path: Path) -> None:
+    streams = _streams()
+    tracks = {
+        "left": PossessionTrack(arm="left", effector="gripper", sources="none", n_frames=75),
+        "right": _right_track(),
+    }
+    doc = streams_document(4, "ep-4", 30.0, 75, streams, possession=tracks)
+    assert doc["possession"] == {
+        "left": [],
+        "right": [
+            {
+                "start_frame": 50,
+                "end_frame": 75,
+                "start_s": 1.666667,
+                "end_s": 2.5,
+                "evidence": "blocked",
+                "object": "cup",
+            }
+        ],
+    }
+    assert doc["possession_sources"] == {
+        "left": {"effector": "gripper", "sources": "none", "notes": []},
+        "right": {
+            "effector": "hand",
+            "sources": "command+state",
+            "notes": ["possession from the hand command and its measured state (blocked at a shortfall of 0.1)"],
+        },
+    }
+    path = write_streams(tmp_path / "streams.json", 4, "ep-4", 30.0, 75, streams, possession=tracks)
+    read = read_streams(path)
+    (held,) = read.possession["right"]
+    assert (held.start_frame, held.end_frame, held.evidence, held.object) == (50, 75, "blocked", "cup")
+    assert read.possession_sources["right"].effector == "hand"
+    with pytest.raises(ValueError, match="extra may not replace possession"):
+        streams_document(0, "e", 10.0, 5, {}, extra={"possession": {}})
+
+
+def test_a_file_without_possession_still_reads() -> None:
+    doc = StreamsFile.model_validate(streams_document(0, "e", 30.0, 75, _streams()))
+    assert doc.possession == {} and doc.possession_sources == {}
+
+
+def test_the_held_object_comes_from_the_rows_over_the_hold() -> None:
+    hold = Hold(start_frame=50, end_frame=60, start_s=5.0, end_s=6.0, evidence="command-only")
+    base = _streams()["right"][0]
+    rows = [
+        replace(base, start_frame=40, end_frame=55, kind="grasp", object=UNNAMED_OBJECT),
+        replace(base, start_frame=55, end_frame=60, kind="hold", object="cup"),
+        replace(base, start_frame=60, end_frame=70, kind="release", object="mug"),
+    ]
+    assert held_object(hold, rows) == "cup"
+    assert held_object(hold, rows[:1]) == UNNAMED_OBJECT
+    assert held_object(hold, [rows[2]]) == "mug"  # the release that ends it, from the hold's end frame
+    missed = replace(rows[1], provenance=(MISSED_GRASP_RULE,))
+    assert held_object(hold, [missed]) is None
+
+
+def test_classified_events_keep_their_role_through_the_file(tmp_path: Path) -> None:
+    streams = _streams()
+    close = GripperEvent(arm="right", kind="close", frame=50, t_s=50 / 30, role="missed_grasp", evidence="unblocked")
+    streams["right"] = [replace(streams["right"][0], gripper_events=(close,))]
+    path = write_streams(tmp_path / "streams.json", 0, "e", 30.0, 75, streams)
+    raw = json.loads(path.read_text(encoding="utf-8"))
+    assert raw["streams"]["right"][0]["gripper_events"] == [
+        {"arm": "right", "kind": "close", "frame": 50, "t_s": 1.666667, "role": "missed_grasp", "evidence": "unblocked"}
+    ]
+    (event,) = rows_from_file(read_streams(path))["right"][0].gripper_events
+    assert (event.role, event.evidence) == ("missed_grasp", "unblocked")
+
+
+def test_labels_write_the_segmentation_possession() -> None:
+    labels = phaselabel.label(hand_pick_episode())
+    doc = streams_model(labels)
+    (held,) = doc.possession["left"]
+    (hold,) = labels.segmentation.possession["left"].holds
+    assert (held.start_frame, held.end_frame, held.evidence, held.object) == (
+        hold.start_frame,
+        hold.end_frame,
+        "blocked",
+        UNNAMED_OBJECT,
+    )
+    assert doc.possession["right"] == [] and doc.possession_sources["right"].sources == "none"

@@ -102,7 +102,13 @@ def _streams_doc(labels: Labels, aggregate_config: AggregateConfig | None) -> di
         "fallback_phases": [p.index for p in labels.reasoning.phases if p.fallback is not None],
     }
     return streams_document(
-        labels.episode_index, labels.episode_id, labels.fps, labels.n_frames, labels.streams, extra=extra
+        labels.episode_index,
+        labels.episode_id,
+        labels.fps,
+        labels.n_frames,
+        labels.streams,
+        extra=extra,
+        possession=labels.segmentation.possession,
     )
 
 

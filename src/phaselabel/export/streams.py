@@ -13,12 +13,15 @@ from phaselabel._shared.atomic import atomic_write_json
 from phaselabel._version import __version__
 from phaselabel.aggregate.rows import STREAMS, StreamRow
 from phaselabel.export.document import read_document
-from phaselabel.export.phases import EventRecord
+from phaselabel.export.phases import EventRecord, HoldRecord, PossessionSourceRecord, hold_records, possession_sources
+from phaselabel.reason.schema import UNNAMED_OBJECT
+from phaselabel.segment.possession import Hold, PossessionTrack
 
 __all__ = [
     "STREAMS_SCHEMA_VERSION",
     "RowRecord",
     "StreamsFile",
+    "held_object",
     "read_streams",
     "row_dict",
     "rows_from_file",
@@ -49,12 +52,19 @@ class RowRecord(BaseModel):
 
 
 class StreamsFile(BaseModel):
-    """The whole ``streams.json`` document; ``streams`` holds at least ``base``, ``left`` and ``right``."""
+    """The whole ``streams.json`` document; ``streams`` holds at least ``base``, ``left`` and ``right``.
+
+    ``possession`` holds, per arm, the intervals in which it holds something (design §2.3) with their
+    evidence and the held object's name from the rows; ``possession_sources`` what each track rests on.
+    Files written before possession was inferred have neither.
+    """
 
     model_config = ConfigDict(extra="allow")
     schema_version: Literal[1]
     episode_index: int
     streams: dict[str, list[RowRecord]]
+    possession: dict[str, list[HoldRecord]] = Field(default_factory=dict)
+    possession_sources: dict[str, PossessionSourceRecord] = Field(default_factory=dict)
     fallback_phases: list[int] = Field(
         default_factory=list, description="phases whose model answer failed and the offline answer stands in"
     )
@@ -100,6 +110,22 @@ def row_dict(row: StreamRow) -> dict[str, Any]:
     return out
 
 
+def held_object(hold: Hold, rows: Sequence[StreamRow]) -> str | None:
+    """The name the arm's rows give what it holds in ``hold``: the first named object of its grasp, hold
+    and release rows that overlap it (a release row from the hold's last frame on), else the unnamed
+    placeholder if one of them has it, else None."""
+    names = [
+        r.object
+        for r in rows
+        if r.kind in ("grasp", "hold", "release")
+        and not r.missed_grasp
+        and r.start_frame <= hold.end_frame
+        and hold.start_frame < r.end_frame
+        and r.object is not None
+    ]
+    return next((n for n in names if n != UNNAMED_OBJECT), names[0] if names else None)
+
+
 def streams_document(
     episode_index: int,
     episode_id: str,
@@ -108,6 +134,7 @@ def streams_document(
     streams: Mapping[str, Sequence[StreamRow]],
     *,
     extra: Mapping[str, object] | None = None,
+    possession: Mapping[str, PossessionTrack] | None = None,
 ) -> dict[str, object]:
     """The JSON document for one labelled episode (design §7 keys plus provenance).
 
@@ -119,6 +146,8 @@ def streams_document(
         streams: rows per stream name; ``base``, ``left`` and ``right`` are always written (empty when absent),
             other names are kept after them.
         extra: further top-level fields (they may not replace the contract keys).
+        possession: per arm, its possession track; written as ``possession`` (the holds, each with its
+            evidence and :func:`held_object`) and ``possession_sources``.
 
     Returns:
         The document, ready for :func:`json.dumps`.
@@ -143,8 +172,14 @@ def streams_document(
         "streams": out_streams,
         "generator": f"phaselabel {__version__}",
     }
+    if possession is not None:
+        doc["possession"] = {
+            arm: hold_records(track, [held_object(h, streams.get(arm, ())) for h in track.holds])
+            for arm, track in possession.items()
+        }
+        doc["possession_sources"] = possession_sources(possession)
     if extra:
-        clash = sorted({"schema_version", "episode_index", "streams"} & set(extra))
+        clash = sorted({"schema_version", "episode_index", "streams", "possession", "possession_sources"} & set(extra))
         if clash:
             raise ValueError(f"extra may not replace {', '.join(clash)}")
         doc.update(extra)
@@ -160,9 +195,11 @@ def write_streams(
     streams: Mapping[str, Sequence[StreamRow]],
     *,
     extra: Mapping[str, object] | None = None,
+    possession: Mapping[str, PossessionTrack] | None = None,
 ) -> Path:
     """Write ``streams.json`` atomically (see :func:`streams_document`) and return its path."""
-    return atomic_write_json(path, streams_document(episode_index, episode_id, fps, n_frames, streams, extra=extra))
+    doc = streams_document(episode_index, episode_id, fps, n_frames, streams, extra=extra, possession=possession)
+    return atomic_write_json(path, doc)
 
 
 def read_streams(path: str | os.PathLike[str]) -> StreamsFile:
@@ -205,7 +242,8 @@ def rows_from_file(doc: StreamsFile) -> dict[str, list[StreamRow]]:
                     description=r.description,
                     phase_ids=tuple(r.phase_ids),
                     gripper_events=tuple(
-                        GripperEvent(arm=e.arm, kind=e.kind, frame=e.frame, t_s=e.t_s) for e in r.gripper_events
+                        GripperEvent(arm=e.arm, kind=e.kind, frame=e.frame, t_s=e.t_s, role=e.role, evidence=e.evidence)
+                        for e in r.gripper_events
                     ),
                     provenance=tuple(r.provenance),
                     direction=extra.get("direction") if isinstance(extra.get("direction"), str) else None,
