@@ -437,6 +437,17 @@ def test_joints_move_exactly_when_the_hand_moves(
             assert speed[(ts >= a) & (ts < b)].max() > 0.3
 
 
+def test_joints_stay_still_while_the_torso_carries_the_hand() -> None:
+    sample = generate("torso_raise", seed=0, fps=15.0, tremor_m=0.0)
+    ts = sample.episode.timestamps
+    for a, b in sample.truth.activity["torso"]:
+        inside = (ts >= a) & (ts < b)
+        for arm in ("left", "right"):
+            q = smooth_joint_map("g1_inspire", arm, sample.ee_in_shoulder_m[arm])
+            assert np.ptp(q[inside], axis=0).max() < 1e-12
+            assert np.ptp(np.asarray(sample.episode.ee(arm))[inside, 2]) > 0.05  # while the hand rises or sinks
+
+
 def test_joint_map_has_full_rank_over_the_workspace() -> None:
     """Every layout's arm joints see every hand motion: Jacobian singular values 2.5-4 rad/m."""
     points = {

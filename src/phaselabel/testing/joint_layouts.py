@@ -40,11 +40,11 @@ those of :mod:`phaselabel.datasets.synthetic` (``INSPIRE_HAND``, ``DEX3_LEFT_HAN
 
 **Arm joints are not the robots' kinematics.** The generator scripts end-effector paths; the joints
 are :func:`smooth_joint_map` of the path relative to the shoulder: a fixed, smooth map of full rank
-(every joint set moves exactly while the hand moves by itself, faster than 0.05 rad/s once the hand
-moves faster than about 0.02 m/s, and stays still otherwise), so joint-speed segmentation has the
-ground truth of the Cartesian script. A real model's inverse kinematics (e.g. pinocchio on the URDFs
-of ``example-robot-data``) can replace it: ``write_joint_dataset(..., joint_map=my_ik)`` with any
-:data:`JointMap`.
+(Jacobian singular values 2.8–3.7 rad/m over the scripted workspace: the joints move exactly while
+the hand moves by itself, and stay still otherwise, also while the torso carries the hand), so
+joint-speed segmentation has the ground truth of the Cartesian script. A real model's inverse
+kinematics (e.g. pinocchio on the URDFs of ``example-robot-data``) can replace it:
+``write_joint_dataset(..., joint_map=my_ik)`` with any :data:`JointMap`.
 """
 
 from __future__ import annotations
