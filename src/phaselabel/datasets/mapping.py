@@ -222,10 +222,10 @@ class StreamSpec(_Model):
     the min/max of ``meta/stats.json`` for that joint; the joint's min/max in the episode itself.
     Without explicit ends, ``open_at`` says which end of the range is open (default ``max``: the
     larger value is open — true for Inspire hands, where 1 = open, and assumed for device units).
-    A measured state over the same joints (same names) as the arm's command, given no ends of its
-    own, is normalised with the command's ends, so command and state are comparable. A single
-    gripper column without ``closed``/``open`` is taken as already normalised (command) or kept in
-    raw units (state).
+    A measured state of several values over the same joints (same names) as the arm's command, given
+    no ends of its own, is normalised with the command's ends, so command and state are comparable
+    (a single-value state is normalised only by its own ``closed``/``open``). A single gripper column
+    without ``closed``/``open`` is taken as already normalised (command) or kept in raw units (state).
     """
 
     column: str | list[str] = Field(
