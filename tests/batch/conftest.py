@@ -78,8 +78,24 @@ class CountingServer(OpenAITestServer):
         with self.guard:
             self.now += 1
             self.peak = max(self.peak, self.now)
+        done = False
+        send = handler.send_json
+
+        def leave() -> None:
+            nonlocal done
+            if not done:
+                done = True
+                with self.guard:
+                    self.now -= 1
+
+        def send_json(*args: Any, **kwargs: Any) -> None:
+            # the request stops counting before its reply goes out: once the client has the reply it may
+            # release its slot and another worker may start, before this handler thread runs again
+            leave()
+            send(*args, **kwargs)
+
+        handler.send_json = send_json
         try:
             super()._chat(handler)
         finally:
-            with self.guard:
-                self.now -= 1
+            leave()
