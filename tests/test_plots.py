@@ -17,6 +17,7 @@ import pytest
 from numpy.typing import NDArray
 
 from phaselabel import Episode, ReferenceAnnotation, plots, segment_episode
+from phaselabel.datasets.synthetic import generate
 from phaselabel.plots import LABEL_COLORS
 from phaselabel.segment import Segmentation
 from support.figures import Rail, figure_legend, rails, time_ticks, title
@@ -198,6 +199,22 @@ def test_arm_figure_content(short_seg: Segmentation) -> None:
     assert activity.markers == _close_events(short_seg, "left")
     assert activity.legend == ["left arm active", "torso-carried (removed)", "left close", "left open"]
     assert time_ticks(fig) == TICKS and fig.axes[-1].get_xlabel() == "time (s)"
+
+
+def test_arm_figure_marks_the_splits_of_continuous_motion_used_and_refused() -> None:
+    seg = segment_episode(generate("continuous_pick_place", seed=0, fps=15.0).episode)
+    segments = rails(plots.build_arm_segmentation(seg, "left"))[4]
+    used = [5.0, 6.733333, 8.066667, 10.266667, 12.0, 19.266667, 20.8, 22.466667, 24.6, 26.266667]
+    assert [(m, [round(x, 6) for x in xs]) for m, xs in segments.markers] == [("v", used)]  # the sub-step changes
+    assert [round(seg.timestamps[f], 6) for f in seg.arms["left"].splits] == used
+    assert segments.legend == ["refined extent", "pieces (by signature)", "bridged gap", "split (valley, turn)"]
+    # pauses inside one reach are refused (and why), nothing splits
+    seg = segment_episode(generate("hesitation", seed=0, fps=15.0).episode)
+    segments = rails(plots.build_arm_segmentation(seg, "left"))[4]
+    assert [(m, [round(x, 6) for x in xs]) for m, xs in segments.markers] == [
+        ("x", [4.6, 4.733333, 6.133333, 7.333333, 10.133333, 14.2])
+    ]
+    assert segments.legend[-1] == "refused: 2 same direction, 2 short, 1 low peak, 1 shallow"
 
 
 def test_arm_figure_on_joint_signals(tmp_path: Path) -> None:

@@ -514,8 +514,12 @@ def _motion_segments(
     base_color: str,
     fitter: _TextFitter,
     texts: Sequence[Sequence[str]],
+    extra: Sequence[Artist] = (),
 ) -> None:
-    """Final segments: refined extent (light, outlined), constant-signature pieces, bridged gaps hatched."""
+    """Final segments: refined extent (light, outlined), constant-signature pieces, bridged gaps hatched.
+
+    ``extra`` legend entries follow the segments' own (the split marks of the arm figure).
+    """
     segs = sig.segments
     _bars(
         ax,
@@ -555,8 +559,35 @@ def _motion_segments(
         _patch(base_color, "refined extent", alpha=0.35, edgecolor="black", linewidth=0.6),
         _patch(base_color if colors is None else "#7f7f7f", "pieces (by signature)" if colors else "unrefined extent"),
         _patch("white", "bridged gap", hatch="/////", edgecolor="#333333", linewidth=0.4),
+        *extra,
     ]
     _legend(ax, handles)
+
+
+def _split_marks(ax: Axes, sig: SignalSegmentation, edges: FloatArray) -> list[Artist]:
+    """Design §2.7 candidates on the final-segments rail: a line and ▼ where the motion splits, ✕ where refused.
+
+    Returns:
+        The legend entries (none without candidates); the refused one counts the reasons.
+    """
+    used = [v for v in sig.valleys if v.used]
+    refused = [v for v in sig.valleys if not v.used]
+    handles: list[Artist] = []
+    if used:
+        xs = [float(edges[v.frame]) for v in used]
+        for x in xs:
+            ax.axvline(x, color="black", linewidth=1.0, label="_split")
+        ax.plot(xs, [0.92] * len(xs), linestyle="none", marker="v", color="black", markersize=5.0, label="_split")
+        handles.append(_marker("black", "v", "split (valley, turn)"))
+    if refused:
+        xs = [float(edges[v.frame]) for v in refused]
+        ax.plot(xs, [0.92] * len(xs), linestyle="none", marker="x", color="#7f7f7f", markersize=4.0, label="_refused")
+        counts: dict[str, int] = {}
+        for v in refused:
+            counts[v.verdict] = counts.get(v.verdict, 0) + 1
+        why = ", ".join(f"{n} {reason.replace('_', ' ')}" for reason, n in sorted(counts.items(), key=lambda c: -c[1]))
+        handles.append(_marker("#7f7f7f", "x", f"refused: {why}"))
+    return handles
 
 
 # --------------------------------------------------------------------------- arm figure
@@ -567,8 +598,10 @@ def build_arm_segmentation(seg: Segmentation, arm: str) -> Figure:
 
     Rows: smoothed positions per axis; filtered velocities with the ±θ thresholds;
     per-axis signed labels; the multi-axis constant-signature runs; the final
-    segments after bridging and boundary refinement; the arm's activity after the
-    torso filter, with the torso-carried frames it lost.
+    segments after bridging and boundary refinement, with the splits of continuous
+    motion (design §2.7: ▼ and a line where a valley or turn splits it, ✕ where a
+    candidate was refused, the reasons counted in the legend); the arm's activity
+    after the torso filter, with the torso-carried frames it lost.
 
     Args:
         seg: a segmentation from :func:`~phaselabel.segment.segment_episode`.
@@ -638,7 +671,7 @@ def build_arm_segmentation(seg: Segmentation, arm: str) -> Figure:
         full = [_signature_label(a, sig.axes) for a in signatures]
         compact = [_compact_signature(a) for a in signatures]
         texts.append((" → ".join(full), full[0] + more, " → ".join(compact), compact[0] + more, compact[0]))
-    _motion_segments(axes[4], sig, edges, colors, color, fitter, texts)
+    _motion_segments(axes[4], sig, edges, colors, color, fitter, texts, _split_marks(axes[4], sig, edges))
     _rail(axes[4], "final segments\n(bridged, refined)")
 
     ax = axes[5]

@@ -95,6 +95,18 @@ def compatible(a: Sequence[int] | NDArray[np.int8], b: Sequence[int] | NDArray[n
     return bool(((x == y) & (x != 0)).any() and not (x * y < 0).any())
 
 
+# Why hesitations were lost, and why regions span short pauses. Measured on ``hesitation_substeps``
+# (seeds 0-2 x 15/30 Hz, 84 true boundaries, 60 of them at a 0.15-0.4 s pause between sub-steps,
+# 2-4 mm tremor) without splitting: recall 0.286 at +-1 s, every pause lost. Each pause leaves an
+# inactive run of 0.07-0.47 s in the refined activity (none is bridged: the direction changes across
+# it, so the runs are not compatible); §2.5 then absorbs that STABLE phase, shorter than
+# min_phase_s, into a neighbour and merges the equal arm phases on both sides. Shaping, not bridging,
+# swallows them. Joining the activity runs across pauses shorter than max_pause_frames makes such a
+# pause one valley of the motion region (speed near 0, wide, direction turning): F1 1.000. The stops
+# of the stop-and-go suite leave inactive runs of 0.6 s or more (grasp and release stops, gaps between
+# actions) and must stay unsplit there (its truth absorbs them), hence the 0.55 s default; its pauses
+# inside one reach (``hesitation``: 0.13-0.33 s) keep the direction and are refused as
+# ``same_direction``, as its truth wants.
 def motion_regions(mask: BoolArray, max_pause_frames: int) -> tuple[IntArray, IntArray]:
     """Maximal activity runs of ``mask``, joined across inactive pauses strictly shorter than ``max_pause_frames``.
 
