@@ -13,10 +13,12 @@ import phaselabel
 from phaselabel.cli import build_parser, main
 
 COMMANDS = (
+    "inspect",
     "segment",
     "reason",
     "label",
     "demo",
+    "render",
     "review",
     "review-export",
     "stability",
