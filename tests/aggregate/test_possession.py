@@ -169,9 +169,9 @@ def test_a_missed_grasp_is_a_row_of_its_own() -> None:
     spans = [(0, 40, "LEFT"), (40, 60, "STABLE"), (60, 90, "LEFT"), (90, 100, "STABLE")]
     answers = [_answer("reach"), _answer("release", "RELEASE"), _answer("grasp", "ACQUIRE"), _answer("hold", "STABLE")]
     rows, out, rules = _rows(spans, answers, events, effector="gripper")
+    # the reach and the close on nothing are one attempt: a missed-grasp row (no object, event OTHERS)
     assert rows == [
-        ("approach", 0, 25, "OTHERS", "cup", (SPLIT_RULE,)),
-        ("grasp", 25, 31, "OTHERS", None, (SPLIT_RULE, MISSED_GRASP_RULE)),
+        ("grasp", 0, 31, "OTHERS", None, (SPLIT_RULE, MISSED_GRASP_RULE, "approach+missed->grasp")),
         ("retract", 31, 40, "OTHERS", "cup", (SPLIT_RULE,)),
         (
             "grasp",
@@ -183,10 +183,11 @@ def test_a_missed_grasp_is_a_row_of_its_own() -> None:
         ),
         ("hold", 76, 100, "OTHERS", "cup", (SPLIT_RULE, "merge:compatible", "possession:blocked")),
     ]
-    missed = out[1]
-    assert missed.missed_grasp and missed.verbs == ("grasp",)
+    missed = out[0]
+    assert missed.missed_grasp and missed.verbs == ("reach", "grasp")
     assert missed.description == (
-        "Missed grasp: the left gripper closed on nothing at 2.50 s (the measured closure reached the command)"
+        "Missed grasp: the left gripper closed on nothing at 2.50 s (the measured closure reached the command); "
+        "left reach"
     )
     assert rules[MISSED_GRASP_RULE] == 1
 
@@ -196,11 +197,10 @@ def test_a_missed_grasp_the_model_calls_an_acquire_grasps_nothing() -> None:
     spans = [(0, 20, "LEFT"), (20, 40, "STABLE"), (40, 60, "STABLE")]
     rows, out, _ = _rows(spans, [_answer("reach"), _answer("grasp", "ACQUIRE"), _answer("grasp", "ACQUIRE")], events)
     assert rows == [
-        ("approach", 0, 20, "OTHERS", "cup", ()),
-        ("grasp", 20, 40, "OTHERS", None, (MISSED_GRASP_RULE,)),
+        ("grasp", 0, 40, "OTHERS", None, (MISSED_GRASP_RULE, "approach+missed->grasp")),
         ("approach", 40, 60, "OTHERS", "cup", (GRASP_OF_NOTHING_RULE,)),
     ]
-    assert out[1].description.startswith("Missed grasp: the left hand closed on nothing at 2.50 s")
+    assert out[0].description.startswith("Missed grasp: the left hand closed on nothing at 2.50 s")
 
 
 # ------------------------------------------------------------------ relax at the end
@@ -368,8 +368,7 @@ def test_a_missed_grasp_merges_with_no_other_grasp_row() -> None:
         [_answer("reach"), _answer("grasp", "ACQUIRE"), _answer("grasp", "ACQUIRE")],
         track_events,
     )
-    assert [(k, a, b, ev) for k, a, b, ev, *_ in rows] == [
-        ("approach", 0, 20, "OTHERS"),
-        ("grasp", 20, 40, "OTHERS"),
-        ("grasp", 40, 60, "ACQUIRE"),
+    assert [(k, a, b, ev, obj) for k, a, b, ev, obj, _ in rows] == [
+        ("grasp", 0, 40, "OTHERS", None),
+        ("grasp", 40, 60, "ACQUIRE", "cup"),
     ]

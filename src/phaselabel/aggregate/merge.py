@@ -10,7 +10,8 @@ Rules (each application is recorded in the merged row's provenance and counted):
   objects are equal, or when either is None or :data:`~phaselabel.reason.schema.UNNAMED_OBJECT` (an
   unknown target agrees with any).
 * ``approach+acquire->grasp``: the approach rows right before a grasp row whose event is ``ACQUIRE``,
-  with the same target, become part of one grasp row.
+  with the same target, become part of one grasp row; ``approach+missed->grasp``: the same before a
+  missed grasp, whose row stays a missed grasp (event ``OTHERS``, no object): the attempt, reach and miss.
 * ``release+retract``: a release row absorbs every retract row that directly follows it.
 * ``base:merge``: adjacent base rows of the same kind, direction and destination become one row.
 
@@ -160,18 +161,30 @@ def merge_compatible(rows: Sequence[StreamRow], counts: Counter[str] | None = No
 
 
 def approach_acquire_to_grasp(rows: Sequence[StreamRow], counts: Counter[str] | None = None) -> list[StreamRow]:
-    """Fold same-target approach rows right before an ``ACQUIRE`` grasp row into it (``approach+acquire->grasp``)."""
+    """Fold same-target approach rows right before an ``ACQUIRE`` grasp row into it (``approach+acquire->grasp``),
+    and those before a missed grasp into the missed grasp (``approach+missed->grasp``)."""
     out: list[StreamRow] = []
     for row in rows:
-        if row.kind == "grasp" and row.event == "ACQUIRE":
+        missed = row.kind == "grasp" and row.missed_grasp
+        if row.kind == "grasp" and (row.event == "ACQUIRE" or missed):
             k = len(out)
             while k > 0 and out[k - 1].kind == "approach" and same_target(out[k - 1], row):
                 k -= 1
             if k < len(out):
-                row = combine([*out[k:], row], "approach+acquire->grasp", counts, kind="grasp")
+                rule = "approach+missed->grasp" if missed else "approach+acquire->grasp"
+                row = combine([*out[k:], row], rule, counts, kind="grasp")
+                if missed:  # a close on nothing: no object, and the description that says it missed first
+                    row = replace(row, object=None, event="OTHERS", description=_missed_first(row.description))
                 del out[k:]
         out.append(row)
     return out
+
+
+def _missed_first(description: str) -> str:
+    """``description`` with its "Missed grasp: …" part first."""
+    parts = description.split("; ")
+    missed = [p for p in parts if p.startswith("Missed grasp:")]
+    return "; ".join([*missed, *(p for p in parts if not p.startswith("Missed grasp:"))])
 
 
 def release_absorbs_retract(rows: Sequence[StreamRow], counts: Counter[str] | None = None) -> list[StreamRow]:

@@ -13,8 +13,9 @@ Each stream is aggregated independently. Arm streams (``left``, ``right``):
 3. ``merge:compatible``; repairs R4 (hold–release–hold) then R3 (release–hold–release); ``merge:compatible``.
    R4 goes first because it checks a release against the gripper: a release the gripper never made
    (a hallucination inside a long hold) must become hold, not be joined by R3 to the real release after it;
-4. ``approach+acquire->grasp``, then ``release+retract``, then a last ``merge:compatible``; grasp, hold and
-   release rows name the evidence of the hold they overlap (``possession:blocked``, …).
+4. ``approach+acquire->grasp`` (and ``approach+missed->grasp``), then ``release+retract``, then a last
+   ``merge:compatible``; grasp, hold and release rows name the evidence of the hold they overlap
+   (``possession:blocked``, …).
 
 One possession track per arm decides what is held: the segmentation's (design §2.3), passed as
 ``possession``; without it, one rebuilt from the classified events (an arm without events then has
