@@ -4,9 +4,11 @@ Prints one table: boundary precision / recall / F1 at ±0.25, ±0.5 and ±1.0 s
 against exact ground truth (phaselabel with and without boundary refinement,
 ruptures Pelt, the RLBench-style keyframe rule), false arm segments per minute
 of still (tremor) hands, gripper-event recall, per-stream activity IoU and run
-time; then the throughput on a one-hour 15 Hz episode on one core.
+time; then the splitting of continuous motion (design §2.7: valley splitting on and off, and with
+held turns, on the stop-and-go suite, the continuous scenarios and two kinds of hesitation); then
+the throughput on a one-hour 15 Hz episode on one core.
 
-    python bench/segmentation.py [--seeds 0,1,2] [--json results.json]
+    python bench/segmentation.py [--seeds 0,1,2] [--json results.json] [--no-ruptures]
 """
 
 from __future__ import annotations
@@ -28,7 +30,13 @@ from numpy.typing import NDArray
 from phaselabel.config import SegmentConfig, frames
 from phaselabel.datasets.synthetic import SyntheticEpisode, generate
 from phaselabel.episode import ARMS, Episode
-from phaselabel.evaluate.suite import SegmentationScore, SuiteConfig, score_segmentation, suite_episodes
+from phaselabel.evaluate.suite import (
+    SegmentationScore,
+    SuiteConfig,
+    continuous_episodes,
+    score_segmentation,
+    suite_episodes,
+)
 from phaselabel.evaluate.truth import truth_boundaries_s
 from phaselabel.segment import segment_episode
 from phaselabel.segment.gripper import gripper_events
@@ -39,6 +47,16 @@ MARGINS = SUITE.margins_s
 PENALTY_GRID = (1.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1000.0)
 TUNE_SEEDS = (100, 101)
 TREMOR_SWEEP_M = (0.002, 0.004, 0.006, 0.008, 0.010)
+#: Design §2.7 rows: how the valley and turn splitting of continuous motion is set in each.
+SPLITTING: dict[str, SegmentConfig] = {
+    "valleys (default)": SegmentConfig(),
+    "off": SegmentConfig(split_valleys=False),
+    "valleys + turns": SegmentConfig(split_turns=True),
+}
+#: The arm signal the segmenter sees, as a copy of each episode. Joint-only fallback and joint-only + FK
+#: rows (issue 14, being built beside this) go here: a name and the function that makes the episode's
+#: joint-only (or FK) copy; the splitting table then prints every set for each.
+SIGNALS: dict[str, Callable[[SyntheticEpisode], SyntheticEpisode]] = {"EE-recorded": lambda item: item}
 
 
 def _stacked_velocity(ep: Episode, cfg: SegmentConfig) -> NDArray[np.float64]:
@@ -187,6 +205,45 @@ def _row(name: str, sc: SegmentationScore, n_frames: int, with_extras: bool) -> 
     return "| " + " | ".join(cells) + " |"
 
 
+def splitting_sets(seeds: Sequence[int]) -> dict[str, list[SyntheticEpisode]]:
+    """The episode sets of the design §2.7 rows (seeds x 15/30 Hz each)."""
+    return {
+        "stop-and-go (the suite)": suite_episodes(seeds=seeds),
+        "continuous": continuous_episodes(seeds=seeds, scenarios=("continuous_pick_place", "continuous_bimanual")),
+        "hesitation in one reach": [generate("hesitation", seed=s, fps=f) for s in seeds for f in (15.0, 30.0)],
+        "hesitation between sub-steps": continuous_episodes(seeds=seeds, scenarios=("hesitation_substeps",)),
+    }
+
+
+def splitting_table(seeds: Sequence[int]) -> dict[tuple[str, str, str], SegmentationScore]:
+    """Print (and return) boundary P/R/F1 and false segments per still minute with each :data:`SPLITTING`."""
+    sets = splitting_sets(seeds)
+    print("\nsplitting continuous motion (design §2.7), per arm signal, set and setting:")
+    print(
+        "| arm signal | set (episodes) | splitting | P/R/F1 ±0.25 s | P/R/F1 ±0.5 s | P/R/F1 ±1.0 s | "
+        "false seg/min still (tremor) | events |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
+    out: dict[tuple[str, str, str], SegmentationScore] = {}
+    for signal, view in SIGNALS.items():
+        for set_name, items in sets.items():
+            seen = [view(item) for item in items]
+            for mode, cfg in SPLITTING.items():
+                sc = score_segmentation(seen, cfg)
+                out[(signal, set_name, mode)] = sc
+                cells = [signal, f"{set_name} ({len(items)})", mode]
+                cells += [
+                    f"{sc.boundaries[m].precision:.3f}/{sc.boundaries[m].recall:.3f}/{sc.boundaries[m].f1:.3f}"
+                    for m in MARGINS
+                ]
+                cells += [
+                    f"{sc.false_per_minute:.3f} ({sc.tremor_false_per_minute:.3f})",
+                    f"{sc.events_matched}/{sc.events_total}",
+                ]
+                print("| " + " | ".join(cells) + " |")
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", default="0,1,2", help="suite seeds (comma separated)")
@@ -231,6 +288,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             sc = score_segmentation(sweep, c)
             cells.append(f"{sc.false_segments / sc.still_minutes:.3f}")
         print(f"| {tremor * 1000:.0f} mm | {cells[0]} | {cells[1]} |")
+    splitting = splitting_table(seeds)
     hour = one_hour_episode()
     segment_episode(hour, cfg)
     runs = []
@@ -248,7 +306,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         rp = results[f"ruptures Pelt (pen={penalty:g})"]
         print(f"speed vs ruptures on the suite: {rp.seconds / pl.seconds:.1f}x faster")
     if args.json:
-        out = {
+        out: dict[str, Any] = {
             name: {
                 "boundaries": {
                     str(m): {"precision": b.precision, "recall": b.recall, "f1": b.f1} for m, b in sc.boundaries.items()
@@ -261,6 +319,17 @@ def main(argv: Sequence[str] | None = None) -> int:
             for name, sc in results.items()
         }
         out["one_hour"] = {"frames": hour.n_frames, "seconds": best, "frames_per_s": hour.n_frames / best}
+        out["splitting"] = {
+            f"{signal} | {set_name} | {mode}": {
+                "boundaries": {
+                    str(m): {"precision": b.precision, "recall": b.recall, "f1": b.f1} for m, b in sc.boundaries.items()
+                },
+                "false_segments_per_min": sc.false_per_minute,
+                "tremor_false_segments_per_min": sc.tremor_false_per_minute,
+                "events": [sc.events_matched, sc.events_total],
+            }
+            for (signal, set_name, mode), sc in splitting.items()
+        }
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump(out, fh, indent=2)
     return 0

@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 from scipy.signal import find_peaks, peak_prominences
 
 from phaselabel._shared.arrays import BoolArray, FloatArray, IntArray
-from phaselabel._shared.runs import true_runs, value_runs
+from phaselabel._shared.runs import mask_from_runs, true_runs, value_runs
 
 __all__ = [
     "SPLIT",
@@ -183,7 +183,8 @@ def find_valleys(
     valley) differ by less than ``min_turn_deg``; else ``split``.
 
     Args:
-        speed: (T,) arm speed in units of its activity threshold (1 = the threshold).
+        speed: (T,) arm speed in units of its activity threshold (1 = the threshold); a negative value
+            marks a frame outside every motion region (no candidate there, and no peak beyond it).
         velocity: (T, k) velocity in threshold units (for the direction test); ``None`` skips it.
         start, end: the motion region, frames.
         depth_ratio: the minimum must be at most this fraction of the lower peak, in (0, 1].
@@ -199,15 +200,17 @@ def find_valleys(
     if x.size < 3:
         return []
     mins, _ = find_peaks(-x)
+    mins = mins[x[mins] >= 0.0]
     if mins.size == 0:
         return []
     _, left_base, right_base = peak_prominences(-x, mins)
+    lower = np.minimum(x[left_base], x[right_base])
+    keep = x[mins] < 0.5 * (1.0 + depth_ratio) * lower  # the others are ripples, not valleys
     out: list[Valley] = []
-    for i, lb, rb in zip(mins.tolist(), left_base.tolist(), right_base.tolist(), strict=True):
-        lo_peak = float(min(x[lb], x[rb]))
+    for i, lb, rb, lo_peak in zip(
+        mins[keep].tolist(), left_base[keep].tolist(), right_base[keep].tolist(), lower[keep].tolist(), strict=True
+    ):
         depth = float(x[i] / lo_peak)
-        if not depth < 0.5 * (1.0 + depth_ratio):
-            continue  # a ripple, not a valley
         a, b = _hold_run(x, i, x[i] + hold_ratio * (lo_peak - x[i]), lb, rb)
         fl, fr = _flanks(x, a, b)
         turn = _turn_deg(velocity, start + fl, start + fr) if velocity is not None else float("nan")
@@ -319,31 +322,31 @@ def split_motion(
     Returns:
         The candidates in time order (valleys before turns at the same frame).
     """
+    starts, ends = motion_regions(mask, max_pause_frames)
     out: list[Valley] = []
-    speed = np.sqrt(np.square(velocity).sum(axis=1))
-    for s, e in zip(*motion_regions(mask, max_pause_frames), strict=True):
-        found = (
-            find_valleys(
-                speed,
-                velocity,
-                int(s),
-                int(e),
-                depth_ratio=depth_ratio,
-                hold_ratio=hold_ratio,
-                min_hold_frames=min_hold_frames,
-                peak_min=peak_min,
-                min_turn_deg=min_turn_deg,
-            )
-            if valleys
-            else []
+    if valleys:
+        # one search over the whole signal: frames outside every region get speed -1, where the
+        # prominence search of a minimum stops as at a region's end (same result, one call)
+        inside = mask_from_runs(starts, ends, mask.shape[0])
+        speed = np.where(inside, np.sqrt(np.square(velocity).sum(axis=1)), -1.0)
+        out = find_valleys(
+            speed,
+            velocity,
+            0,
+            speed.shape[0],
+            depth_ratio=depth_ratio,
+            hold_ratio=hold_ratio,
+            min_hold_frames=min_hold_frames,
+            peak_min=peak_min,
+            min_turn_deg=min_turn_deg,
         )
-        if turns:
-            used = [(v.hold_start, v.hold_end) for v in found if v.used]
-            found += [
+    if turns:
+        used = [(v.hold_start, v.hold_end) for v in out if v.used]
+        for s, e in zip(starts.tolist(), ends.tolist(), strict=True):
+            out += [
                 v._replace(verdict="in_valley") if v.used and any(a <= v.frame < b for a, b in used) else v
-                for v in find_turns(labels, int(s), int(e), min_turn_frames=min_turn_frames)
+                for v in find_turns(labels, s, e, min_turn_frames=min_turn_frames)
             ]
-        out += found
     return tuple(sorted(out, key=lambda v: (v.frame, v.kind != "valley")))
 
 
