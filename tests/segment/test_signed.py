@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from phaselabel.config import SegmentConfig
+from phaselabel.datasets.synthetic import minimum_jerk
 from phaselabel.segment.signed import (
     MotionSegment,
     Piece,
@@ -129,3 +130,27 @@ def test_segment_signal_on_a_minimum_jerk_reach() -> None:
     assert s_on < s_off and e_on > e_off
     assert abs(s_on - 2.0) < 0.15 and abs(e_on - 4.0) < 0.15
     assert abs(s_off - 2.0) > 0.15
+
+
+def _reach_then_lift(fps: float) -> tuple[np.ndarray, np.ndarray]:
+    """A forward reach (0.3 m, 1-3 s) and, after a 0.3 s stop, a lift (0.15 m, 3.3-4.8 s): positions (T, 3)."""
+    t = np.arange(int(7 * fps)) / fps
+    reach = np.clip((t - 1.0) / 2.0, 0, 1)
+    lift = np.clip((t - 3.3) / 1.5, 0, 1)
+    return t, np.stack([0.3 * minimum_jerk(reach), np.zeros_like(t), 0.15 * minimum_jerk(lift)], axis=1)
+
+
+def test_arm_signals_are_split_only_when_asked_and_configured() -> None:
+    fps = 30.0
+    t, sig = _reach_then_lift(fps)
+    kw = {"axes": ("x", "y", "z"), "config": SegmentConfig()}
+    arm = segment_signal(sig, t, fps, [0.03] * 3, split=True, **kw)  # type: ignore[arg-type]
+    # one motion region (the stop is shorter than valley_max_pause_s), split once at the stop
+    (used,) = [v for v in arm.valleys if v.used]
+    assert used.kind == "valley" and abs(used.frame / fps - 3.15) < 0.1 and used.turn_deg == pytest.approx(90, abs=5)
+    assert arm.splits.tolist() == [used.frame]
+    assert segment_signal(sig, t, fps, [0.03] * 3, **kw).valleys == ()  # type: ignore[arg-type]
+    off = SegmentConfig(split_valleys=False)
+    assert segment_signal(sig, t, fps, [0.03] * 3, axes=("x", "y", "z"), config=off, split=True).valleys == ()
+    # the speed the valleys are measured on is the norm in threshold units
+    assert arm.speed[used.left] == pytest.approx(float(np.linalg.norm(arm.velocity[used.left] / 0.03)))

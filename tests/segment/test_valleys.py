@@ -10,9 +10,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from phaselabel.config import SegmentConfig
-from phaselabel.datasets.synthetic import CONTINUOUS_SCENARIOS, continuous_suite, generate
+from phaselabel.datasets.synthetic import CONTINUOUS_SCENARIOS, SyntheticEpisode, continuous_suite, generate
 from phaselabel.errors import ConfigError
 from phaselabel.evaluate.boundaries import boundary_score, phase_boundaries
+from phaselabel.evaluate.suite import continuous_episodes, score_segmentation
 from phaselabel.evaluate.truth import truth_boundaries_s
 from phaselabel.segment import segment_episode
 from phaselabel.segment.combine import RawPhase
@@ -256,3 +257,28 @@ def test_the_continuous_suite_lists_its_scenarios() -> None:
 def test_splitting_settings_are_validated(field: str, value: object) -> None:
     with pytest.raises(ConfigError, match=field):
         SegmentConfig(**{field: value})  # type: ignore[arg-type]
+
+
+# ---------------------------------------------------------------------------------------------- floors
+@pytest.mark.parametrize("scenario", CONTINUOUS_SCENARIOS)
+@pytest.mark.parametrize("seed", [0, 7])
+def test_sub_step_changes_lie_inside_the_arm_activity(scenario: str, seed: int) -> None:
+    truth = generate(scenario, seed=seed, fps=30.0).truth
+    assert sum(len(v) for v in truth.substeps.values()) == 10  # two pick and places, five changes each
+    for arm, times in truth.substeps.items():
+        assert all(any(a < t < b for a, b in truth.activity[arm]) for t in times)
+        assert all(b - a > 0.8 for a, b in itertools.pairwise(times))
+
+
+def _f1(items: list[SyntheticEpisode], margin_s: float, **kw: object) -> float:
+    return score_segmentation(items, SegmentConfig(**kw)).boundaries[margin_s].f1  # type: ignore[arg-type]
+
+
+def test_continuous_and_hesitation_floors_and_what_splitting_earns() -> None:
+    """Floors a little under what seeds 0-2 x 15/30 Hz measured (bench/segmentation.py), each shown to fail off."""
+    continuous = continuous_episodes(scenarios=("continuous_pick_place", "continuous_bimanual"))
+    hesitation = continuous_episodes(scenarios=("hesitation_substeps",))
+    assert _f1(continuous, 0.5) >= 0.93  # measured 0.945
+    assert _f1(hesitation, 1.0) >= 0.98  # measured 1.000
+    assert _f1(continuous, 0.5, split_valleys=False) < 0.6  # measured 0.512
+    assert _f1(hesitation, 1.0, split_valleys=False) < 0.5  # measured 0.444

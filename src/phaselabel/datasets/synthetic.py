@@ -198,7 +198,7 @@ _FLOW_DIP = (0.2, 0.4)  # valley speed between sub-steps, fraction of the lower 
 _FLOW_DWELL_S = (0.25, 0.5)  # from the end of one sub-step's movement to the start of the next
 _FLOW_CREEP_S = (0.8, 1.1)  # the slow movement through a valley lasts the dwell plus this
 _FLOW_PAUSE_S = (0.15, 0.4)  # a hesitation: the hand stops this long between sub-steps
-_FLOW_GRID_HZ = 1000.0  # valley depths are tuned, and their minima located, on this time grid
+_FLOW_GRID_HZ = 250.0  # valley depths are tuned, and their minima located, on this time grid
 _FLOW_TUNE_STEPS = 40
 
 # Dexterous hands, in normalised openness (1 = fully open, 0 = fully closed; see HandModel).
@@ -1148,7 +1148,7 @@ def _flow(s: _Script, arm: Arm, t: float, waypoints: Sequence[FloatArray], *, pa
 
     Without ``pause``, consecutive legs lie ``_FLOW_DWELL_S`` apart and a slow movement across them
     (two overlapping minimum-jerk submovements along :func:`_creep_direction`, taken off the next
-    leg) carries the hand through the gap; its size is tuned on a 1 ms grid so that the speed
+    leg) carries the hand through the gap; its size is tuned on a 4 ms grid so that the speed
     minimum between the legs is ``_FLOW_DIP`` of the lower leg peak. With ``pause``, the hand stops
     ``_FLOW_PAUSE_S`` between legs. Every leg covers at least ``_FLOW_LEG_MIN_M``.
 
@@ -1189,6 +1189,8 @@ def _flow(s: _Script, arm: Arm, t: float, waypoints: Sequence[FloatArray], *, pa
             float(speed[valley[k]].min() / min(speed[centre[k]].max(), speed[centre[k + 1]].max()))
             for k in range(len(gaps))
         ]
+        if max(abs(r - q) for r, q in zip(dips, ratios, strict=True)) <= 1e-3:
+            break
         amps = [a * r / q for a, r, q in zip(amps, dips, ratios, strict=True)]
     if max(abs(r - q) for r, q in zip(dips, ratios, strict=True)) > 0.01:
         raise RuntimeError(f"script bug: valley depths {ratios} missed their targets {dips}")  # pragma: no cover
