@@ -222,9 +222,11 @@ def test_hand_without_statistics_uses_the_episode_and_says_so(tmp_path: Path) ->
     np.testing.assert_allclose(ep.left_gripper_state, ep.left_gripper, atol=1e-6)  # the command's ends
     np.testing.assert_allclose(ep.right_gripper, 1.0)  # a hand that never moved reads open
     assert ep.left_arm_q is not None and ep.left_arm_q[-1, 0] == pytest.approx(np.deg2rad(30.0), rel=1e-6)
-    assert "left_gripper: ends of its 10 values from this episode's range (open at max, assumed)" in ep.repairs
+    assert "left_gripper: ends of its 10 values from this episode's range (open at start, assumed)" in ep.repairs
     assert any(
-        n.startswith("left_gripper <- action[14:24] (mean, hand): the 10 values' closed/open ends from each episode's")
+        n.startswith(
+            "left_gripper <- action[14:24] (open at start, mean, hand): the 10 values' closed/open ends from each"
+        )
         for n in ds.notes
     )
 

@@ -246,7 +246,7 @@ def test_dotted_arms_and_ten_joint_hands_in_degrees_and_device_units() -> None:
     lo = [-90.0] * 14 + [0.0] * 20
     hi = [90.0] * 14 + [250.0] * 20
     m, notes = guess_mapping(_info(dotted_names(), 34), stats=_stats(lo, hi))
-    hand = {"reduce": "mean", "effector": "hand", "closed": 0.0, "open": 250.0}
+    hand = {"reduce": "mean", "effector": "hand", "open_at": "start"}
     assert _streams(m) == {
         "left_arm_q": {"column": "observation.state", "slice": (0, 7), "unit": "deg"},
         "right_arm_q": {"column": "observation.state", "slice": (7, 14), "unit": "deg"},
@@ -261,8 +261,8 @@ def test_dotted_arms_and_ten_joint_hands_in_degrees_and_device_units() -> None:
     )
     assert notes[2] == (
         "action[14:24] (left_hand.joint_1.pos…left_hand.joint_10.pos) -> left_gripper (hand command), each joint "
-        "from its meta/stats.json min/max, the larger value is open (assumed; set open_at or closed/open per joint "
-        "where a joint closes the other way); mean of the joints (guessed from names)"
+        "from its meta/stats.json min/max, the end the episode starts nearer is open (assumed: episodes start with "
+        "the hand open; set open_at or closed/open per joint otherwise); mean of the joints (guessed from names)"
     )
 
 
@@ -270,10 +270,17 @@ def test_dotted_without_statistics_uses_each_episodes_range_and_lerobot_degrees(
     m, notes = guess_mapping(_info(dotted_names(), 34))
     streams = _streams(m)
     assert streams["left_arm_q"] == {"column": "observation.state", "slice": (0, 7), "unit": "deg"}
-    assert streams["left_gripper"] == {"column": "action", "slice": (14, 24), "reduce": "mean", "effector": "hand"}
+    assert streams["left_gripper"] == {
+        "column": "action",
+        "slice": (14, 24),
+        "reduce": "mean",
+        "effector": "hand",
+        "open_at": "start",
+    }
     assert "LeRobot '.pos' joint names are degrees; no statistics to check" in notes[0]
     assert (
-        "no statistics: each joint's ends from each episode's own range, the larger value open (assumed)" in (notes[2])
+        "no statistics: each joint's ends from each episode's own range, the end the episode starts nearer open "
+        "(assumed)" in (notes[2])
     )
 
 
@@ -311,12 +318,19 @@ def test_per_part_columns_without_names_are_read_by_their_keys() -> None:
     assert _streams(m) == {
         "left_arm_q": {"column": "observation.state.left_arm", "slice": (0, 7), "unit": "rad"},
         "right_arm_q": {"column": "observation.state.right_arm", "slice": (0, 7), "unit": "rad"},
-        "left_gripper": {"column": "action.left_hand", "slice": (0, 6), "reduce": "mean", "effector": "hand"},
+        "left_gripper": {
+            "column": "action.left_hand",
+            "slice": (0, 6),
+            "reduce": "mean",
+            "effector": "hand",
+            "open_at": "start",
+        },
         "left_gripper_state": {
             "column": "observation.state.left_hand",
             "slice": (0, 6),
             "reduce": "mean",
             "effector": "hand",
+            "open_at": "start",
         },
     }
     assert notes[0] == (

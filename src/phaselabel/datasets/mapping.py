@@ -1242,7 +1242,10 @@ class _Guess:
             keep = [i for i in keep if i not in left_out]
             why_parts.append(f"without {', '.join(spec['exclude'])} (it turns the thumb, it does not close the hand)")
         spec["reduce"] = "mean"
-        open_at: OpenAt = "zero" if model == "dex3" else "max"
+        # Dex3 joint angles: the zero pose is the open hand. Other hands record device units whose direction per
+        # finger is undocumented (fingers of one hand may even run opposite ways): teleoperated episodes start with
+        # the hand open or relaxed, so each joint's open end is the one the episode starts nearer ("start").
+        open_at: OpenAt = "zero" if model == "dex3" else "start"
         if lo is not None and hi is not None:
             flat = [i for i in keep if not hi[i] > lo[i]]
             if len(flat) == len(keep):
@@ -1257,6 +1260,14 @@ class _Guess:
         ):
             spec.update(closed=0.0, open=1.0)
             why_parts.insert(0, "Inspire hand: each finger 0 = closed … 1 = open, mean of the fingers")
+        elif open_at == "start" and lo is not None and hi is not None:
+            spec["open_at"] = "start"  # the ends from meta/stats.json, each oriented per episode when it is read
+            why_parts.insert(
+                0,
+                "each joint from its meta/stats.json min/max, the end the episode starts nearer is open (assumed: "
+                "episodes start with the hand open; set open_at or closed/open per joint otherwise); "
+                "mean of the joints",
+            )
         elif lo is not None and hi is not None and all(hi[i] > lo[i] for i in keep):
             pairs = [_oriented(lo[i], hi[i], open_at) for i in keep]
             closed_v, open_v = [c for c, _ in pairs], [o for _, o in pairs]
@@ -1277,7 +1288,9 @@ class _Guess:
             why_parts.insert(
                 0,
                 "no statistics: each joint's ends from each episode's own range, "
-                + ("the end nearer 0 open" if open_at == "zero" else "the larger value open")
+                + {"zero": "the end nearer 0 open", "start": "the end the episode starts nearer open"}.get(
+                    open_at, "the larger value open"
+                )
                 + " (assumed); mean of the joints",
             )
         if hand:
