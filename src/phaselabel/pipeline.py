@@ -139,6 +139,7 @@ def label(
         timestamps=episode.timestamps,
         fps=episode.fps,
         config=cfg.aggregate,
+        possession=seg.possession,
     )
     labels = Labels(segmentation=seg, reasoning=reasoning, streams=result.streams, report=result.report)
     if on_stage is not None:

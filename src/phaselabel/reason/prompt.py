@@ -22,7 +22,7 @@ from string import Template
 from phaselabel.episode import ARMS, Arm, Effector, Episode
 from phaselabel.errors import PhaselabelError
 from phaselabel.reason.backends.base import PhaseRequest
-from phaselabel.reason.evidence import ArmEvidence, PhaseEvidence
+from phaselabel.reason.evidence import ArmEvidence, PhaseEvidence, possession_text
 from phaselabel.reason.images import CAMERAS, Camera, picture_views
 from phaselabel.reason.schema import PhaseAnswer, answer_json_schema
 from phaselabel.segment.gripper import GripperEvent
@@ -278,7 +278,8 @@ def _arm_line(arm: str, ev: ArmEvidence | None, effector: Effector = "gripper") 
         grip = f"{effector} {_gripper_text(ev.closed_at_start)} at start, {_gripper_text(ev.closed_at_end)} at end"
     if ev.holding_before:
         grip += " (closed since an earlier close event)"
-    return f"- {arm}: {motion}; {grip}"
+    held = possession_text(ev)  # what the possession track says: held since when, pre-grasp opening, missed grasp
+    return f"- {arm}: {motion}; {grip}" + (f"; {held}" if held else "")
 
 
 def previous_text(previous: PhaseAnswer | None) -> str:
