@@ -21,9 +21,28 @@ import argparse
 from collections.abc import Sequence
 
 from phaselabel.config import AggregateConfig
+from phaselabel.datasets.synthetic import (
+    DEX3_LEFT_HAND,
+    DEX3_RIGHT_HAND,
+    DEX10_HAND,
+    INSPIRE_HAND,
+    POSSESSION_SCENARIOS,
+    HandModel,
+    benchmark_suite,
+    generate,
+)
+from phaselabel.evaluate.possession import PossessionScore, possession_score
 from phaselabel.evaluate.suite import RAW, SuiteConfig, score_labels, suite_episodes
+from phaselabel.pipeline import label
 
 STREAMS = ("left", "right", "base")
+#: What closes at the end of the arms: parallel grippers, or one of the dexterous hands the generator models.
+LAYOUTS: dict[str, HandModel | dict[str, HandModel] | None] = {
+    "parallel grippers": None,
+    "Inspire hands (6 joints)": INSPIRE_HAND,
+    "Dex3 hands (7 joints)": {"left": DEX3_LEFT_HAND, "right": DEX3_RIGHT_HAND},
+    "10-joint hands": DEX10_HAND,
+}
 AGGREGATIONS = {"SPEC rules": AggregateConfig(split_at_events=False), "aggregated": AggregateConfig()}
 MODES = (RAW, *AGGREGATIONS)
 
@@ -55,6 +74,32 @@ def main(argv: Sequence[str] | None = None) -> int:
                 a = result.by_scenario[(scenario, "aggregated", stream)]
                 cells.append(f"{r.accuracy:.3f} / {a.accuracy:.3f}")
             print(f"| {scenario} | " + " | ".join(cells) + " |")
+    print()
+    print(f"hands: seeds {seeds}, 15/30 Hz, aggregated rows; the same scripts with grippers or with hands")
+    print(
+        "| arms end in | episodes | left F1 / acc. | right F1 / acc. | releases of nothing | grasps of nothing "
+        "| rows at true events |"
+    )
+    print("|---|---|---|---|---|---|---|")
+    sets = {
+        "suite": list(benchmark_suite(seeds=seeds)),
+        "+".join(POSSESSION_SCENARIOS): [
+            (s, seed, fps) for s in POSSESSION_SCENARIOS for seed in seeds for fps in (15.0, 30.0)
+        ],
+    }
+    for name, hand in LAYOUTS.items():
+        for set_name, specs in sets.items():
+            layout_items = [generate(s, seed=seed, fps=fps, hand=hand) for s, seed, fps in specs]
+            scores = score_labels(layout_items, suite=SuiteConfig())
+            held = sum((possession_score(label(i.episode).streams, i.truth) for i in layout_items), PossessionScore())
+            cells = []
+            for arm in ("left", "right"):
+                total = scores.totals[("aggregated", arm)]
+                cells.append(f"{total.boundaries.f1:.3f} / {total.accuracy:.3f}")
+            print(
+                f"| {name} | {set_name} | {cells[0]} | {cells[1]} | {held.releases_of_nothing} | "
+                f"{held.grasps_of_nothing} | {held.events_right}/{held.events} ({held.right_rate:.3f}) |"
+            )
     return 0
 
 
