@@ -22,7 +22,9 @@ from phaselabel.errors import EpisodeError
 
 __all__ = [
     "ARMS",
+    "CARTESIAN_ARM_SIGNALS",
     "Arm",
+    "ArmSignal",
     "Episode",
     "FrameSource",
     "ReferenceAnnotation",
@@ -37,6 +39,11 @@ Arm = Literal["left", "right"]
 Effector = Literal["gripper", "hand"]
 EFFECTORS: tuple[Effector, ...] = ("gripper", "hand")
 ARMS: tuple[Arm, Arm] = ("left", "right")
+#: What drives an arm's activity: a recorded end-effector pose (``ee``), one computed from the joints by
+#: forward kinematics (``fk``, design §2.6) or the joint positions themselves (``joints``).
+ArmSignal = Literal["ee", "fk", "joints"]
+#: The arm signals that are end-effector positions in metres (segmented per x, y, z axis).
+CARTESIAN_ARM_SIGNALS: tuple[ArmSignal, ...] = ("ee", "fk")
 
 
 class FrameSource(Protocol):
@@ -96,6 +103,9 @@ class Episode:
         repairs: human-readable notes: what the reader left out or assumed (``notes`` of :meth:`build`), then
             every repair made while building.
         source: free-form description of where the episode came from.
+        arm_kinematics: per arm whose ``{arm}_ee`` (and quaternion) was computed from its joints by forward
+            kinematics, what computed it: robot, frames, joint pairs
+            (:meth:`~phaselabel.kinematics.ArmKinematics.describe`); such an arm's signal is ``fk``.
     """
 
     episode_id: str
@@ -124,6 +134,7 @@ class Episode:
     reference: tuple[ReferenceAnnotation, ...] = ()
     repairs: tuple[str, ...] = ()
     source: str = ""
+    arm_kinematics: Mapping[Arm, Mapping[str, object]] = field(default_factory=dict)
 
     # ------------------------------------------------------------------ access
     @property
@@ -148,10 +159,10 @@ class Episode:
         """Normalised gripper command of ``arm`` or ``None``."""
         return self.left_gripper if arm == "left" else self.right_gripper
 
-    def arm_signal(self, arm: Arm) -> Literal["ee", "joints"] | None:
-        """Which signal drives ``arm``'s activity: its end-effector pose, else its joints."""
+    def arm_signal(self, arm: Arm) -> ArmSignal | None:
+        """Which signal drives ``arm``'s activity: its end-effector pose (recorded, or by FK), else its joints."""
         if self.ee(arm) is not None:
-            return "ee"
+            return "fk" if arm in self.arm_kinematics else "ee"
         if self.arm_q(arm) is not None:
             return "joints"
         return None
@@ -206,6 +217,7 @@ class Episode:
         source: str = "",
         n_frames: int | None = None,
         notes: Sequence[str] = (),
+        arm_kinematics: Mapping[Arm, Mapping[str, object]] | None = None,
     ) -> Episode:
         """Validate, repair and assemble an episode.
 
@@ -218,6 +230,7 @@ class Episode:
             n_frames: expected ``T`` when no timestamps are given.
             notes: the reader's notes on this episode (streams, cameras or annotations left out, values
                 assumed); kept first in :attr:`repairs`.
+            arm_kinematics: per arm whose end-effector pose came from forward kinematics, its provenance.
             Other arguments: the streams documented on :class:`Episode`.
 
         Raises:
@@ -280,6 +293,16 @@ class Episode:
                 "missing required stream: no arm has an end-effector pose or joint positions",
                 fix="map at least one arm's end-effector position or joint positions",
             )
+        fk = dict(arm_kinematics or {})
+        for arm, provenance in fk.items():
+            if arm not in ARMS or arrays[f"{arm}_ee"] is None:
+                raise EpisodeError(
+                    eid,
+                    "arm_kinematics",
+                    f"forward-kinematics provenance for {arm!r}, which has no end-effector position",
+                    fix=f"give arm_kinematics only for arms whose {arm}_ee was computed from their joints",
+                )
+            fk[arm] = dict(provenance)
         measured: Literal["velocity", "pose"] | None = None
         bv, bp = arrays["base_velocity"], arrays["base_pose"]
         if bv is not None:
@@ -308,6 +331,7 @@ class Episode:
             source=source,
             left_effector=_effector(eid, "left_effector", left_effector),
             right_effector=_effector(eid, "right_effector", right_effector),
+            arm_kinematics=fk,
             **arrays,
         )
 

@@ -16,6 +16,11 @@ be plain scalar columns or one-element lists; both are read.
 This reader knows no dataset's own annotation format: a ``[[reference]]`` of the mapping whose
 ``source`` is not ``column`` (e.g. ``behavior_json``) is read by the :class:`ReferenceReader` given
 for that source (:func:`phaselabel.datasets.source.open_source` passes every known one).
+
+With a ``[kinematics]`` table in the mapping, an arm that has joint positions but no recorded
+end-effector position gets ``{arm}_ee`` and ``{arm}_ee_quat`` by forward kinematics
+(:mod:`phaselabel.kinematics`, design §2.6) and is segmented as ``arm_signal = "fk"``; the arm models are
+built once per dataset (per worker process: they are not pickled) and reused for every episode.
 """
 
 from __future__ import annotations
@@ -55,6 +60,7 @@ from phaselabel.datasets.mapping import (
     Effector,
     FieldMapping,
     GripperSignal,
+    KinematicsSection,
     ReferenceSpec,
     StreamShapeError,
     StreamSpec,
@@ -63,8 +69,10 @@ from phaselabel.datasets.mapping import (
     mapping_fix,
 )
 from phaselabel.datasets.names import feature_names
-from phaselabel.episode import Episode, FrameSource, ReferenceAnnotation
+from phaselabel.episode import ARMS, Arm, Episode, FrameSource, ReferenceAnnotation
 from phaselabel.errors import ConfigError, DatasetError
+from phaselabel.kinematics import ArmKinematics, KinematicsError, build_arms, match_robot_type, poses_from_arms
+from phaselabel.kinematics.model import import_pinocchio
 from phaselabel.video import VideoFrameSource
 
 __all__ = [
@@ -242,6 +250,10 @@ class LeRobotDataset(EpisodeSource):
                 )
                 self.notes.append(note)
                 self._unread[source] = note
+        # forward kinematics: the robot ("auto" resolved through robot_type; None: arms stay on joints) and, per
+        # arm joint names, the arm models, built on first use and dropped when pickled
+        self._fk_robot = self._kinematics_robot(mapping.kinematics)
+        self._fk_arms: dict[tuple[tuple[Arm, tuple[str, ...]], ...], dict[Arm, ArmKinematics]] = {}
 
     def _warn_once(self, key: str, note: str, *, level: int = logging.WARNING) -> None:
         """Log ``note`` and add it to :attr:`notes`, the first time ``key`` comes up in this dataset."""
@@ -256,6 +268,7 @@ class LeRobotDataset(EpisodeSource):
         """Everything but the lock: a dataset object travels to batch worker processes by pickling."""
         state = dict(self.__dict__)
         del state["_lock"]
+        state["_fk_arms"] = {}  # pinocchio models: rebuilt in the worker on first use
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
@@ -509,6 +522,7 @@ class LeRobotDataset(EpisodeSource):
         table = self._read_rows(path, rel, e, columns, names)
         timestamps = self._timestamps(table, index, rel)
         streams, effectors = self._streams(table, chosen, index, notes)
+        arm_kinematics = self._forward_kinematics(streams, chosen, index, notes)
         n = table.num_rows
         frame_times = timestamps if timestamps is not None else np.arange(n, dtype=np.float64) / self.fps
         reference = self._column_references(table, ref_specs, frame_times)
@@ -533,9 +547,129 @@ class LeRobotDataset(EpisodeSource):
             reference=reference,
             source=f"LeRobot {self.version} {self.root} episode {index} (mapping: {self.mapping.origin})",
             notes=notes,
+            arm_kinematics=arm_kinematics,
             **effectors,
             **streams,
         )
+
+    # ------------------------------------------------------------------ forward kinematics
+    def _kinematics_robot(self, section: KinematicsSection | None) -> str | None:
+        """The robot description the mapping's ``[kinematics]`` names, ``"auto"`` resolved through ``robot_type``.
+
+        Returns ``None`` (arms stay on their joints; a warning and a note say why) when ``"auto"`` finds no
+        unambiguous description, or when the mapping has no ``[kinematics]``.
+
+        Raises:
+            MissingExtraError: the ``kinematics`` extra (pinocchio) is not installed.
+        """
+        if section is None:
+            return None
+        robot = section.robot
+        if section.auto:
+            match = match_robot_type(str(self.info.get("robot_type") or ""))
+            if match.robot is None:
+                self._warn_once(
+                    "kinematics",
+                    f"kinematics: robot = 'auto', but {match.reason}; arms without an end-effector position are "
+                    "segmented on their joints (name the robot in [kinematics] robot)",
+                )
+                return None
+            self._warn_once("kinematics", f"kinematics: robot = 'auto': {match.reason}")
+            robot = match.robot
+        import_pinocchio()  # a missing extra fails when the dataset is opened, not on its first episode
+        return robot
+
+    def _joint_names(self, column: str, spec: StreamSpec, k: int) -> tuple[str, ...]:
+        """The ``meta/info.json`` names of a joint stream's k selected values, else ``column[i]`` per position."""
+        feat = self._features.get(column)
+        names = feature_names(feat.get("names")) if isinstance(feat, Mapping) else None
+        if names is not None:
+            try:
+                chosen = spec.indices(len(names), names)
+            except StreamShapeError:
+                chosen = []
+            if len(chosen) == k:
+                return tuple(names[i] for i in chosen)
+        start = spec.slice[0] if spec.slice is not None else 0
+        return tuple(f"{column}[{start + j}]" for j in range(k))
+
+    def _arm_models(self, joints: tuple[tuple[Arm, tuple[str, ...]], ...], index: int) -> dict[Arm, ArmKinematics]:
+        """The arm models for these (arm, dataset joint names), built once per dataset and process."""
+        with self._lock:
+            arms = self._fk_arms.get(joints)
+        if arms is not None:
+            return arms
+        section, robot = self.mapping.kinematics, self._fk_robot
+        assert section is not None and robot is not None
+        try:
+            built = build_arms(section.spec(robot), dict(joints))
+        except KinematicsError as exc:
+            raise DatasetError(
+                f"forward kinematics with robot {robot!r}: {exc.problem}",
+                dataset=self.name,
+                episode=index,
+                field="kinematics",
+                fix=exc.fix or f"correct [kinematics] in the field mapping ({self.mapping.origin})",
+            ) from None
+        with self._lock:
+            arms = self._fk_arms.setdefault(joints, built)
+        for arm, kinematics in arms.items():
+            pairs = ", ".join(f"{d} -> {m}" for d, m in kinematics.match.as_dict().items())
+            self._warn_once(
+                f"kinematics:{arm}:{joints}",
+                f"kinematics: {arm} arm end-effector poses by forward kinematics of {robot}: {kinematics.ee_frame} "
+                f"in {kinematics.reference_frame}; joints {pairs}",
+                level=logging.INFO,
+            )
+        return arms
+
+    def _forward_kinematics(
+        self, streams: dict[str, Any], chosen: Mapping[str, tuple[str, StreamSpec]], index: int, notes: list[str]
+    ) -> dict[Arm, dict[str, object]]:
+        """Fill ``{arm}_ee``/``{arm}_ee_quat`` of the arms with joints but no recorded position; their provenance.
+
+        Raises:
+            DatasetError: the joints cannot be matched to the model, or their values leave its limits
+                (degrees recorded as radians): naming the episode, the stream and the joint, with the fix.
+        """
+        if self.mapping.kinematics is None:
+            return {}
+        wanted = [arm for arm in ARMS if f"{arm}_arm_q" in streams and f"{arm}_ee" not in streams]
+        if not wanted:
+            return {}
+        if self._fk_robot is None:
+            notes.append(
+                f"kinematics: no robot description for this dataset; {' and '.join(wanted)} arm(s) segmented on "
+                "their joints"
+            )
+            return {}
+        joints = tuple(
+            (arm, self._joint_names(*chosen[f"{arm}_arm_q"], k=streams[f"{arm}_arm_q"].shape[1])) for arm in wanted
+        )
+        arms = self._arm_models(joints, index)
+        out: dict[Arm, dict[str, object]] = {}
+        for arm in wanted:
+            stream, (col, spec) = f"{arm}_arm_q", chosen[f"{arm}_arm_q"]
+            try:
+                poses = poses_from_arms({arm: arms[arm]}, {arm: streams[stream]}).arms[arm]
+            except KinematicsError as exc:
+                raise DatasetError(
+                    f"{stream} <- {spec.describe(col)}: forward kinematics with robot {self._fk_robot!r}: "
+                    f"{exc.problem}",
+                    dataset=self.name,
+                    episode=index,
+                    field=col,
+                    fix=exc.fix,
+                ) from None
+            if f"{arm}_ee_quat" in streams:
+                notes.append(f"{arm}_ee_quat: replaced by the forward-kinematics orientation (no recorded position)")
+            streams[f"{arm}_ee"], streams[f"{arm}_ee_quat"] = poses.positions, poses.quaternions
+            out[arm] = poses.provenance
+            notes.append(
+                f"{arm}_ee: forward kinematics of {stream} ({poses.provenance['robot']}: "
+                f"{poses.provenance['ee_frame']} in {poses.provenance['reference_frame']})"
+            )
+        return out
 
     def _absent(self, stream: str, spec: StreamSpec, rel: str, notes: list[str]) -> None:
         """An optional stream's column is not in the data: warn once (``optional = true``: log info) and note it."""
@@ -837,6 +971,12 @@ class LeRobotDataset(EpisodeSource):
             for r in self.mapping.reference
         ]
         lines.append("  reference: " + (", ".join(refs) if refs else "none"))
+        if self.mapping.kinematics is not None:
+            robot = self.mapping.kinematics.robot
+            lines.append(
+                f"  kinematics: {self._fk_robot or 'none (arms stay on their joints)'}"
+                + (f" (robot = {robot!r})" if self._fk_robot != robot else "")
+            )
         if self.notes:
             lines.append("  guesses and notes:")
             lines.extend(f"    - {n}" for n in self.notes)

@@ -27,6 +27,9 @@ A mapping is a TOML file; every top-level table is one Episode stream::
     [cameras]
     head = "observation.images.top"
 
+    [kinematics]                     # joint-only arms: end-effector poses by forward kinematics
+    robot = "so101"                  # built-in description, URDF/MJCF path, or "auto" (info.json robot_type)
+
     [[reference]]                    # the dataset's own annotations (comparison only)
     column = "task_index"
     level = "subtask"
@@ -44,6 +47,23 @@ file but :func:`guess_mapping`, which guesses a mapping from ``meta/info.json`` 
 by :mod:`phaselabel.datasets.names`) and returns a note for every guess; :func:`mapping_to_toml`
 writes any mapping back as a file :func:`load_mapping` reads. A single-arm dataset is always mapped
 to the **right** arm.
+
+The ``[kinematics]`` table (:class:`KinematicsSection`) turns the joints of an arm that records no
+end-effector position into end-effector poses by forward kinematics (design §2.6; the ``kinematics``
+extra): the reader fills ``{arm}_ee`` and ``{arm}_ee_quat`` and the arm is segmented as ``arm_signal
+= "fk"``. Its keys::
+
+    [kinematics]
+    robot = "g1_29dof_with_hand_rev_1_0"   # built-in name or alias, a URDF/MJCF path, or "auto"
+    reference_frame = "torso_link"          # optional: the robot's default, else the model's root link
+    limit_tolerance_rad = 0.1               # optional: allowed excursion past a joint limit
+    check_limits = true                     # optional: compare joint values with the limits (units)
+
+    [kinematics.left]                       # optional, the same for [kinematics.right]
+    ee_frame = "left_hand_palm_link"        # optional for built-in robots with defaults
+    reference_frame = "torso_link"          # optional: this arm's own frame (two one-arm models)
+    joints = { kLeftShoulderPitch = "left_shoulder_pitch_joint" }   # optional; the rest matched by name
+    match_names = true                      # optional: match the other joints by normalised names
 """
 
 from __future__ import annotations
@@ -65,6 +85,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from phaselabel._shared.arrays import FloatArray
 from phaselabel.datasets.names import Component, components, feature_names, side_of, words
 from phaselabel.errors import ConfigError, DatasetError
+from phaselabel.kinematics.spec import ArmSpec, KinematicsConfig, KinematicsSpec
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -72,6 +93,7 @@ else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
 __all__ = [
+    "AUTO_ROBOT",
     "MAX_ARM_JOINTS",
     "PROFILES",
     "SINGLE_ARM",
@@ -81,6 +103,8 @@ __all__ = [
     "FieldMapping",
     "GripperSignal",
     "JointEnds",
+    "KinematicsArmSection",
+    "KinematicsSection",
     "ObjectSpec",
     "PathSpec",
     "ReferenceSpec",
@@ -724,6 +748,126 @@ class ObjectSpec(_Model):
     from_annotation: bool = Field(default=False, description="add the object ids named in the annotation file")
 
 
+#: ``[kinematics] robot`` value that takes the robot from ``meta/info.json`` ``robot_type``.
+AUTO_ROBOT = "auto"
+
+
+def _frame_name(value: str | None) -> str | None:
+    if value is not None and not value.strip():
+        raise ValueError(f"must be a frame name (a link or fixed-joint name), got {value!r}")
+    return value
+
+
+class KinematicsArmSection(_Model):
+    """``[kinematics.left]`` / ``[kinematics.right]``: one arm's frames and joint correspondence."""
+
+    ee_frame: str | None = Field(
+        default=None, description="end-effector frame (link name); default: the built-in robot's frame for the arm"
+    )
+    reference_frame: str | None = Field(
+        default=None, description="frame this arm's poses are expressed in, overriding [kinematics] reference_frame"
+    )
+    joints: dict[str, str] = Field(
+        default_factory=dict, description="dataset joint name -> model joint name, for the pairs named explicitly"
+    )
+    match_names: bool = Field(default=True, description="match the other dataset joints by normalised names")
+
+    @field_validator("ee_frame", "reference_frame")
+    @classmethod
+    def _frames_named(cls, value: str | None) -> str | None:
+        return _frame_name(value)
+
+    @field_validator("joints")
+    @classmethod
+    def _joints_named(cls, value: dict[str, str]) -> dict[str, str]:
+        empty = [k for k, v in value.items() if not k.strip() or not v.strip()]
+        if empty:
+            raise ValueError(f"joint names must not be empty, got {empty[0]!r} = {value[empty[0]]!r}")
+        seen: dict[str, str] = {}
+        for dataset, model in value.items():
+            if model in seen:
+                raise ValueError(f"model joint {model!r} is given for both {seen[model]!r} and {dataset!r}")
+            seen[model] = dataset
+        return value
+
+    def spec(self) -> ArmSpec:
+        """The kinematics package's record of this arm."""
+        return ArmSpec(
+            ee_frame=self.ee_frame,
+            reference_frame=self.reference_frame,
+            joints=dict(self.joints),
+            match_names=self.match_names,
+        )
+
+
+class KinematicsSection(_Model):
+    """``[kinematics]``: forward kinematics for arms that record joints but no end-effector position (design §2.6).
+
+    ``robot = "auto"`` takes the robot from ``meta/info.json`` ``robot_type``
+    (:func:`~phaselabel.kinematics.match_robot_type`), only when that names one description unambiguously;
+    otherwise the arms stay on their joints (a warning and a note say why).
+    """
+
+    robot: str = Field(description="built-in description name or alias, a URDF/MJCF path, or 'auto'")
+    reference_frame: str | None = Field(
+        default=None, description="frame every arm's poses are expressed in (torso or base link); default: the robot's"
+    )
+    limit_tolerance_rad: float = Field(
+        default=KinematicsConfig().limit_tolerance_rad,
+        description="allowed excursion past a joint limit, rad (m for prismatic joints)",
+    )
+    check_limits: bool = Field(
+        default=KinematicsConfig().check_limits,
+        description="compare joint values with the model's limits (degrees recorded as radians is an error)",
+    )
+    left: KinematicsArmSection = Field(default_factory=KinematicsArmSection, description="the left arm")
+    right: KinematicsArmSection = Field(default_factory=KinematicsArmSection, description="the right arm")
+
+    @field_validator("robot")
+    @classmethod
+    def _robot_named(cls, value: str) -> str:
+        if not value.strip():
+            raise ValueError(f"must name a robot description (a built-in name, a URDF path or 'auto'), got {value!r}")
+        return value
+
+    @field_validator("reference_frame")
+    @classmethod
+    def _frame_named(cls, value: str | None) -> str | None:
+        return _frame_name(value)
+
+    @field_validator("limit_tolerance_rad")
+    @classmethod
+    def _tolerance(cls, value: float) -> float:
+        if not (math.isfinite(value) and value >= 0):
+            raise ValueError(f"must be finite and >= 0, got {value!r}")
+        return value
+
+    @property
+    def auto(self) -> bool:
+        """Whether the robot is taken from the dataset's ``robot_type``."""
+        return self.robot.strip().lower() == AUTO_ROBOT
+
+    def spec(self, robot: str | None = None) -> KinematicsSpec:
+        """The kinematics package's record of this section.
+
+        Args:
+            robot: the description to use instead of :attr:`robot` (what ``"auto"`` resolved to).
+
+        Raises:
+            ConfigError: ``robot`` is ``"auto"`` and no resolved robot is given.
+        """
+        name = robot if robot is not None else self.robot
+        if name.strip().lower() == AUTO_ROBOT:
+            raise ConfigError("kinematics.robot = 'auto' must be resolved from the dataset's robot_type first")
+        return KinematicsSpec(
+            robot=name,
+            reference_frame=self.reference_frame,
+            left=self.left.spec(),
+            right=self.right.spec(),
+            config=KinematicsConfig(check_limits=self.check_limits, limit_tolerance_rad=self.limit_tolerance_rad),
+        )
+
+
 class FieldMapping(_Model):
     """For every Episode stream, where it is in a dataset; plus cameras, annotations, paths and objects.
 
@@ -761,6 +905,9 @@ class FieldMapping(_Model):
         default_factory=PathSpec, description="path templates tried when the files info.json names do not exist"
     )
     objects: ObjectSpec = Field(default_factory=ObjectSpec, description="object inventory")
+    kinematics: KinematicsSection | None = Field(
+        default=None, description="forward kinematics of arms with joints but no end-effector position"
+    )
 
     @model_validator(mode="after")
     def _check(self) -> FieldMapping:
@@ -788,6 +935,11 @@ class FieldMapping(_Model):
             )
         if self.task.from_level is not None and self.task.from_level not in self.reference_levels():
             raise _KeyError("task.from_level", f"no [[reference]] has level {self.task.from_level!r}")
+        if self.kinematics is not None and self.left_arm_q is None and self.right_arm_q is None:
+            raise _KeyError(
+                "kinematics",
+                "forward kinematics needs joint positions: map left_arm_q or right_arm_q, or drop [kinematics]",
+            )
         return self
 
     def reference_levels(self) -> set[str]:
@@ -833,6 +985,9 @@ class FieldMapping(_Model):
         data = self.model_dump(exclude_none=True)
         for stream in drop:
             data.pop(stream, None)
+        if "kinematics" in data and all(s in drop or getattr(self, s) is None for s in ("left_arm_q", "right_arm_q")):
+            del data["kinematics"]
+            notes.append("kinematics: no joint positions in the dataset; not used")
         data["cameras"] = cams
         data["reference"] = [r.model_dump() for r in refs]
         data["task"] = task.model_dump(exclude_none=True)
@@ -927,6 +1082,11 @@ def mapping_to_toml(mapping: FieldMapping, *, header: Sequence[str] = ()) -> str
         if isinstance(value, list):
             for item in value:
                 lines += ["", f"[[{key}]]", *(f"{_toml_key(k)} = {_toml_value(v)}" for k, v in item.items())]
+        elif key == "kinematics":
+            arms = {arm: value.pop(arm) for arm in ("left", "right") if arm in value}
+            lines += ["", f"[{key}]", *(f"{_toml_key(k)} = {_toml_value(v)}" for k, v in value.items())]
+            for arm, table in arms.items():
+                lines += ["", f"[{key}.{arm}]", *(f"{_toml_key(k)} = {_toml_value(v)}" for k, v in table.items())]
         elif isinstance(value, dict) and value:
             lines += ["", f"[{key}]", *(f"{_toml_key(k)} = {_toml_value(v)}" for k, v in value.items())]
     return "\n".join(lines).lstrip("\n") + "\n"

@@ -19,6 +19,7 @@ from phaselabel.segment.possession import PossessionTrack, Sources
 
 __all__ = [
     "PHASES_SCHEMA_VERSION",
+    "ArmKinematicsRecord",
     "EventRecord",
     "HoldRecord",
     "PhaseRecord",
@@ -26,6 +27,7 @@ __all__ = [
     "PhasesFile",
     "PossessionSourceRecord",
     "activity_runs",
+    "arm_kinematics_records",
     "hold_records",
     "phases_document",
     "possession_sources",
@@ -73,6 +75,29 @@ class PossessionSourceRecord(BaseModel):
     notes: list[str]
 
 
+class ArmKinematicsRecord(BaseModel):
+    """Where an ``arm_signal: "fk"`` arm's end-effector poses came from: forward kinematics of its joints (design §2.6).
+
+    Attributes:
+        robot: the robot description's name.
+        source: ``example-robot-data`` for a built-in description, else the description file.
+        reference_frame: the frame the poses are expressed in (the robot's torso or base link).
+        ee_frame: the end-effector frame.
+        joints: dataset joint name -> model joint name, for every driven joint.
+        chain: the model joints from the reference frame to the end effector.
+        held: chain joints the dataset does not drive and the value they were held at (rad or m).
+    """
+
+    model_config = ConfigDict(extra="allow")
+    robot: str
+    source: str
+    reference_frame: str
+    ee_frame: str
+    joints: dict[str, str]
+    chain: list[str] = Field(default_factory=list)
+    held: dict[str, float] = Field(default_factory=dict)
+
+
 class PhaseSpan(BaseModel):
     """Where a phase lies: its index, half-open frame range and time range in seconds."""
 
@@ -104,6 +129,8 @@ class PhasesFile(BaseModel):
     events: list[EventRecord]
     possession: dict[str, list[HoldRecord]] = Field(default_factory=dict)
     possession_sources: dict[str, PossessionSourceRecord] = Field(default_factory=dict)
+    arm_signal: dict[str, Literal["ee", "fk", "joints"]] = Field(default_factory=dict)
+    arm_kinematics: dict[str, ArmKinematicsRecord] = Field(default_factory=dict)
 
 
 def hold_records(track: PossessionTrack, objects: Sequence[str | None] | None = None) -> list[dict[str, object]]:
@@ -128,6 +155,11 @@ def possession_sources(tracks: Mapping[str, PossessionTrack]) -> dict[str, dict[
         arm: PossessionSourceRecord(effector=t.effector, sources=t.sources, notes=list(t.notes)).model_dump()
         for arm, t in tracks.items()
     }
+
+
+def arm_kinematics_records(seg: Segmentation) -> dict[str, dict[str, object]]:
+    """Per ``arm_signal: "fk"`` arm, the JSON record of the model and frames its poses came from."""
+    return {arm: ArmKinematicsRecord.model_validate(p).model_dump() for arm, p in sorted(seg.arm_kinematics.items())}
 
 
 def activity_runs(seg: Segmentation) -> dict[str, list[list[int]]]:
@@ -157,6 +189,7 @@ def phases_document(seg: Segmentation, *, extra: dict[str, object] | None = None
         "n_frames": seg.n_frames,
         "duration_s": round(float(seg.timestamps[-1] - seg.timestamps[0] + 1.0 / seg.fps), 6),
         "arm_signal": seg.arm_signal,
+        "arm_kinematics": arm_kinematics_records(seg),
         "phases": [p.to_dict() for p in seg.phases],
         "events": [e.to_dict() for e in seg.events],
         "possession": {arm: hold_records(track) for arm, track in seg.possession.items()},

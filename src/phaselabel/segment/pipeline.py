@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 
 from phaselabel._shared.arrays import BoolArray, FloatArray
 from phaselabel.config import SegmentConfig, frames
-from phaselabel.episode import ARMS, Episode
+from phaselabel.episode import ARMS, CARTESIAN_ARM_SIGNALS, Episode
 from phaselabel.segment.combine import ArmState, PhaseLabel, RawPhase, combine_streams
 from phaselabel.segment.gripper import GripperEvent, gripper_events
 from phaselabel.segment.possession import PossessionTrack, comparable_state, possession_track
@@ -121,13 +121,16 @@ class Segmentation:
         events: every gripper event, sorted by frame, classified by the possession tracks (``role`` set).
         initial_phases: phases before duration-aware shaping.
         arms: per arm, its signed segmentation (end-effector or joints).
-        arm_signal: per arm, ``"ee"`` or ``"joints"``: which signal was segmented.
+        arm_signal: per arm, which signal was segmented: ``"ee"`` (recorded end-effector position), ``"fk"``
+            (end-effector position from the joints by forward kinematics) or ``"joints"``.
         arm_active: per arm, (T,) activity after removal of torso-carried motion.
         base: the base's signed segmentation, or ``None`` without a base.
         torso: torso speed, activity and the torso-only mask.
         config: the settings used.
         possession: per arm (``left``, ``right``), what it holds when (design §2.3); every user of
             "holding" reads it.
+        arm_kinematics: per ``"fk"`` arm, the robot, frames and joint pairs its positions came from
+            (:attr:`Episode.arm_kinematics`).
     """
 
     episode_id: str
@@ -144,6 +147,7 @@ class Segmentation:
     torso: TorsoSegmentation
     config: SegmentConfig
     possession: dict[str, PossessionTrack] = field(default_factory=dict)
+    arm_kinematics: dict[str, dict[str, object]] = field(default_factory=dict)
 
     @property
     def n_frames(self) -> int:
@@ -257,7 +261,7 @@ def _finalise(
         for d, sg in zip(sigs, _PieceIndex(seg).overlapping(starts, ends), strict=True):
             d[a] = sg
         delta = seg.smoothed[lasts] - seg.smoothed[starts]
-        if arm_signal[a] == "ee":
+        if arm_signal[a] in CARTESIAN_ARM_SIGNALS:
             rows = np.round(delta[:, :3], 4).tolist()
             for m, (dx, dy, dz) in zip(motion, rows, strict=True):
                 m[a] = {"dx_m": dx, "dy_m": dy, "dz_m": dz}
@@ -382,7 +386,7 @@ def segment_episode(episode: Episode, config: SegmentConfig | None = None) -> Se
     arm_signal: dict[str, str] = {}
     for arm in ARMS:
         kind = episode.arm_signal(arm)
-        if kind == "ee":
+        if kind in CARTESIAN_ARM_SIGNALS:
             ee = episode.ee(arm)
             assert ee is not None
             arms[arm] = segment_signal(
@@ -440,4 +444,5 @@ def segment_episode(episode: Episode, config: SegmentConfig | None = None) -> Se
         torso=torso,
         config=cfg,
         possession=possession,
+        arm_kinematics={arm: dict(p) for arm, p in episode.arm_kinematics.items() if arm in arm_signal},
     )
