@@ -342,16 +342,26 @@ class KinematicReasonerConfig:
         rigid_tolerance_m: two holding hands whose net displacements over a phase differ by at most
             this moved one object together, m.
         rigid_min_move_m: ... provided each hand moved at least this far, m.
+        motion_evidence_rad: the same as ``motion_evidence_m`` for an arm recorded as joints only: the
+            change of the joint-space distance (Euclidean norm over the arm's joints) to the joint
+            configuration where the gripper next closes (or last opened), rad.
     """
 
     motion_evidence_m: float = 0.02
     same_object_window_s: float = 1.0
     rigid_tolerance_m: float = 0.02
     rigid_min_move_m: float = 0.05
+    motion_evidence_rad: float = 0.05
 
     def __post_init__(self) -> None:
         _check_positive(
-            self, "motion_evidence_m", "same_object_window_s", "rigid_tolerance_m", "rigid_min_move_m", allow_zero=True
+            self,
+            "motion_evidence_m",
+            "same_object_window_s",
+            "rigid_tolerance_m",
+            "rigid_min_move_m",
+            "motion_evidence_rad",
+            allow_zero=True,
         )
 
 

@@ -43,6 +43,8 @@ class ArmEvidence:
         away_from_last_open_m: increase of the distance to where the gripper last released something, m
             (positive = retracting; None when it never released before).
         displacement_m: net end-effector displacement over the phase, m (None for joint-driven arms).
+        toward_next_close_rad, away_from_last_open_rad: for a joint-driven arm, the same two changes measured
+            in joint space (the norm over the arm's joints), rad (None for arms with end-effector positions).
         hold_evidence: what the hold under way before the phase rests on (None when nothing is held).
         possession: what the possession track says about the phase, in words, for the prompt: what is held
             since when and on what evidence, and what each event in the phase is (a pre-grasp opening, a
@@ -58,6 +60,8 @@ class ArmEvidence:
     toward_next_close_m: float | None = None
     away_from_last_open_m: float | None = None
     displacement_m: float | None = None
+    toward_next_close_rad: float | None = None
+    away_from_last_open_rad: float | None = None
     hold_evidence: HoldEvidence | None = None
     possession: tuple[str, ...] = ()
 
@@ -105,10 +109,10 @@ def _pick(frames: IntArray, index: IntArray, valid: NDArray[np.bool_]) -> IntArr
 def _distance_change(
     pos: FloatArray, starts: IntArray, lasts: IntArray, targets: IntArray, valid: NDArray[np.bool_]
 ) -> list[float | None]:
-    """``|pos[start] - pos[target]| - |pos[last] - pos[target]|`` per phase, m (None where not ``valid``).
+    """``|pos[start] - pos[target]| - |pos[last] - pos[target]|`` per phase (None where not ``valid``).
 
     Args:
-        pos: (T, 3) positions, m.
+        pos: (T, k) positions: end-effector xyz in m, or joint positions in rad.
         starts, lasts, targets: (n,) frame indices (first frame, last frame, reference point).
         valid: (n,) whether the phase has a reference point.
     """
@@ -191,8 +195,11 @@ def _arm_evidence(
     toward: list[float | None] = [None] * n
     away: list[float | None] = [None] * n
     displacement: list[float | None] = [None] * n
-    if seg.arm_signal.get(arm) == "ee":
-        pos = seg.arms[arm].smoothed[:, :3]
+    signal = seg.arm_signal.get(arm)
+    if signal in ("ee", "joints"):
+        # end-effector positions (m), or, for an arm recorded as joints only, its joint configuration (rad):
+        # approaching the next grasp and withdrawing from the last release are read in whichever space is recorded
+        pos = seg.arms[arm].smoothed[:, :3] if signal == "ee" else seg.arms[arm].smoothed
         closes, opens = frames[tries], frames[lets_go]
         nxt = np.searchsorted(closes, starts, side="left")  # first close at or after the phase start
         has_next = nxt < closes.size
@@ -201,8 +208,10 @@ def _arm_evidence(
         has_last = last >= 0
         away_gain = _distance_change(pos, starts, lasts, _pick(opens, last, has_last), has_last)
         away = [None if v is None else -v + 0.0 for v in away_gain]
-        disp = np.round(np.linalg.norm(pos[lasts] - pos[starts], axis=1), 4)
-        displacement = [float(v) for v in disp.tolist()]
+        if signal == "ee":
+            disp = np.round(np.linalg.norm(pos[lasts] - pos[starts], axis=1), 4)
+            displacement = [float(v) for v in disp.tolist()]
+    in_metres = signal == "ee"
     return [
         ArmEvidence(
             present=present,
@@ -211,8 +220,10 @@ def _arm_evidence(
             closed_at_end=closed_end[i],
             events=tuple(e for e in phase.events if e.arm == arm),
             holding_before=bool(holding_before[i]),
-            toward_next_close_m=toward[i],
-            away_from_last_open_m=away[i],
+            toward_next_close_m=toward[i] if in_metres else None,
+            away_from_last_open_m=away[i] if in_metres else None,
+            toward_next_close_rad=None if in_metres else toward[i],
+            away_from_last_open_rad=None if in_metres else away[i],
             displacement_m=displacement[i],
             hold_evidence=hold_evidence[i],
             possession=possession_sentences(track, phase.start_frame, phase.end_frame),

@@ -137,9 +137,14 @@ def _previous_name(evidence: PhaseEvidence, arm: str) -> str | None:
 
 def _moving_verb(ev: ArmEvidence, cfg: KinematicReasonerConfig) -> str:
     """Verb of an arm that moves without a gripper event and holds nothing."""
-    toward = ev.toward_next_close_m if ev.toward_next_close_m is not None else -math.inf
-    away = ev.away_from_last_open_m if ev.away_from_last_open_m is not None else -math.inf
-    if max(toward, away) <= cfg.motion_evidence_m:
+    if ev.toward_next_close_m is None and ev.away_from_last_open_m is None:
+        # an arm recorded as joints only: the same reading in joint space
+        toward_v, away_v, least = ev.toward_next_close_rad, ev.away_from_last_open_rad, cfg.motion_evidence_rad
+    else:
+        toward_v, away_v, least = ev.toward_next_close_m, ev.away_from_last_open_m, cfg.motion_evidence_m
+    toward = toward_v if toward_v is not None else -math.inf
+    away = away_v if away_v is not None else -math.inf
+    if max(toward, away) <= least:
         return "move"
     return "approach" if toward >= away else "retract"
 
