@@ -43,6 +43,7 @@ def segment_dataset(
     figures: bool = True,
     on_episode: Callable[[EpisodeResult], None] | None = None,
     executor: Executor | None = None,
+    force: bool = True,
 ) -> RunSummary:
     """Segment the selected episodes; one bad episode is recorded and the run goes on.
 
@@ -58,6 +59,8 @@ def segment_dataset(
         on_episode: told each episode's result as it finishes.
         executor: who runs the tasks; default in this process, one episode after the other
             (segmentation takes milliseconds per episode).
+        force: redo every episode (default); False skips the episodes whose ``phases.json`` was made
+            with the same settings (they are listed as skipped in the summary).
 
     Returns:
         The run's summary.
@@ -67,7 +70,7 @@ def segment_dataset(
         [_job(source, out_dir, indices)],
         executor=executor or InlineExecutor(),
         config=task_config,
-        force=True,
+        force=force,
         on_result=on_episode,
     )
     return batch.datasets[0]

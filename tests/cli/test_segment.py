@@ -112,3 +112,31 @@ def test_segment_reads_written_lerobot_and_rlds_datasets(tmp_path: Path) -> None
         "right": "joints",
     }
     assert [p.label for p in a.phases if p.label == "NAV"] == [p.label for p in b.phases if p.label == "NAV"]
+
+
+def test_segment_skips_what_it_made_with_the_same_settings_and_redoes_on_force_or_new_settings(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    args = ["segment", "synthetic:pick_place:0@15", "--out", str(tmp_path), "--no-figures", "-q"]
+    assert main(args) == 0
+    phases = tmp_path / "episode_000000" / "phases.json"
+    first = phases.stat().st_mtime_ns
+    capsys.readouterr()
+    assert main(args) == 0
+    assert "0 episode(s) into 0 phases (0 gripper events); 0 failed, 1 already done (--force redoes them)" in (
+        capsys.readouterr().out
+    )
+    assert phases.stat().st_mtime_ns == first
+    assert main([*args, "--force"]) == 0 and "segmented 1 episode(s)" in capsys.readouterr().out
+    assert main([*args, "--min-phase-s", "0.8"]) == 0 and "segmented 1 episode(s)" in capsys.readouterr().out
+    assert json.loads(phases.read_text())["segment_config"]["min_phase_s"] == 0.8
+
+
+def test_segment_on_the_process_pool_writes_what_the_inline_run_writes(tmp_path: Path) -> None:
+    base = ["segment", "synthetic:suite", "--episodes", "0-3", "--no-figures", "-q"]
+    assert main([*base, "--out", str(tmp_path / "inline")]) == 0
+    assert main([*base, "--out", str(tmp_path / "pool"), "--executor", "local", "--workers", "2"]) == 0
+    for index in range(4):
+        a = json.loads((tmp_path / "inline" / f"episode_{index:06d}" / "phases.json").read_text())
+        b = json.loads((tmp_path / "pool" / f"episode_{index:06d}" / "phases.json").read_text())
+        assert a["phases"] == b["phases"] and a["events"] == b["events"]

@@ -27,6 +27,7 @@ from phaselabel.batch.tasks import (
     SourceSpec,
     StageSink,
 )
+from phaselabel.config import SegmentConfig
 from phaselabel.errors import ConfigError
 from phaselabel.layout import MANIFEST_FILE, RUN_SUMMARY_FILE, summary_file_name
 from phaselabel.reason.run import ReasonTotals
@@ -146,18 +147,29 @@ class DatasetPlan:
 
 
 def plan_run(
-    jobs: Sequence[DatasetJob], *, force: bool = False, stage: str = "label", allow_fallback: bool = False
+    jobs: Sequence[DatasetJob],
+    *,
+    force: bool = False,
+    stage: str = "label",
+    allow_fallback: bool = False,
+    segment_config: SegmentConfig | None = None,
 ) -> list[DatasetPlan]:
     """Read each dataset's finished episodes from its output folder and list what is left.
 
-    An episode is finished when its ``streams.json`` is valid (``label``) and none of its phases fell back
-    to the offline answer (unless ``allow_fallback``) — with ``force`` nothing is.
-    The ``segment`` and ``reason`` stages always redo every episode (model answers come from the cache).
+    ``label``: an episode is finished when its ``streams.json`` is valid and none of its phases fell back to
+    the offline answer (unless ``allow_fallback``). ``segment``: when its ``phases.json`` is valid and was
+    made with ``segment_config`` (other settings redo it). With ``force`` nothing is finished. The
+    ``reason`` stage always redoes every episode (model answers come from the cache).
     """
     plans = []
     for job in jobs:
         store = OutputStore(job.out_dir)
-        done = set() if force or stage != "label" else store.done(job.indices, allow_fallback=allow_fallback)
+        if force or stage == "reason":
+            done: set[int] = set()
+        elif stage == "segment":
+            done = store.segmented(job.indices, segment_config=(segment_config or SegmentConfig()).to_dict())
+        else:
+            done = store.done(job.indices, allow_fallback=allow_fallback)
         plans.append(
             DatasetPlan(
                 job=job,
@@ -321,7 +333,9 @@ def run_batch(
             raise ConfigError("run_batch over several datasets needs out_dir (the run's root folder)")
         out_dir = jobs[0].out_dir
     started = time.perf_counter()
-    plans = plan_run(jobs, force=force, stage=config.stage, allow_fallback=allow_fallback)
+    plans = plan_run(
+        jobs, force=force, stage=config.stage, allow_fallback=allow_fallback, segment_config=config.segment
+    )
     remaining = [len(p.todo) for p in plans]
     n_tasks = sum(remaining)
     root = OutputStore(out_dir)

@@ -10,15 +10,16 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Collection, Iterator
+from collections.abc import Collection, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
 from phaselabel._shared.atomic import atomic_write_text
 from phaselabel.errors import MissingExtraError, PhaselabelError
 from phaselabel.export.document import parse_document
+from phaselabel.export.phases import PHASES_SCHEMA_VERSION, PhasesFile, read_phases
 from phaselabel.export.streams import STREAMS_SCHEMA_VERSION, StreamsFile, read_streams
-from phaselabel.layout import STREAMS_FILE, episode_dir_name, episode_index_of
+from phaselabel.layout import PHASES_FILE, STREAMS_FILE, episode_dir_name, episode_index_of
 
 __all__ = ["OutputStore", "is_url"]
 
@@ -68,14 +69,14 @@ class OutputStore:
         """The episode's folder name, ``episode_{index:06d}`` (design §7, :func:`phaselabel.run.episode_dir`)."""
         return episode_dir_name(index)
 
-    def _listed(self) -> Iterator[int]:
-        """Indices of episode folders that hold a ``streams.json``."""
+    def _listed(self, file_name: str = STREAMS_FILE) -> Iterator[int]:
+        """Indices of episode folders that hold ``file_name`` (default ``streams.json``)."""
         if self.local_path is not None:
             if not self.local_path.is_dir():
                 return
-            paths = [p.parent.name for p in self.local_path.glob("episode_*/streams.json")]
+            paths = [p.parent.name for p in self.local_path.glob(f"episode_*/{file_name}")]
         else:
-            paths = [p.rstrip("/").split("/")[-2] for p in self._fs.glob(self._remote("episode_*/streams.json"))]
+            paths = [p.rstrip("/").split("/")[-2] for p in self._fs.glob(self._remote(f"episode_*/{file_name}"))]
         for name in paths:
             index = episode_index_of(name)
             if index is not None:
@@ -118,6 +119,30 @@ class OutputStore:
             if doc.fallback_phases and not allow_fallback:
                 continue
             found.add(index)
+        return found
+
+    def segmented(self, indices: Collection[int], *, segment_config: Mapping[str, object]) -> set[int]:
+        """The episodes among ``indices`` whose ``phases.json`` is valid and was made with ``segment_config``.
+
+        An episode segmented with other settings is not done: a rerun with a new ``--min-phase-s`` redoes it.
+        """
+        wanted = set(indices)
+        found: set[int] = set()
+        for index in self._listed(PHASES_FILE):
+            if index not in wanted:
+                continue
+            rel = f"{self.episode_name(index)}/{PHASES_FILE}"
+            try:
+                if self.local_path is not None:
+                    doc = read_phases(self.local_path / rel)
+                else:
+                    text = self._fs.cat_file(self._remote(rel)).decode("utf-8")
+                    versions = {"schema_version": PHASES_SCHEMA_VERSION}
+                    doc = parse_document(text, PhasesFile, where=rel, what=PHASES_FILE, versions=versions)
+            except (PhaselabelError, OSError, UnicodeDecodeError):
+                continue
+            if (doc.model_extra or {}).get("segment_config") == dict(segment_config):
+                found.add(index)
         return found
 
     def write_text(self, rel: str, text: str) -> str:

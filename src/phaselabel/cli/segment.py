@@ -9,7 +9,8 @@ from typing import TYPE_CHECKING
 
 from tqdm import tqdm
 
-from phaselabel.batch.tasks import EpisodeResult
+from phaselabel.batch.executors import make_executor
+from phaselabel.batch.tasks import EpisodeResult, SourceSpec
 from phaselabel.cli.common import add_segment_args, add_source_args, open_dataset, segment_config
 from phaselabel.layout import PHASES_FILE, RUN_SUMMARY_FILE, episode_dir
 from phaselabel.run import segment_dataset
@@ -33,6 +34,22 @@ def register(sub: Subparsers) -> None:
         "'synthetic:suite'",
     )
     seg.add_argument("--no-figures", action="store_true", help="write phases.json only")
+    seg.add_argument(
+        "--force",
+        action="store_true",
+        help="redo episodes whose phases.json was already made with these settings (default: skip them)",
+    )
+    seg.add_argument(
+        "--executor",
+        choices=("inline", "local", "ray"),
+        default="inline",
+        help="inline: this process, one episode after the other (default; an episode takes milliseconds); "
+        "local: a process pool (--workers); ray: a Ray cluster (--address)",
+    )
+    seg.add_argument("--workers", type=int, default=None, help="worker processes for --executor local")
+    seg.add_argument(
+        "--address", default=None, help="Ray cluster for --executor ray: auto (default) or ray://HOST:10001"
+    )
     add_segment_args(seg)
     seg.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     seg.set_defaults(func=segment)
@@ -40,6 +57,7 @@ def register(sub: Subparsers) -> None:
 
 def segment(args: argparse.Namespace) -> int:
     """Segment the selected episodes into ``--out``; exit code 1 when an episode failed."""
+    executor = make_executor(args.executor, workers=args.workers, address=args.address)
     source, indices = open_dataset(args, args.dataset)
     cfg = segment_config(args)
     out = Path(args.out)
@@ -50,14 +68,24 @@ def segment(args: argparse.Namespace) -> int:
 
     try:
         summary = segment_dataset(
-            source, out, indices=indices, config=cfg, figures=not args.no_figures, on_episode=progress
+            SourceSpec(dataset=args.dataset, profile=args.profile, mapping=args.mapping)
+            if args.executor != "inline"
+            else source,
+            out,
+            indices=indices,
+            config=cfg,
+            figures=not args.no_figures,
+            on_episode=progress,
+            executor=executor,
+            force=args.force,
         )
     finally:
         bar.close()
     d = summary.to_dict()
+    skipped = f", {d['episodes_skipped']} already done (--force redoes them)" if d["episodes_skipped"] else ""
     print(
         f"segmented {d['episodes_done']} episode(s) into {d['phases']} phases "
-        f"({d['gripper_events']} gripper events); {d['episodes_failed']} failed"
+        f"({d['gripper_events']} gripper events); {d['episodes_failed']} failed{skipped}"
     )
     for index, error in summary.failed:
         print(f"  episode {index}: {error}", file=sys.stderr)
