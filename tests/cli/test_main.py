@@ -183,3 +183,22 @@ def test_one_name_per_concept_across_commands() -> None:
     assert parser.parse_args(["reason", "sample", "--out", "x", "--repeat", "2"]).repeat == 2
     for argv in (["review-stats", "--db", "d"], ["review-export", "--db", "d", "--out", "a.csv"]):
         assert parser.parse_args(argv).db == "d"
+
+
+def test_progress_goes_to_the_log_as_lines_when_not_on_a_terminal() -> None:
+    import io
+
+    from phaselabel.cli.common import LogProgress
+
+    out = io.StringIO()  # not a terminal
+    log = LogProgress(40, disable=False, stream=out)
+    for i in range(40):
+        log.phases += 3
+        log.finished(ok=i != 5)
+    lines = out.getvalue().splitlines()
+    assert len(lines) == 20  # one line every 40 // 20 = 2 episodes
+    assert lines[0].startswith("progress: 2/40 episodes (") and lines[0].endswith("6 phases reasoned, 0 failed")
+    assert lines[-1].startswith("progress: 40/40 episodes (") and lines[-1].endswith("120 phases reasoned, 1 failed")
+    quiet = io.StringIO()
+    LogProgress(4, disable=True, stream=quiet).finished(ok=True)
+    assert quiet.getvalue() == ""

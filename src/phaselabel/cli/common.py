@@ -12,9 +12,10 @@ import logging
 import os
 import sys
 import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, TypeAlias
+from typing import TYPE_CHECKING, Any, TextIO, TypeAlias
 
 from tqdm import tqdm
 
@@ -39,6 +40,7 @@ __all__ = [
     "ERROR_EXIT",
     "BatchBars",
     "Command",
+    "LogProgress",
     "ReasonBars",
     "ReasonSession",
     "add_reason_args",
@@ -279,27 +281,67 @@ def reason_totals(summary: RunSummary) -> ReasonTotals:
 # --- progress -------------------------------------------------------------------------------------
 
 
+class LogProgress:
+    """Progress as plain log lines, for runs whose stderr is not a terminal (a log file, a batch job).
+
+    tqdm draws nothing there, so a long run would go silent: one line goes to stderr every
+    ``max(1, total // 20)`` episodes (and at the last one), with the rate, the time left and the failures.
+
+    Args:
+        total: episodes to do (0 until known; :attr:`total` may be set later).
+        disable: no lines (``-q``), and none on a terminal, where the bars show progress.
+        stream: where the lines go (default stderr).
+    """
+
+    def __init__(self, total: int, *, disable: bool, stream: TextIO | None = None) -> None:
+        self.stream = stream or sys.stderr
+        self.active = not disable and not self.stream.isatty()
+        self.total = total
+        self.done = 0
+        self.failed = 0
+        self.phases = 0
+        self.started = time.monotonic()
+
+    def finished(self, ok: bool) -> None:
+        """One more episode finished (``ok`` False: it failed); maybe write a line."""
+        self.done += 1
+        self.failed += not ok
+        every = max(1, self.total // 20)
+        if self.active and (self.done % every == 0 or self.done == self.total):
+            elapsed = max(time.monotonic() - self.started, 1e-9)
+            rate = self.done / elapsed
+            total = f"/{self.total}" if self.total else ""
+            left = f", about {(self.total - self.done) / rate:.0f} s left" if self.total > self.done else ""
+            print(
+                f"progress: {self.done}{total} episodes ({rate:.2f}/s{left}), {self.phases} phases reasoned, "
+                f"{self.failed} failed",
+                file=self.stream,
+                flush=True,
+            )
+
+
 class ReasonBars:
     """Two progress bars, episodes and phases, fed from the worker threads of a reasoning run."""
 
     def __init__(self, n_episodes: int, *, disable: bool) -> None:
         self._lock = threading.Lock()
         self.episodes = tqdm(total=n_episodes, desc="episodes", unit="episode", position=0, disable=disable or None)
-        self.phases = tqdm(total=0, desc="phases", unit="phase", position=1, disable=disable or None)
+        # how many phases there are is known only once every episode is segmented: a count, not a moving total
+        self.phases = tqdm(total=None, desc="phases reasoned", unit="phase", position=1, disable=disable or None)
+        self.log = LogProgress(n_episodes, disable=disable)
 
     def staged(self, event: StageEvent) -> None:
         """An episode is segmented (its phases are about to be reasoned), or one more phase has its answer."""
         with self._lock:
-            if event.stage == "segment":
-                self.phases.total = (self.phases.total or 0) + event.count
-                self.phases.refresh()
-            elif event.stage == "phase":
+            if event.stage == "phase":
                 self.phases.update(event.count)
+                self.log.phases += event.count
 
     def finished(self, result: EpisodeResult) -> None:
         """An episode finished (or failed)."""
         with self._lock:
             self.episodes.update(1)
+            self.log.finished(result.ok)
 
     def close(self) -> None:
         self.phases.close()
@@ -315,14 +357,17 @@ class BatchBars:
         self.episodes = tqdm(total=0, desc="episodes", unit="episode", position=0, disable=quiet)
         self.stages = {
             "segment": tqdm(total=0, desc="segmented", unit="episode", position=1, disable=quiet),
-            "phase": tqdm(total=0, desc="phases reasoned", unit="phase", position=2, disable=quiet),
+            # the number of phases is known only once every episode is segmented: a count, not a moving total
+            "phase": tqdm(total=None, desc="phases reasoned", unit="phase", position=2, disable=quiet),
             "aggregate": tqdm(total=0, desc="aggregated", unit="episode", position=3, disable=quiet),
         }
         self.n_failed = 0
+        self.log = LogProgress(0, disable=disable)
 
     def planned(self, n_todo: int) -> None:
         """The run has ``n_todo`` episodes to do."""
         self.episodes.total = n_todo
+        self.log.total = n_todo
         for key in ("segment", "aggregate"):
             self.stages[key].total = n_todo
         for b in (self.episodes, *self.stages.values()):
@@ -330,18 +375,17 @@ class BatchBars:
 
     def staged(self, event: StageEvent) -> None:
         if event.stage == "segment":
-            phases = self.stages["phase"]
-            phases.total = (phases.total or 0) + event.count
-            phases.refresh()
             self.stages["segment"].update(1)
         elif event.stage == "phase":
             self.stages["phase"].update(event.count)
+            self.log.phases += event.count
         elif event.stage == "aggregate":
             self.stages["aggregate"].update(1)
 
     def finished(self, result: EpisodeResult) -> None:
         self.n_failed += not result.ok
         self.episodes.update(1)
+        self.log.finished(result.ok)
         if self.n_failed:
             self.episodes.set_postfix(failed=self.n_failed)
 
