@@ -338,7 +338,7 @@ def test_strongly_connected_components() -> None:
 
 # ---------------------------------------------------------------------------------------------- import cost
 def test_importing_the_package_loads_no_heavy_or_optional_dependency() -> None:
-    heavy = ("matplotlib", "av", "openai", "starlette", "ray", "pandas")
+    heavy = ("matplotlib", "av", "openai", "starlette", "ray", "pandas", "rerun")
     code = f"import sys, phaselabel\nprint(','.join(sorted(m for m in sys.modules if m.split('.')[0] in {heavy!r})))\n"
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120)
     assert done.stdout.strip() == ""

@@ -19,6 +19,7 @@ COMMANDS = (
     "label",
     "demo",
     "render",
+    "view",
     "review",
     "review-export",
     "stability",

@@ -6,7 +6,7 @@ import argparse
 from collections.abc import Sequence
 
 from phaselabel._version import __version__
-from phaselabel.cli import evaluate, export, inspect, label, reason, render, review, segment
+from phaselabel.cli import evaluate, export, inspect, label, reason, render, review, segment, view
 from phaselabel.cli.common import run_command, setup_logging
 
 __all__ = ["build_parser", "main"]
@@ -19,7 +19,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output (-vv for debug)")
     sub = parser.add_subparsers(dest="command", required=True)
     # the order of the commands in --help: the pipeline's stages, then the review app, then evaluation
-    for group in (inspect, segment, reason, label, render, review, evaluate, export):
+    for group in (inspect, segment, reason, label, render, view, review, evaluate, export):
         group.register(sub)
     # no abbreviated flags: `stability --repeat 2` must be an error, not a silent `--repeats 2`
     parser.allow_abbrev = False
