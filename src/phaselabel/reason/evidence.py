@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 
 from phaselabel._shared.arrays import FloatArray, IntArray
 from phaselabel.config import EvidenceConfig
-from phaselabel.episode import ARMS, Arm, Episode
+from phaselabel.episode import ARMS, CARTESIAN_ARM_SIGNALS, Arm, Episode
 from phaselabel.errors import EpisodeError
 from phaselabel.reason.schema import PhaseAnswer
 from phaselabel.segment.gripper import GripperEvent, HoldEvidence
@@ -196,10 +196,11 @@ def _arm_evidence(
     away: list[float | None] = [None] * n
     displacement: list[float | None] = [None] * n
     signal = seg.arm_signal.get(arm)
-    if signal in ("ee", "joints"):
+    cartesian = signal in CARTESIAN_ARM_SIGNALS  # recorded end-effector positions, or computed by FK
+    if cartesian or signal == "joints":
         # end-effector positions (m), or, for an arm recorded as joints only, its joint configuration (rad):
         # approaching the next grasp and withdrawing from the last release are read in whichever space is recorded
-        pos = seg.arms[arm].smoothed[:, :3] if signal == "ee" else seg.arms[arm].smoothed
+        pos = seg.arms[arm].smoothed[:, :3] if cartesian else seg.arms[arm].smoothed
         closes, opens = frames[tries], frames[lets_go]
         nxt = np.searchsorted(closes, starts, side="left")  # first close at or after the phase start
         has_next = nxt < closes.size
@@ -208,10 +209,10 @@ def _arm_evidence(
         has_last = last >= 0
         away_gain = _distance_change(pos, starts, lasts, _pick(opens, last, has_last), has_last)
         away = [None if v is None else -v + 0.0 for v in away_gain]
-        if signal == "ee":
+        if cartesian:
             disp = np.round(np.linalg.norm(pos[lasts] - pos[starts], axis=1), 4)
             displacement = [float(v) for v in disp.tolist()]
-    in_metres = signal == "ee"
+    in_metres = cartesian
     return [
         ArmEvidence(
             present=present,
