@@ -190,7 +190,7 @@ def test_arm_figure_content(short_seg: Segmentation) -> None:
     assert vel.lines == ["vx", "vy", "vz"] and vel.legend == ["vx", "vy", "vz", "±θ = 0.03 m/s"]
     # one lane per axis: +, 0 and − runs that tile the episode
     assert signs.yticks == ["x", "y", "z"] and signs.legend == ["+  (v > θ)", "0  (|v| ≤ θ)", "−  (v < −θ)"]
-    assert len(signs.bars) == 23 and {c for c in signs.bar_colors()} == {"#b2182b", "#ececec", "#2166ac"}
+    assert len(signs.bars) == 23 and {c for c in signs.bar_colors()} == {"#8c510a", "#efefef", "#01665e"}
     assert sum(b - a for a, b, _ in signs.bars) == pytest.approx(3 * 30.0)
     assert len(runs.bars) == 14 and runs.legend[:2] == ["x0 y0 z-", "x0 y0 z+"] and runs.legend[-1] == "+3 rarer"
     assert segments.legend == ["refined extent", "pieces (by signature)", "bridged gap"]
@@ -250,12 +250,13 @@ def test_base_torso_figure_content(short_seg: Segmentation) -> None:
     assert r["signed labels"].yticks == ["fwd", "lat", "yaw"] and len(r["signed labels"].bars) == 9
     nav = r["NAV segments"]
     assert nav.spans()[:3] == NAV and nav.bar_colors() == [GREEN] * 6  # refined extents, then unrefined
-    assert nav.texts == ["NAV forward", "↺ left", "NAV left"]
-    assert nav.legend == ["refined extent", "unrefined extent", "bridged gap"]
+    # every NAV segment is labelled with its direction and amount; those too narrow by a number the legend keys
+    assert nav.texts == ["forward 0.6 m", "1", "2"]
+    assert nav.legend == ["refined extent", "unrefined extent", "bridged gap", "1: NAV turn left 24°", "2: NAV left 0.2 m"]
     assert r["torso speed\n(rad/s)"].legend == ["torso speed", "θ = 0.05 rad/s", "TORSO frames"]
     assert r["arm joint speed\n(rad/s)"].lines == ["left arm", "right arm"]
     torso = r["torso runs"]
-    assert torso.spans() == TORSO_ONLY * 2 and torso.bar_colors() == [PURPLE] * 4 and torso.texts == ["T", "T"]
+    assert torso.spans() == TORSO_ONLY * 2 and torso.bar_colors() == [PURPLE] * 4 and torso.texts == []  # no "T": named in the legend
     assert torso.legend == ["torso active", "TORSO (arms still)"]
     assert time_ticks(fig) == TICKS
 

@@ -36,7 +36,7 @@ RAILS = [
     "base\naggregated",
 ]
 REFERENCE_RAILS = ["reference\nleft", "reference\nright", "reference\nbase"]  # stream levels in stream order
-CLASS_LEGEND = [*CLASS_COLORS, "aggregated row"]
+CLASS_LEGEND = [*CLASS_COLORS, "aggregated row", "left close", "left open", "right close", "right open"]
 STREAMS: tuple[Stream, ...] = ("left", "right", "base")
 
 
@@ -68,6 +68,17 @@ def _png_size(path: Path) -> tuple[int, int]:
 
 def _spans(rows: list[StreamRow] | list[Phase]) -> list[tuple[float, float]]:
     return [(round(r.start_s, 6), round(r.end_s, 6)) for r in rows]
+
+
+def _event_markers(labelled: _Labelled, arm: str) -> list[tuple[str, list[float]]]:
+    """The ▼ close and ▲ open marker series of ``arm``'s gripper events, as the streams figure draws them."""
+    events = sorted({(e.t_s, e.kind) for p in labelled.phases for e in p.events if e.arm == arm})
+    out = []
+    for kind, marker in (("close", "v"), ("open", "^")):
+        times = [t for t, k in events if k == kind]
+        if times:
+            out.append((marker, times))
+    return out
 
 
 def _by_name(fig: object) -> dict[str, Rail]:
@@ -114,7 +125,8 @@ def test_every_rail_draws_its_rows(short: _Labelled) -> None:
         agg = r[f"{name}\naggregated"]
         assert agg.spans() == _spans(short.streams[stream])
         assert agg.bar_colors() == [CLASS_COLORS[row.kind] for row in short.streams[stream]]
-        assert agg.markers == []  # no repair rule shaped these rows
+        # the arm's gripper events (▼ close, ▲ open) atop its rail; no ◆: no repair rule shaped these rows
+        assert agg.markers == (_event_markers(short, stream) if stream != "base" else [])
     assert r["left arm\naggregated"].texts == ["idle", "grasp", "hold: carry (unnamed object)", "release", "idle"]
     assert r["base\naggregated"].texts == ["idle", "navigate fwd", "turn ↺ left", "idle"]
     assert r["base\nraw per phase"].bar_colors().count(CLASS_COLORS["navigate"]) == 3
@@ -122,7 +134,7 @@ def test_every_rail_draws_its_rows(short: _Labelled) -> None:
         lane = r[f"reference\n{level}"]
         items = sorted((a for a in short.episode.reference if a.level == level), key=lambda a: a.start_s)
         assert lane.spans() == [(round(a.start_s, 6), round(a.end_s, 6)) for a in items]
-        assert lane.bar_colors() == ["#e3e3e3", "#c6c6c6"] * (len(items) // 2) + ["#e3e3e3"] * (len(items) % 2)
+        assert lane.bar_colors() == ["#eadfc8", "#d5c29c"] * (len(items) // 2) + ["#eadfc8"] * (len(items) % 2)
     assert [len(r[f"reference\n{lev}"].bars) for lev in ("left", "right", "base")] == [5, 5, 2]
     assert figure_legend(fig) == CLASS_LEGEND
     assert time_ticks(fig) == ["0", "5", "10", "15", "20", "25", "30", "35", "40"]
@@ -176,10 +188,11 @@ def test_repaired_rows_are_marked(short: _Labelled) -> None:
     hold = next(r for r in left if r.kind == "hold")
     fig = plots.build_streams(short.phases, short.answers, {**short.streams, "left": left})
     agg = _by_name(fig)["left arm\naggregated"]
-    assert agg.markers == [("D", [(hold.start_s + hold.end_s) / 2.0])]  # one ◆ above the repaired row
+    # one ◆ above the repaired row, after the arm's gripper events
+    assert agg.markers == [*_event_markers(short, "left"), ("D", [(hold.start_s + hold.end_s) / 2.0])]
     assert agg.texts[2] == "hold: carry (unnamed object) [R2]"
     assert figure_legend(fig) == [*CLASS_LEGEND, "repaired (R1–R4)"]
-    assert _by_name(fig)["right arm\naggregated"].markers == []
+    assert _by_name(fig)["right arm\naggregated"].markers == _event_markers(short, "right")
 
 
 def test_answer_count_must_match(short: _Labelled, tmp_path: Path) -> None:

@@ -63,9 +63,17 @@ __all__ = [
 
 #: Resolution of every figure, dots per inch.
 DPI = 110
-#: One colour per primary label, used for that label in every figure.
+# The palette. Every colour below has one meaning on every figure it appears in: the
+# primary labels (and the arm/torso/base they name) keep matplotlib's saturated tab10
+# hues; the row classes of the streams figure use hues and lightnesses clearly apart
+# from those (no class is green, red, blue, orange or purple); signed labels, base
+# axes and reference annotations have their own. The tests check, figure by figure,
+# that no colour is drawn with two meanings and that different meanings are at least
+# ΔE*ab 12 apart (CIE76), so that they also look different.
+
+#: One colour per primary label, used for that label (and its arm, torso or base) in every figure.
 LABEL_COLORS: dict[str, str] = {
-    "STABLE": "#d4d4d4",
+    "STABLE": "#c8c8c8",
     "NAV": "#2ca02c",
     "TORSO": "#9467bd",
     "LEFT": "#1f77b4",
@@ -74,7 +82,8 @@ LABEL_COLORS: dict[str, str] = {
 }
 _UNKNOWN_COLOR = "#8c8c8c"
 _ARM_COLORS = {"left": LABEL_COLORS["LEFT"], "right": LABEL_COLORS["RIGHT"]}
-_SIGN_COLORS = {1: "#b2182b", 0: "#ececec", -1: "#2166ac"}
+#: Signed per-axis labels (+, 0, −): brown/teal, apart from the label hues.
+_SIGN_COLORS = {1: "#8c510a", 0: "#efefef", -1: "#01665e"}
 _SIGN_NAMES = {1: "+  (v > θ)", 0: "0  (|v| ≤ θ)", -1: "−  (v < −θ)"}
 _NAV_SHORT = {
     "forward": "fwd",
@@ -85,18 +94,10 @@ _NAV_SHORT = {
     "turn_right": "↻ right",
     "none": "",
 }
-_AXIS_COLORS = ("#d62728", "#2ca02c", "#1f77b4", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22", "#7f7f7f")
-# tab20 without its greys: colours for the per-arm constant-signature runs
+# line colours of the per-axis signals (positions, velocities): none is a label, sign or signature colour
+_AXIS_COLORS = ("#222222", "#e6ab02", "#e7298a", "#66a61e", "#a6761d", "#17becf", "#7f7f7f", "#bcbd22", "#1b9e77")
+# tab20's light half (no greys, none a label or axis colour): the per-arm constant-signature runs
 _SIGNATURE_COLORS = (
-    "#1f77b4",
-    "#ff7f0e",
-    "#2ca02c",
-    "#d62728",
-    "#9467bd",
-    "#8c564b",
-    "#e377c2",
-    "#bcbd22",
-    "#17becf",
     "#aec7e8",
     "#ffbb78",
     "#98df8a",
@@ -106,8 +107,13 @@ _SIGNATURE_COLORS = (
     "#f7b6d2",
     "#dbdb8d",
     "#9edae5",
+    "#6baed6",
+    "#fdae6b",
+    "#74c476",
+    "#9e9ac8",
 )
-_REFERENCE_SHADES = ("#e3e3e3", "#c6c6c6")
+#: Alternating shades of the dataset's reference annotations (warm beige, apart from STABLE and idle greys).
+_REFERENCE_SHADES = ("#eadfc8", "#d5c29c")
 _FONT = 7.0
 _LABEL_FONT = 8.0
 _TITLE_FONT = 10.0
@@ -211,12 +217,21 @@ def _note_text(ax: Axes, text: str) -> None:
     )
 
 
-def _legend(ax: Axes, handles: Sequence[Artist], *, ncol: int = 1, title: str | None = None) -> None:
+def _legend(
+    ax: Axes,
+    handles: Sequence[Artist],
+    *,
+    ncol: int = 1,
+    title: str | None = None,
+    labels: Sequence[str] | None = None,
+) -> None:
     """A small frameless legend to the right of ``ax`` (constrained layout makes room for it)."""
     if not handles:
         return
+    extra: dict[str, Any] = {} if labels is None else {"labels": list(labels)}
     ax.legend(
         handles=list(handles),
+        **extra,
         loc="center left",
         bbox_to_anchor=(1.005, 0.5),
         fontsize=_FONT - 0.5,
@@ -275,15 +290,31 @@ class _BarText:
     x1: float
     artist: Text
     candidates: tuple[str, ...]
+    keyed: bool = False
 
 
 @dataclass
 class _TextFitter:
-    """Text written inside bars; after layout, each keeps the first candidate that fits its bar in pixels."""
+    """Text written inside bars; after layout, each keeps the first candidate that fits its bar in pixels.
+
+    Every candidate is a whole text (a kind, a verb, a direction), never a cut fragment; a bar
+    none of whose candidates fits shows nothing, its meaning being in a legend (the colour's
+    entry), or, for ``keyed`` texts, a number that a key added to the axes' legend explains.
+    """
 
     items: list[_BarText] = field(default_factory=list)
 
-    def add(self, ax: Axes, x0: float, x1: float, y: float, candidates: Sequence[str], *, color: str = "black") -> None:
+    def add(
+        self,
+        ax: Axes,
+        x0: float,
+        x1: float,
+        y: float,
+        candidates: Sequence[str],
+        *,
+        color: str = "black",
+        keyed: bool = False,
+    ) -> None:
         cands = tuple(c for c in candidates if c)
         if not cands or x1 <= x0:
             return
@@ -291,13 +322,38 @@ class _TextFitter:
             (x0 + x1) / 2.0, y, cands[0], ha="center", va="center", fontsize=_FONT - 0.5, color=color, clip_on=True
         )
         artist.set_in_layout(False)
-        self.items.append(_BarText(ax, x0, x1, artist, cands))
+        self.items.append(_BarText(ax, x0, x1, artist, cands, keyed))
+
+    def key_unfitted(self) -> bool:
+        """Number the keyed texts that fit nowhere and explain the numbers in their axes' legend.
+
+        Returns:
+            Whether a key was added (the figure then needs laying out again).
+        """
+        from matplotlib.patches import Patch
+
+        keys: dict[Any, list[str]] = {}
+        for item in self.items:
+            if item.keyed and not item.artist.get_visible():
+                entries = keys.setdefault(item.ax, [])
+                entries.append(item.candidates[0])
+                item.candidates = (*item.candidates, str(len(entries)))
+                item.artist.set_visible(True)
+        for ax, entries in keys.items():
+            old = ax.get_legend()
+            handles = [] if old is None else list(old.legend_handles)
+            labels = [] if old is None else [t.get_text() for t in old.get_texts()]
+            handles += [Patch(facecolor="none", edgecolor="none") for _ in entries]
+            labels += [f"{i}: {text}" for i, text in enumerate(entries, start=1)]
+            _legend(ax, [h for h in handles if h is not None], labels=labels, ncol=max(1, math.ceil(len(labels) / 6)))
+        return bool(keys)
 
     def fit(self, fig: Figure) -> None:
         if not self.items:
             return
         renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]
         for item in self.items:
+            item.artist.set_visible(True)
             (px0, _), (px1, _) = item.ax.transData.transform([(item.x0, 0.0), (item.x1, 0.0)])
             bar_px = abs(float(px1) - float(px0))
             chosen = None
@@ -312,24 +368,34 @@ class _TextFitter:
 
 
 def _truncations(text: str) -> tuple[str, ...]:
-    """``text`` and ever shorter ``…``-ended prefixes of it, for a bar that may be narrow."""
-    text = " ".join(text.split())
-    out = [text]
-    n = len(text)
-    while n > 6:
-        n = max(6, int(n * 0.7))
-        out.append(text[: n - 1].rstrip() + "…")
+    """``text`` and ever fewer of its leading whole words, ``…``-ended, for free text in a bar that may be narrow.
+
+    Words are never cut: the shortest candidate is the first word (and ``…``).
+    """
+    words = text.split()
+    out = [" ".join(words)]
+    n = len(words)
+    while n > 1:
+        n = max(1, int(n * 0.7)) if n > 2 else n - 1
+        out.append(" ".join(words[:n]).rstrip(",;:") + "…")
     return tuple(out)
 
 
 def _finish(fig: Figure, fitter: _TextFitter | None = None) -> Figure:
-    """Lay the figure out once and fit the bar texts to the final geometry (again: a no-op)."""
+    """Lay the figure out and fit the bar texts to the final geometry (again: a no-op).
+
+    Where keyed texts fit nowhere, their key enlarges a legend: the figure is laid out and fitted once more.
+    """
     engine = fig.get_layout_engine()
     if engine is not None:
         engine.execute(fig)
-        fig.set_layout_engine("none")  # keep this layout: the text fitting below relies on it
     if fitter is not None:
         fitter.fit(fig)
+        if fitter.key_unfitted() and engine is not None:
+            engine.execute(fig)
+            fitter.fit(fig)
+    if engine is not None:
+        fig.set_layout_engine("none")  # keep this layout: the text fitting above relies on it
     return fig
 
 
@@ -515,10 +581,13 @@ def _motion_segments(
     fitter: _TextFitter,
     texts: Sequence[Sequence[str]],
     extra: Sequence[Artist] = (),
+    *,
+    keyed: bool = False,
 ) -> None:
     """Final segments: refined extent (light, outlined), constant-signature pieces, bridged gaps hatched.
 
-    ``extra`` legend entries follow the segments' own (the split marks of the arm figure).
+    ``extra`` legend entries follow the segments' own (the split marks of the arm figure). ``keyed``:
+    a segment whose texts fit nowhere gets a number, explained in the legend (every segment is labelled).
     """
     segs = sig.segments
     _bars(
@@ -554,7 +623,7 @@ def _motion_segments(
         linewidth=0.4,
     )
     for s, cands in zip(segs, texts, strict=True):
-        fitter.add(ax, float(edges[s.start]), float(edges[s.end]), 0.71, cands, color="black")
+        fitter.add(ax, float(edges[s.start]), float(edges[s.end]), 0.71, cands, color="black", keyed=keyed)
     handles = [
         _patch(base_color, "refined extent", alpha=0.35, edgecolor="black", linewidth=0.6),
         _patch(base_color if colors is None else "#7f7f7f", "pieces (by signature)" if colors else "unrefined extent"),
@@ -708,6 +777,26 @@ def plot_arm_segmentation(seg: Segmentation, arm: str, path: str | Path) -> Path
 # --------------------------------------------------------------------------- base / torso figure
 
 
+def _nav_texts(velocity: FloatArray, thresholds: FloatArray, fps: float) -> tuple[str, str, str]:
+    """Whole labels of one NAV segment, longest first: ``NAV turn left 45°``, ``turn left 45°``, ``↺ 45°``.
+
+    Args:
+        velocity: (n, 3) robot-frame base velocities of the segment: forward, lateral (m/s), yaw rate (rad/s).
+        thresholds: (3,) the base's ±θ per axis.
+        fps: frames per second (the amount is the velocity summed over the segment's frames).
+    """
+    direction = nav_direction(velocity, thresholds)
+    forward_m, lateral_m, yaw_rad = (velocity.sum(axis=0) / fps).tolist() if velocity.size else (0.0, 0.0, 0.0)
+    if direction.startswith("turn_"):
+        amount = f"{abs(math.degrees(yaw_rad)):.0f}°"
+        text = f"turn {direction.removeprefix('turn_')} {amount}"
+    else:
+        metres = abs(lateral_m) if direction in ("left", "right") else abs(forward_m)
+        amount = f"{metres:.1f} m"
+        text = f"{direction} {amount}"
+    return (f"NAV {text}", text, f"{_NAV_SHORT.get(direction, direction)} {amount}".strip())
+
+
 def _has_torso(seg: Segmentation) -> bool:
     t = seg.torso
     return t.left_speed is not None or t.right_speed is not None or bool(t.active.any()) or bool(t.speed.any())
@@ -769,11 +858,8 @@ def build_base_torso(seg: Segmentation) -> Figure:
         _sign_bands(next(rows), base, edges, "signed labels")
 
         ax = next(rows)
-        texts = []
-        for s in base.segments:
-            direction = nav_direction(base.velocity[s.start : s.end], base.thresholds)
-            texts.append((f"NAV {direction}", direction, _NAV_SHORT.get(direction, "")))
-        _motion_segments(ax, base, edges, None, LABEL_COLORS["NAV"], fitter, texts)
+        texts = [_nav_texts(base.velocity[s.start : s.end], base.thresholds, seg.fps) for s in base.segments]
+        _motion_segments(ax, base, edges, None, LABEL_COLORS["NAV"], fitter, texts, keyed=True)
         _rail(ax, "NAV segments")
     else:
         _note(next(rows), "base", "no base recorded: no NAV segments")
@@ -819,7 +905,7 @@ def build_base_torso(seg: Segmentation) -> Figure:
         _mask_bars(ax, edges, tq.torso_only, (0.3, 0.4), LABEL_COLORS["TORSO"])
         starts, ends = true_runs(tq.torso_only)
         for s, e in zip(starts.tolist(), ends.tolist(), strict=True):
-            fitter.add(ax, float(edges[s]), float(edges[e]), 0.5, ("TORSO", "T"), color="white")
+            fitter.add(ax, float(edges[s]), float(edges[e]), 0.5, ("TORSO",), color="white")
         _rail(ax, "torso runs")
         _legend(
             ax,
@@ -867,7 +953,7 @@ def _label_bars(
 def _phase_texts(label: str, context: Iterable[str]) -> tuple[str, ...]:
     ctx = sorted(context)
     full = f"{label} +{' +'.join(ctx)}" if ctx else label
-    return (full, label, label[0]) if ctx else (label, label[0])
+    return (full, label) if ctx else (label,)
 
 
 def _activity_rail(ax: Axes, seg: Segmentation, arm: str, edges: FloatArray) -> None:
@@ -955,7 +1041,7 @@ def build_phases(
         [float(edges[p.start]) for p in ip],
         [float(edges[p.end]) for p in ip],
         [p.label for p in ip],
-        [(p.label, p.label[0]) for p in ip],
+        [(p.label,) for p in ip],
         fitter,
     )
     _rail(ax, "initial phases")
@@ -992,7 +1078,7 @@ def build_phases(
             [float(p[0]) for p in tp],
             [float(p[1]) for p in tp],
             [p[2] for p in tp],
-            [(p[2], p[2][:1]) for p in tp],
+            [(p[2],) for p in tp],
             fitter,
         )
         _rail(ax, "ground truth")
@@ -1110,28 +1196,16 @@ def write_figures(
 
 #: One colour per canonical class of a stream row or a raw per-phase answer (arm classes, then base kinds).
 CLASS_COLORS: dict[str, str] = {
-    "approach": "#6baed6",
-    "grasp": "#d62728",
-    "hold": "#fd8d3c",
-    "release": "#31a354",
-    "retract": "#9edae5",
-    "contact": "#e377c2",
-    "tool-use": "#8c564b",
-    "idle": "#e6e6e6",
-    "navigate": "#bcbd22",
-    "turn": "#9467bd",
-}
-_CLASS_SHORT = {
-    "approach": "appr",
-    "grasp": "grasp",
-    "hold": "hold",
-    "release": "rel",
-    "retract": "retr",
-    "contact": "cont",
-    "tool-use": "tool",
-    "idle": "",
-    "navigate": "nav",
-    "turn": "turn",
+    "approach": "#17becf",
+    "grasp": "#e7298a",
+    "hold": "#f0b400",
+    "release": "#fbb4d9",
+    "retract": "#b3e6ee",
+    "contact": "#8c564b",
+    "tool-use": "#bcbd22",
+    "idle": "#f9f9f9",
+    "navigate": "#525252",
+    "turn": "#8f8f8f",
 }
 _REPAIR_RE = re.compile(r"^R[1-4]\b")
 _STREAM_ORDER: tuple[Stream, Stream, Stream] = ("left", "right", "base")
@@ -1207,10 +1281,10 @@ def _short_summary(summary: str) -> str:
 
 
 def _summary_texts(summary: str, label: str) -> tuple[str, ...]:
-    """The short summary and its truncations (none shorter than 16 characters), then the label, then its letter."""
+    """The short summary, then its first clause (whole), then the label: never a cut fragment."""
     text = _short_summary(summary)
-    cuts = tuple(t for t in _truncations(text) if len(t) >= 16 or t == text)
-    return (*cuts, label, label[:1])
+    first = text.split(";")[0].strip()
+    return (text, first[:1].upper() + first[1:], label)
 
 
 def _verb_object(verb: str, obj: str | None) -> str:
@@ -1218,19 +1292,26 @@ def _verb_object(verb: str, obj: str | None) -> str:
     return f"{verb} ({obj})" if obj else verb
 
 
-def _raw_stream(phases: Sequence[Phase], answers: Sequence[PhaseAnswer], stream: Stream) -> list[tuple[str, str]]:
-    """Per phase, the canonical class of the raw answer for ``stream`` and its text (verb + object / nav target)."""
+def _raw_stream(
+    phases: Sequence[Phase], answers: Sequence[PhaseAnswer], stream: Stream
+) -> list[tuple[str, tuple[str, ...]]]:
+    """Per phase, the canonical class of the raw answer for ``stream`` and its whole texts, longest first.
+
+    Arms: ``verb (object)``, ``verb``, the class; base: the nav target or direction, the class.
+    """
     from phaselabel.aggregate.streams import raw_class
 
-    out: list[tuple[str, str]] = []
+    out: list[tuple[str, tuple[str, ...]]] = []
     for phase, answer in zip(phases, answers, strict=True):
         kind, direction = raw_class(stream, phase, answer)
         if stream == "base":
             target = answer.nav_target or (_NAV_SHORT.get(direction, direction) if direction else "")
-            out.append((kind, target or kind))
+            cands: tuple[str, ...] = (target, kind) if target else (kind,)
         else:
             arm = answer.left if stream == "left" else answer.right
-            out.append((kind, _verb_object(arm.verb, arm.object)))
+            verb = " ".join(arm.verb.split())
+            cands = (_verb_object(verb, arm.object), verb, kind)
+        out.append((kind, tuple(dict.fromkeys(c for c in cands if c))))
     return out
 
 
@@ -1255,12 +1336,7 @@ def _row_texts(row: StreamRow) -> tuple[str, ...]:
     cands: list[str] = []
     if rules:
         cands.append(f"{full} [{', '.join(rules)}]")
-    cands += [full, head, kind]
-    short = _CLASS_SHORT.get(kind, kind[:4])
-    if short:
-        cands.append(short)
-    if kind != "idle":
-        cands.append(kind[:1])
+    cands += [full, head, kind]  # no abbreviation: a bar too narrow for its kind is named by the colour legend
     seen: list[str] = []
     for c in cands:
         if c and c not in seen:
@@ -1288,12 +1364,32 @@ STREAM_WRAP_S = 150.0
 _WRAPPED_WIDTH_IN = 18.0
 
 
+def _stream_events(ax: Axes, phases: Sequence[Phase], arm: str, window: tuple[float, float]) -> None:
+    """The gripper events of ``arm`` (from the phases) in ``window`` (s): ▼ close / ▲ open atop its rail."""
+    events = sorted({(e.t_s, e.kind) for p in phases for e in p.events if e.arm == arm})
+    for kind, marker in (("close", "v"), ("open", "^")):
+        times = [t for t, k in events if k == kind and window[0] <= t <= window[1]]
+        if times:
+            ax.plot(
+                times,
+                [0.88] * len(times),
+                linestyle="none",
+                marker=marker,
+                markersize=5.0,
+                color=_ARM_COLORS[arm],
+                markeredgecolor="black",
+                markeredgewidth=0.4,
+                clip_on=False,
+                zorder=6,
+            )
+
+
 def _stream_block(
     axes: Sequence[Axes],
     window: tuple[float, float],
     phases: Sequence[Phase],
     answers: Sequence[PhaseAnswer],
-    raw: Mapping[Stream, Sequence[tuple[str, str]]],
+    raw: Mapping[Stream, Sequence[tuple[str, tuple[str, ...]]]],
     streams: Mapping[str, Sequence[StreamRow]],
     reference: Sequence[ReferenceAnnotation],
     levels: Sequence[str],
@@ -1349,12 +1445,14 @@ def _stream_block(
     for stream in _STREAM_ORDER:
         name = f"{stream} arm" if stream != "base" else "base"
         ax = next(rows)
-        texts = [_truncations(label) if kind != "idle" else () for kind, label in raw[stream]]
+        texts = [cands if kind != "idle" else () for kind, cands in raw[stream]]
         colors = [_class_color(kind) for kind, _ in raw[stream]]
         rail(ax, phase_spans, (0.12, 0.76), colors, texts, 0.5, edgecolor="white", linewidth=sep)
         _rail(ax, f"{name}\nraw per phase")
 
         ax = next(rows)
+        if stream != "base":
+            _stream_events(ax, phases, stream, window)
         srows = sorted(streams.get(stream, ()), key=lambda row: row.start_s)
         if not srows:
             _note(ax, f"{name}\naggregated", f"no {name} rows")
@@ -1478,7 +1576,9 @@ def build_streams(
 
     handles: list[Artist] = [_patch(CLASS_COLORS[k], k, edgecolor="#999999", linewidth=0.4) for k in CLASS_COLORS]
     handles += [_patch(_UNKNOWN_COLOR, "other")] if used - set(CLASS_COLORS) else []
-    handles.append(_patch("white", "aggregated row", edgecolor="black", linewidth=0.5))
+    handles.append(_patch("none", "aggregated row", edgecolor="black", linewidth=0.5))
+    event_arms = [a for a in ("left", "right") if any(e.arm == a for p in phases for e in p.events)]
+    handles += _event_handles(event_arms)
     if repaired:
         handles.append(_marker("black", "D", "repaired (R1–R4)"))
     _bottom_legend(fig, handles, ncol=len(handles))

@@ -91,3 +91,46 @@ def figure_legend(fig: Any) -> list[str]:
 def time_ticks(fig: Any) -> list[str]:
     """The time tick labels of the bottom axes."""
     return [t.get_text() for t in fig.axes[-1].get_xticklabels()]
+
+
+def legend_colors(fig: Any) -> list[tuple[str, str]]:
+    """``(colour as #rrggbbaa, entry text)`` of every coloured legend entry of ``fig`` (axes and figure legends).
+
+    A patch gives its face colour, a marker its face colour, a line its colour; entries with no
+    visible face (text-only keys, outlines) give none.
+    """
+    from matplotlib.colors import to_hex
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    legends = [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None] + list(fig.legends)
+    out = []
+    for legend in legends:
+        for handle, text in zip(legend.legend_handles, legend.get_texts(), strict=True):
+            if isinstance(handle, Patch):
+                rgba = handle.get_facecolor()
+            elif isinstance(handle, Line2D):
+                marker = handle.get_marker()
+                rgba = handle.get_markerfacecolor() if marker not in (None, "None", "none", "") else handle.get_color()
+            else:
+                continue
+            color = to_hex(rgba, keep_alpha=True)
+            if color.endswith("00") or not text.get_text():  # transparent: no colour to mean anything
+                continue
+            out.append((color, text.get_text()))
+    return out
+
+
+def delta_e(a: str, b: str) -> float:
+    """CIE76 colour difference ΔE*ab of two colours (sRGB, D65): about 2.3 is just noticeable."""
+    from matplotlib.colors import to_rgb
+
+    def lab(c: str) -> np.ndarray:
+        rgb = np.asarray(to_rgb(c), dtype=np.float64)
+        lin = np.where(rgb > 0.04045, ((rgb + 0.055) / 1.055) ** 2.4, rgb / 12.92)
+        m = np.array([[0.4124, 0.3576, 0.1805], [0.2126, 0.7152, 0.0722], [0.0193, 0.1192, 0.9505]])
+        xyz = m @ lin / np.array([0.95047, 1.0, 1.08883])
+        f = np.where(xyz > 0.008856, np.cbrt(xyz), 7.787 * xyz + 16.0 / 116.0)
+        return np.array([116.0 * f[1] - 16.0, 500.0 * (f[0] - f[1]), 200.0 * (f[1] - f[2])])
+
+    return float(np.linalg.norm(lab(a) - lab(b)))
