@@ -252,11 +252,19 @@ def test_base_torso_figure_content(short_seg: Segmentation) -> None:
     assert nav.spans()[:3] == NAV and nav.bar_colors() == [GREEN] * 6  # refined extents, then unrefined
     # every NAV segment is labelled with its direction and amount; those too narrow by a number the legend keys
     assert nav.texts == ["forward 0.6 m", "1", "2"]
-    assert nav.legend == ["refined extent", "unrefined extent", "bridged gap", "1: NAV turn left 24°", "2: NAV left 0.2 m"]
+    assert nav.legend == [
+        "refined extent",
+        "unrefined extent",
+        "bridged gap",
+        "1: NAV turn left 24°",
+        "2: NAV left 0.2 m",
+    ]
     assert r["torso speed\n(rad/s)"].legend == ["torso speed", "θ = 0.05 rad/s", "TORSO frames"]
     assert r["arm joint speed\n(rad/s)"].lines == ["left arm", "right arm"]
     torso = r["torso runs"]
-    assert torso.spans() == TORSO_ONLY * 2 and torso.bar_colors() == [PURPLE] * 4 and torso.texts == []  # no "T": named in the legend
+    assert (
+        torso.spans() == TORSO_ONLY * 2 and torso.bar_colors() == [PURPLE] * 4 and torso.texts == []
+    )  # no "T": named in the legend
     assert torso.legend == ["torso active", "TORSO (arms still)"]
     assert time_ticks(fig) == TICKS
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import struct
 from dataclasses import dataclass, replace
+from itertools import combinations
 from pathlib import Path
 
 import pytest
@@ -21,7 +22,7 @@ from phaselabel.episode import Episode
 from phaselabel.plots import CLASS_COLORS, LABEL_COLORS
 from phaselabel.reason.schema import PhaseAnswer
 from phaselabel.segment.pipeline import Phase
-from support.figures import Rail, figure_legend, rails, time_ticks, title
+from support.figures import Rail, delta_e, figure_legend, legend_colors, rails, time_ticks, title
 
 pytest.importorskip("matplotlib")
 
@@ -223,3 +224,142 @@ def test_long_episode_wraps_into_stacked_blocks(short: _Labelled) -> None:
     assert [round(x, 6) for w in windows for x in w] == [round(i * duration / 3, 6) for i in (0, 1, 1, 2, 2, 3)]
     assert [ax.get_legend() is not None for ax in three.axes[:: len(RAILS)]] == [True, False, False]
     assert figure_legend(three) == CLASS_LEGEND
+
+
+# --------------------------------------------------------------------------- palette, texts, events, NAV labels
+
+NAVIGATING = ("mobile_manipulation", "navigate_then_pick")
+
+
+def _meaning(text: str) -> str:
+    """What a legend entry or bar means: the arm, torso or base it names, else the entry itself."""
+    t = text.lower()
+    if t.startswith(("±θ", "θ", "still θ")):
+        return "threshold"  # the dashed ±θ lines, whatever the axis
+    for name in ("left", "right", "torso"):
+        if t.startswith(name):
+            return name
+    return "base NAV" if t in ("nav", "unrefined extent") else t
+
+
+def _on_white(color: str) -> str:
+    from matplotlib.colors import to_hex, to_rgba
+
+    r, g, b, a = to_rgba(color)
+    return to_hex((r * a + 1 - a, g * a + 1 - a, b * a + 1 - a))
+
+
+def _assert_one_meaning_per_colour(pairs: list[tuple[str, str]]) -> None:
+    meanings: dict[str, set[str]] = {}
+    for color, text in pairs:
+        meanings.setdefault(color, set()).add(_meaning(text))
+    assert {c: m for c, m in meanings.items() if len(m) > 1} == {}
+    seen = {c: next(iter(m)) for c, m in meanings.items()}
+    close = [
+        (a, b, round(delta_e(_on_white(a), _on_white(b)), 1))
+        for a, b in combinations(seen, 2)
+        if seen[a] != seen[b] and delta_e(_on_white(a), _on_white(b)) < 12.0
+    ]
+    assert close == []  # different meanings also look different
+
+
+@pytest.mark.parametrize("scenario", NAVIGATING)
+def test_no_colour_has_two_meanings_on_a_figure(scenario: str) -> None:
+    ep = generate(scenario).episode
+    labels = label(ep)
+    seg = labels.segmentation
+    answers = [p.answer for p in labels.reasoning.phases]
+    phases = list(seg.phases)
+    streams = {k: list(v) for k, v in labels.streams.items()}
+    fig = plots.build_streams(phases, answers, streams, reference=ep.reference)
+    r = _by_name(fig)
+    pairs = legend_colors(fig)
+    pairs += [(c + "ff", p.label) for c, p in zip(r["phases"].bar_colors(), phases, strict=True)]
+    for stream in STREAMS:
+        name = f"{stream} arm" if stream != "base" else "base"
+        kinds = [raw_class(stream, p, a)[0] for p, a in zip(phases, answers, strict=True)]
+        pairs += [(c + "ff", k) for c, k in zip(r[f"{name}\nraw per phase"].bar_colors(), kinds, strict=True)]
+        rows = streams[stream]
+        pairs += [(c + "ff", row.kind) for c, row in zip(r[f"{name}\naggregated"].bar_colors(), rows, strict=True)]
+    pairs += [
+        (c + "ff", "reference") for name, rail in r.items() if name.startswith("reference") for c in rail.bar_colors()
+    ]
+    _assert_one_meaning_per_colour(pairs)
+
+    fig = plots.build_phases(seg, reference=ep.reference)
+    r = _by_name(fig)
+    pairs = legend_colors(fig)
+    pairs += [(c + "ff", p.label) for c, p in zip(r["final phases"].bar_colors(), phases, strict=True)]
+    pairs += [(c + "ff", p.label) for c, p in zip(r["initial phases"].bar_colors(), seg.initial_phases, strict=True)]
+    pairs += [(c + "ff", "NAV") for c in r["base NAV"].bar_colors()]
+    _assert_one_meaning_per_colour(pairs)
+
+    _assert_one_meaning_per_colour(legend_colors(plots.build_base_torso(seg)))
+
+
+def _bar_texts(ax: object) -> list[tuple[float, str, bool]]:
+    """``(x centre, text, visible)`` of every text drawn inside the axes' bars."""
+    return [(float(t.get_position()[0]), t.get_text(), t.get_visible()) for t in ax.texts]  # type: ignore[attr-defined]
+
+
+def test_bar_texts_are_whole_or_absent_and_absent_ones_in_the_legend(short: _Labelled) -> None:
+    fig = plots.build_streams(short.phases, short.answers, short.streams, reference=short.episode.reference)
+    legend = figure_legend(fig)
+    axes = {ax.get_ylabel(): ax for ax in fig.axes}
+    for stream in STREAMS:
+        name = f"{stream} arm" if stream != "base" else "base"
+        rows = sorted(short.streams[stream], key=lambda row: row.start_s)
+        texts = _bar_texts(axes[f"{name}\naggregated"])
+        assert len(texts) == len(rows)
+        for (x, text, visible), row in zip(texts, rows, strict=True):
+            assert row.start_s <= x <= row.end_s
+            if visible:
+                assert text in plots._row_texts(row) and not text.endswith("…")
+            assert row.kind in legend  # the colour names the kind, shown or not
+        raw = plots._raw_stream(short.phases, short.answers, stream)
+        drawn = [(kind, cands) for kind, cands in raw if kind != "idle"]
+        texts = _bar_texts(axes[f"{name}\nraw per phase"])
+        assert len(texts) == len(drawn)
+        for (_, text, visible), (kind, cands) in zip(texts, drawn, strict=True):
+            assert not visible or text in cands
+            assert kind in legend
+    for _, text, visible in _bar_texts(axes["phases"]):
+        assert not visible or text in {
+            *plots.LABELS,
+            *(_ for a in short.answers for _ in plots._summary_texts(a.summary, "")),
+        }
+    # no fragment anywhere: the issue's g, h, rel and releas… are gone
+    visible = [t for ax in fig.axes for _, t, v in _bar_texts(ax) if v]
+    assert not [t for t in visible if len(t) <= 3 or (t.endswith("…") and t.split()[-1][:-1] not in _words(short))]
+
+
+def _words(labelled: _Labelled) -> set[str]:
+    return {w.strip(",;:") for a in labelled.episode.reference for w in a.text.split()}
+
+
+def test_streams_figure_marks_every_gripper_event_on_its_arm_rail(short: _Labelled) -> None:
+    events = [e for p in short.phases for e in p.events]
+    assert {e.arm for e in events} == {"left", "right"} and len(events) == 4
+    r = _by_name(plots.build_streams(short.phases, short.answers, short.streams))
+    for arm in ("left", "right"):
+        want = [
+            (m, [e.t_s for e in events if e.arm == arm and e.kind == k]) for k, m in (("close", "v"), ("open", "^"))
+        ]
+        assert r[f"{arm} arm\naggregated"].markers == want  # one marker per event, at its time
+    assert r["base\naggregated"].markers == []
+
+
+@pytest.mark.parametrize("scenario", NAVIGATING)
+def test_every_base_segment_is_labelled(scenario: str) -> None:
+    seg = label(generate(scenario).episode).segmentation
+    assert seg.base is not None and seg.base.segments
+    fig = plots.build_base_torso(seg)
+    ax = next(a for a in fig.axes if a.get_ylabel() == "NAV segments")
+    legend = _by_name(fig)["NAV segments"].legend
+    texts = [(x, t) for x, t, v in _bar_texts(ax) if v]
+    edges = [*seg.timestamps.tolist(), float(seg.timestamps[-1]) + 1.0 / seg.fps]
+    assert len(texts) == len(seg.base.segments)
+    for (x, text), s in zip(texts, seg.base.segments, strict=True):
+        assert edges[s.start] <= x <= edges[s.end]
+        whole = plots._nav_texts(seg.base.velocity[s.start : s.end], seg.base.thresholds, seg.fps)
+        assert text in whole or f"{text}: {whole[0]}" in legend

@@ -867,16 +867,16 @@ def build_base_torso(seg: Segmentation) -> Figure:
     if torso:
         tq = seg.torso
         ax = next(rows)
-        _shade_mask(ax, edges, tq.torso_only, LABEL_COLORS["TORSO"], 0.15)
+        _shade_mask(ax, edges, tq.torso_only, LABEL_COLORS["TORSO"], 0.3)
         line = ax.plot(ts, tq.speed, color=LABEL_COLORS["TORSO"], linewidth=0.9, label="torso speed")[0]
         _threshold_lines(ax, [cfg.torso_theta_radps], both_signs=False)
         _fit_y(ax, [tq.speed], [0.0, cfg.torso_theta_radps])
         _row_label(ax, "torso speed\n(rad/s)")
         thr = _line("#444444", f"θ = {cfg.torso_theta_radps:g} rad/s", linestyle="--", linewidth=0.8)
-        _legend(ax, [line, thr, _patch(LABEL_COLORS["TORSO"], "TORSO frames", alpha=0.15)])
+        _legend(ax, [line, thr, _patch(LABEL_COLORS["TORSO"], "TORSO frames", alpha=0.3)])
 
         ax = next(rows)
-        _shade_mask(ax, edges, tq.torso_only, LABEL_COLORS["TORSO"], 0.15)
+        _shade_mask(ax, edges, tq.torso_only, LABEL_COLORS["TORSO"], 0.3)
         handles: list[Artist] = []
         speeds = []
         for a, speed in (("left", tq.left_speed), ("right", tq.right_speed)):

@@ -97,7 +97,7 @@ def legend_colors(fig: Any) -> list[tuple[str, str]]:
     """``(colour as #rrggbbaa, entry text)`` of every coloured legend entry of ``fig`` (axes and figure legends).
 
     A patch gives its face colour, a marker its face colour, a line its colour; entries with no
-    visible face (text-only keys, outlines) give none.
+    visible face (text-only keys, outlines) give none, nor do hatched patches (the hatch carries their meaning).
     """
     from matplotlib.colors import to_hex
     from matplotlib.lines import Line2D
@@ -108,6 +108,8 @@ def legend_colors(fig: Any) -> list[tuple[str, str]]:
     for legend in legends:
         for handle, text in zip(legend.legend_handles, legend.get_texts(), strict=True):
             if isinstance(handle, Patch):
+                if handle.get_hatch():
+                    continue  # a hatched patch means what its hatch does, not its face
                 rgba = handle.get_facecolor()
             elif isinstance(handle, Line2D):
                 marker = handle.get_marker()
