@@ -5,7 +5,9 @@ against exact ground truth (phaselabel with and without boundary refinement,
 ruptures Pelt, the RLBench-style keyframe rule), false arm segments per minute
 of still (tremor) hands, gripper-event recall, per-stream activity IoU and run
 time; then the splitting of continuous motion (design §2.7: valley splitting on and off, and with
-held turns, on the stop-and-go suite, the continuous scenarios and two kinds of hesitation); then
+held turns, on the stop-and-go suite, the continuous scenarios and two kinds of hesitation), per arm
+signal: the recorded EE path and, with pinocchio, both arms as SO-101s by inverse kinematics (the mapped
+path as recorded, joint-only fallback, joint-only + FK; issue 14 item 5) and the IK residual; then
 the throughput on a one-hour 15 Hz episode on one core.
 
     python bench/segmentation.py [--seeds 0,1,2] [--json results.json] [--no-ruptures]
@@ -19,6 +21,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")  # one core
 
 import argparse
+import importlib.util
 import json
 import time
 from collections.abc import Callable, Sequence
@@ -53,10 +56,24 @@ SPLITTING: dict[str, SegmentConfig] = {
     "off": SegmentConfig(split_valleys=False),
     "valleys + turns": SegmentConfig(split_turns=True),
 }
-#: The arm signal the segmenter sees, as a copy of each episode. Joint-only fallback and joint-only + FK
-#: rows (issue 14, being built beside this) go here: a name and the function that makes the episode's
-#: joint-only (or FK) copy; the splitting table then prints every set for each.
+#: The arm signal the segmenter sees, as a copy of each episode: a name and the function that makes it; the
+#: splitting table prints every set for each. Issue 14 item 5 (with pinocchio): both arms as SO-101s whose
+#: joints come from inverse kinematics of the generator's path mapped into their workspace
+#: (:mod:`phaselabel.testing.ik`; scale 0.45, so m/s thresholds see 0.45 x the scripted speeds): that mapped
+#: path as if recorded, the IK joints alone (joint-speed fallback), and the FK of the IK joints.
 SIGNALS: dict[str, Callable[[SyntheticEpisode], SyntheticEpisode]] = {"EE-recorded": lambda item: item}
+IK_MAP = None
+if importlib.util.find_spec("pinocchio") is not None:
+    from phaselabel.testing.ik import IKJointMap, IKSignal, signal_copy
+
+    IK_MAP = IKJointMap()
+
+    def _ik_view(ik: IKJointMap, signal: IKSignal) -> Callable[[SyntheticEpisode], SyntheticEpisode]:
+        return lambda item: signal_copy(item, ik, signal)
+
+    SIGNALS["SO-101 IK: EE-recorded (mapped path)"] = _ik_view(IK_MAP, "ee")
+    SIGNALS["SO-101 IK: joint-only fallback"] = _ik_view(IK_MAP, "joints")
+    SIGNALS["SO-101 IK: joint-only + FK"] = _ik_view(IK_MAP, "fk")
 
 
 def _stacked_velocity(ep: Episode, cfg: SegmentConfig) -> NDArray[np.float64]:
@@ -288,7 +305,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             sc = score_segmentation(sweep, c)
             cells.append(f"{sc.false_segments / sc.still_minutes:.3f}")
         print(f"| {tremor * 1000:.0f} mm | {cells[0]} | {cells[1]} |")
+    t_ik = time.perf_counter()
     splitting = splitting_table(seeds)
+    if IK_MAP is not None:
+        solved = IK_MAP.solutions()
+        print(
+            f"IK (SO-101, damped least squares, warm-started): {len(solved)} arm paths, "
+            f"{sum(s.joints.shape[0] for s in solved)} frames, max FK residual "
+            f"{max(s.max_residual_m for s in solved) * 1000:.3f} mm; splitting table with IK in "
+            f"{time.perf_counter() - t_ik:.1f} s"
+        )
     hour = one_hour_episode()
     segment_episode(hour, cfg)
     runs = []
