@@ -19,6 +19,7 @@ CASES = [
     ("bimanual_lift", 1, 15.0),
     ("continuous_pick_place", 0, 30.0),
     ("hesitation_substeps", 1, 15.0),
+    ("async_bimanual", 2, 30.0),  # an onset at the activity threshold: needs the 1 nm solve tolerance
 ]
 
 

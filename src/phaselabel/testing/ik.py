@@ -75,7 +75,7 @@ class _Robot:
 # The suite's shoulder-relative path spans x 0.09-0.60, y -0.19-0.22, z -0.33-0.13 m (both arms). SO-101
 # (reach about 0.45 m from base_link): scaled by 0.45 into a 0.22 x 0.17 x 0.21 m box in front of and
 # above the base, where IK converges on every frame of the stop-and-go and continuous suites (residual
-# <= 0.1 mm; 0.5 or a centre nearer the base leaves frames at the joint limits).
+# <= solve_tol_m; 0.5 or a centre nearer the base leaves frames at the joint limits).
 _ROBOTS: dict[str, _Robot] = {
     "so101": _Robot("so101", Workspace((0.335, 0.0, -0.10), (0.26, 0.0, 0.18), 0.45, mirror_arm="left"), False),
 }
@@ -157,6 +157,11 @@ class IKJointMap:
 
     Args:
         tolerance_m: the largest FK residual accepted on any frame, m (checked after solving).
+        solve_tol_m: each frame is iterated until its residual is below this, m (far below
+            ``tolerance_m``: a residual that varies from frame to frame is velocity noise; at 1 µm one
+            suite episode, ``async_bimanual`` seed 2 at 30 Hz, still had an arm onset 84 frames apart
+            from the mapped path's, where the scaled speed sits at the activity threshold; 1 nm
+            leaves none on the stop-and-go and continuous suites).
         damping: the damping of the least-squares step, m.
         max_iter: iterations per frame at most.
         cache_size: solved paths kept (per path content).
@@ -166,9 +171,16 @@ class IKJointMap:
     """
 
     def __init__(
-        self, *, tolerance_m: float = 1e-3, damping: float = 0.01, max_iter: int = 100, cache_size: int = 512
+        self,
+        *,
+        tolerance_m: float = 1e-3,
+        solve_tol_m: float = 1e-9,
+        damping: float = 0.01,
+        max_iter: int = 100,
+        cache_size: int = 512,
     ) -> None:
         self.tolerance_m = tolerance_m
+        self.solve_tol_m = solve_tol_m
         self.damping = damping
         self.max_iter = max_iter
         self.cache_size = cache_size
@@ -205,7 +217,7 @@ class IKJointMap:
         solver = self._solver(layout, arm)
         target = _robot(layout).workspace.apply(arm, path)
         start = self._start(solver, target[0])
-        q = solver.solve(target, start, tol_m=self.tolerance_m / 10, damping=self.damping, max_iter=self.max_iter)
+        q = solver.solve(target, start, tol_m=self.solve_tol_m, damping=self.damping, max_iter=self.max_iter)
         residual = float(np.max(np.linalg.norm(solver.kinematics.positions(q) - target, axis=1), initial=0.0))
         if not residual < self.tolerance_m:
             raise DatasetError(
@@ -223,7 +235,7 @@ class IKJointMap:
     def _start(self, solver: _ArmSolver, first: FloatArray) -> FloatArray:
         """The first frame's start: the mid-range pose, solved onto ``first`` with small steps."""
         q = solver.mid.copy()
-        solved = solver.solve(first[None, :], q, tol_m=self.tolerance_m / 100, damping=0.05, max_iter=2000)
+        solved = solver.solve(first[None, :], q, tol_m=self.solve_tol_m, damping=0.05, max_iter=2000)
         return np.asarray(solved[0], dtype=np.float64)
 
     def solutions(self) -> list[IKSolution]:
