@@ -312,7 +312,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(
             f"IK (SO-101, damped least squares, warm-started): {len(solved)} arm paths, "
             f"{sum(s.joints.shape[0] for s in solved)} frames, max FK residual "
-            f"{max(s.max_residual_m for s in solved) * 1000:.3f} mm; splitting table with IK in "
+            f"{max(s.max_residual_m for s in solved):.1e} m; splitting table with IK in "
             f"{time.perf_counter() - t_ik:.1f} s"
         )
     hour = one_hour_episode()
