@@ -442,11 +442,14 @@ class AggregateConfig:
         grasp_settle_s: how long after a close event the grasp row lasts (the gripper closing on
             the object and settling), seconds.
         min_piece_s: no cut is made that would leave a piece shorter than this, seconds.
+        end_at_own_activity: end an arm's approach/retract/release rows where that arm itself stops moving
+            (the rest of a phase the other arm still moves in becomes idle, or hold while something is held).
     """
 
     split_at_events: bool = True
     grasp_settle_s: float = 0.6
     min_piece_s: float = 0.4
+    end_at_own_activity: bool = True
 
     def __post_init__(self) -> None:
         _check_positive(self, "grasp_settle_s", "min_piece_s")

@@ -140,6 +140,7 @@ def label(
         fps=episode.fps,
         config=cfg.aggregate,
         possession=seg.possession,
+        activity=seg.arm_active,
     )
     labels = Labels(segmentation=seg, reasoning=reasoning, streams=result.streams, report=result.report)
     if on_stage is not None:

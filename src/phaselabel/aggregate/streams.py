@@ -41,7 +41,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
-from phaselabel._shared.arrays import FloatArray
+from phaselabel._shared.arrays import BoolArray, FloatArray
+from phaselabel.aggregate.activity import end_at_own_activity
 from phaselabel.aggregate.lexicon import base_class, canonical_class, normalise_verb
 from phaselabel.aggregate.merge import (
     approach_acquire_to_grasp,
@@ -53,7 +54,7 @@ from phaselabel.aggregate.possession import repair_possession, tag_evidence
 from phaselabel.aggregate.repair import repair_r1, repair_r2, repair_r3, repair_r4
 from phaselabel.aggregate.rows import STREAMS, Stream, StreamRow
 from phaselabel.aggregate.split import split_at_events
-from phaselabel.config import AggregateConfig
+from phaselabel.config import AggregateConfig, frames
 from phaselabel.reason.schema import PhaseAnswer
 from phaselabel.segment.gripper import GripperEvent
 from phaselabel.segment.pipeline import Phase
@@ -286,6 +287,7 @@ def aggregate(
     fps: float,
     config: AggregateConfig | None = None,
     possession: Mapping[str, PossessionTrack] | None = None,
+    activity: Mapping[str, BoolArray] | None = None,
 ) -> Aggregation:
     """Aggregate one episode's answered phases into base, left and right rows (design §4).
 
@@ -298,6 +300,9 @@ def aggregate(
         config: aggregation settings (the gripper-event cut); defaults when None.
         possession: per arm, its possession track (:attr:`~phaselabel.segment.pipeline.Segmentation.possession`);
             an arm without one gets a track rebuilt from ``events``.
+        activity: per arm, (T,) whether it moves by itself
+            (:attr:`~phaselabel.segment.pipeline.Segmentation.arm_active`); its moving rows then end at its
+            own activity edges (:mod:`phaselabel.aggregate.activity`).
 
     Returns:
         The rows of each stream (keys ``base``, ``left``, ``right``) and the counts of unknown verbs
@@ -324,6 +329,13 @@ def aggregate(
             active = [p.arm_state in (stream.upper(), "BOTH") for p in phases]
             raw = split_at_events(raw, times, fps, active=active, config=config, counts=report.rules, track=track)
             rows = aggregate_arm(raw, report.rules, track=track)
+            own = (activity or {}).get(stream)
+            if own is not None and (config or AggregateConfig()).end_at_own_activity:
+                min_frames = frames((config or AggregateConfig()).min_piece_s, fps)
+                rows = end_at_own_activity(
+                    rows, own, track.held_mask(), times, min_frames=min_frames, counts=report.rules
+                )
+                rows = merge_compatible(rows, report.rules)
         check_cover(rows, n)
         streams[stream] = rows
     return Aggregation(streams=streams, report=report)
