@@ -1139,6 +1139,11 @@ def plot_phases(
     return save_figure(build_phases(seg, reference=reference, truth_phases=truth_phases, title=title), path)
 
 
+#: Width one bottom-legend entry takes at most (swatch and a label like "aggregated row"), inches: a row of
+#: the streams legend holds no more entries than fit, so a short episode's narrow figure does not clip it.
+_LEGEND_ENTRY_IN = 0.72
+
+
 def _bottom_legend(fig: Figure, handles: Sequence[Artist], *, ncol: int) -> None:
     """A compact legend under the time axis, filled column by column."""
     fig.legend(
@@ -1581,7 +1586,7 @@ def build_streams(
     handles += _event_handles(event_arms)
     if repaired:
         handles.append(_marker("black", "D", "repaired (R1–R4)"))
-    _bottom_legend(fig, handles, ncol=len(handles))
+    _bottom_legend(fig, handles, ncol=min(len(handles), max(4, int(fig.get_figwidth() / _LEGEND_ENTRY_IN))))
     return _finish(fig, fitter)
 
 

@@ -248,9 +248,13 @@ _EVENT_WORDS = {
 }
 
 
-def _arm_clause(arm: str, evidence: PhaseEvidence, facts: _ArmFacts) -> str:
+def _present(evidence: PhaseEvidence, arm: str) -> bool:
     ev = evidence.arms.get(arm)
-    if ev is None or not ev.present:
+    return ev is not None and ev.present
+
+
+def _arm_clause(arm: str, evidence: PhaseEvidence, facts: _ArmFacts) -> str:
+    if not _present(evidence, arm):
         return f"there is no {arm} arm"
     ans = facts.answer
     words = [_EVENT_WORDS[e.role or e.kind] for e in facts.events]
@@ -263,7 +267,10 @@ def _arm_clause(arm: str, evidence: PhaseEvidence, facts: _ArmFacts) -> str:
 
 
 def _summary(evidence: PhaseEvidence, left: _ArmFacts, right: _ArmFacts, nav_target: str | None) -> str:
-    clauses = [_arm_clause("left", evidence, left), _arm_clause("right", evidence, right)]
+    # arms the robot has come first: a one-armed robot's summary opens with what that arm does (the streams
+    # figure shows a phase's first clause when the whole summary does not fit)
+    arms = sorted((("left", left), ("right", right)), key=lambda a: not _present(evidence, a[0]))
+    clauses = [_arm_clause(arm, evidence, facts) for arm, facts in arms]
     if nav_target is not None:
         clauses.append(f"the base moves ({nav_target})")
     if evidence.torso_moving:
