@@ -4,7 +4,8 @@ Over the synthetic benchmark suite, with the offline kinematic reasoner, prints 
 row-boundary precision/recall/F1 at ±1 s and the time-weighted class accuracy for
 
 - ``raw``: one row per phase, class from the lexicon (what the reasoner said, unmerged);
-- ``SPEC rules``: design §4 merges and repairs only (no gripper-event cut);
+- ``SPEC rules``: design §4 merges and repairs only (no gripper-event cut, no own-activity cut);
+- ``no own-edge cut``: the default without ending rows at each arm's own activity edges;
 - ``aggregated``: the default aggregation (gripper-event cut, then the design §4 rules).
 
 The scores come from :func:`phaselabel.evaluate.suite.score_labels` (each episode labelled by
@@ -43,7 +44,11 @@ LAYOUTS: dict[str, HandModel | dict[str, HandModel] | None] = {
     "Dex3 hands (7 joints)": {"left": DEX3_LEFT_HAND, "right": DEX3_RIGHT_HAND},
     "10-joint hands": DEX10_HAND,
 }
-AGGREGATIONS = {"SPEC rules": AggregateConfig(split_at_events=False), "aggregated": AggregateConfig()}
+AGGREGATIONS = {
+    "SPEC rules": AggregateConfig(split_at_events=False, end_at_own_activity=False),
+    "no own-edge cut": AggregateConfig(end_at_own_activity=False),
+    "aggregated": AggregateConfig(),
+}
 MODES = (RAW, *AGGREGATIONS)
 
 

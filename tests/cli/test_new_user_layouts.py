@@ -58,8 +58,8 @@ def test_label_with_no_profile_or_mapping_gives_the_true_rows(
             ee_acc,
         )
         kinds = [r["kind"] for r in rows]
-        if any(t.label == "grasp" for t in truth[arm]):
-            assert "grasp" in kinds and "release" in kinds, (layout, arm, kinds)
-        assert not any(r["kind"] == "release" for r in rows[: kinds.index("grasp")]) if "grasp" in kinds else True
+        assert any(t.label == "grasp" for t in truth[arm])  # every case's scenario picks something up
+        assert "grasp" in kinds and "release" in kinds, (layout, arm, kinds)
+        assert "release" not in kinds[: kinds.index("grasp")], (layout, arm, kinds)  # nothing released before
     if effector == "hand":
         assert "hand" in err

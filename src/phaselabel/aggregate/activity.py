@@ -8,8 +8,8 @@ end (or, for approach and retract rows, at its start) with no gripper event of t
 still piece becomes ``hold`` while the arm holds something, else ``idle`` (provenance
 ``activity:own-edge``), and the rows are merged again.
 
-Measured on the synthetic suite with the offline reasoner (time-weighted class accuracy per episode, mean
-over arms): handover 0.891 → 0.917, async_bimanual 0.936 → 0.954, every other scenario equal or higher.
+Measured by ``bench/labels.py`` on the synthetic suite with the offline reasoner (rows "no own-edge cut" vs
+"aggregated"): right arm row F1 0.947 → 0.963 and class accuracy 0.968 → 0.975, left accuracy 0.975 → 0.977.
 """
 
 from __future__ import annotations
