@@ -14,9 +14,10 @@ batch workers and the library all run it, and write its :class:`Labels` afterwar
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
+from phaselabel.aggregate.graph import PossessionGraph
 from phaselabel.aggregate.rows import StreamRow
 from phaselabel.aggregate.streams import AggregationReport, AnsweredPhase, aggregate
 from phaselabel.config import LabelConfig
@@ -44,12 +45,15 @@ class Labels:
         reasoning: one answer per phase and how each was obtained (design §3).
         streams: the rows of ``base``, ``left`` and ``right`` (design §4); each list covers ``[0, T)``.
         report: the aggregation's counts of rule applications and unknown verbs.
+        graph: the possession graph across the arms: canonical object names, who holds what when, and the
+            contradictions repaired or flagged (design §4.1).
     """
 
     segmentation: Segmentation
     reasoning: EpisodeReasoning
     streams: Mapping[str, list[StreamRow]]
     report: AggregationReport
+    graph: PossessionGraph = field(default_factory=PossessionGraph)
 
     @property
     def episode_index(self) -> int:
@@ -142,7 +146,9 @@ def label(
         possession=seg.possession,
         activity=seg.arm_active,
     )
-    labels = Labels(segmentation=seg, reasoning=reasoning, streams=result.streams, report=result.report)
+    labels = Labels(
+        segmentation=seg, reasoning=reasoning, streams=result.streams, report=result.report, graph=result.graph
+    )
     if on_stage is not None:
         on_stage("aggregate", sum(labels.rows.values()))
     return labels

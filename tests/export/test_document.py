@@ -17,8 +17,10 @@ from phaselabel.export.streams import read_streams
 READERS: list[tuple[str, Callable[[Path], Any], dict[str, int]]] = [
     ("phases.json", read_phases, {"schema_version": 1}),
     ("reasoning.json", read_reasoning, {"schema_version": 1, "answer_schema_version": 1}),
-    ("streams.json", read_streams, {"schema_version": 1}),
+    ("streams.json", read_streams, {"schema_version": 2}),
 ]
+#: What each reader says it reads.
+READS = {"phases.json": "1", "reasoning.json": "1", "streams.json": "1 and 2"}
 
 
 @pytest.mark.parametrize(("name", "reader", "versions"), READERS)
@@ -39,7 +41,8 @@ def test_other_versions_non_objects_and_broken_json_are_phaselabel_errors(
 ) -> None:
     path = tmp_path / name
     path.write_text(json.dumps({**versions, "schema_version": 99}))
-    with pytest.raises(PhaselabelError, match=r"schema_version 99 is not supported \(this phaselabel reads 1\)"):
+    reads = READS[name]
+    with pytest.raises(PhaselabelError, match=rf"schema_version 99 is not supported \(this phaselabel reads {reads}\)"):
         reader(path)
     path.write_text("[1, 2]")
     with pytest.raises(PhaselabelError, match=rf"{name} must hold a JSON object, got list"):

@@ -90,7 +90,8 @@ def _streams() -> dict[str, list[StreamRow]]:
 
 def test_document_has_the_contract_fields_and_values() -> None:
     doc = streams_document(4, "ep-4", 30.0, 75, _streams(), extra={"backend": "kinematic"})
-    assert doc["schema_version"] == STREAMS_SCHEMA_VERSION == 1
+    assert doc["schema_version"] == STREAMS_SCHEMA_VERSION == 2
+    assert (doc["objects"], doc["holders"], doc["consistency"]) == ([], [], {})
     assert doc["episode_index"] == 4
     assert doc["episode_id"] == "ep-4"
     assert doc["backend"] == "kinematic"
@@ -114,6 +115,12 @@ def test_document_has_the_contract_fields_and_values() -> None:
         "phase_ids": [1, 2],
         "gripper_events": [{"arm": "right", "kind": "close", "frame": 50, "t_s": 1.666667}],
         "provenance": ["llm", "approach+acquire->grasp"],
+        "composition": None,
+        "role": None,
+        "partner": None,
+        "flags": [],
+        "confidence": None,
+        "confidence_reasons": [],
         "extra": {"confidence": 0.9},
     }
     assert "direction" not in right
@@ -282,3 +289,63 @@ def test_labels_write_the_segmentation_possession() -> None:
         UNNAMED_OBJECT,
     )
     assert doc.possession["right"] == [] and doc.possession_sources["right"].sources == "none"
+
+
+def test_a_version_1_file_still_reads_with_the_version_2_defaults(tmp_path: Path) -> None:
+    """A ``streams.json`` written before composition (schema_version 1, no version 2 keys) reads; its rows
+    have no composition, partner or flags and an unknown confidence, the top-level lists are empty."""
+    doc = streams_document(4, "ep-4", 30.0, 75, _streams())
+    v1 = json.loads(json.dumps(doc))
+    v1["schema_version"] = 1
+    for key in ("objects", "holders", "consistency"):
+        del v1[key]
+    for rows in v1["streams"].values():
+        for row in rows:
+            for key in ("composition", "role", "partner", "flags", "confidence", "confidence_reasons"):
+                del row[key]
+    path = tmp_path / "streams.json"
+    path.write_text(json.dumps(v1), encoding="utf-8")
+    read = read_streams(path)
+    assert read.schema_version == 1
+    assert (read.objects, read.holders, read.consistency) == ([], [], {})
+    right = read.streams["right"][0]
+    assert (right.composition, right.role, right.partner, right.flags, right.confidence) == (None, None, None, [], None)
+    rows = rows_from_file(read)
+    assert [(r.kind, r.object, r.partner, r.flags) for r in rows["right"]] == [("grasp", "cup", None, ())]
+
+
+def test_version_2_composition_fields_round_trip(tmp_path: Path) -> None:
+    from phaselabel.aggregate.graph import HolderSpan, ObjectName, PossessionGraph
+
+    streams = _streams()
+    streams["right"] = [
+        replace(
+            streams["right"][0],
+            composition="handover",
+            role="receive",
+            partner=("left", 0),
+            flags=("name-change",),
+            confidence=0.61234,
+            confidence_reasons=("samples:verb 2/3",),
+        )
+    ]
+    graph = PossessionGraph(
+        objects=(ObjectName("cup", ("mug",)),),
+        spans=(HolderSpan("cup", "right", 50, 75, 1.666667, 2.5),),
+        inventory_source="task-text",
+        consistency={"name-change": 1},
+    )
+    path = write_streams(tmp_path / "streams.json", 4, "ep-4", 30.0, 75, streams, graph=graph)
+    raw = json.loads(path.read_text(encoding="utf-8"))
+    assert raw["objects"] == [{"name": "cup", "synonyms": ["mug"]}]
+    assert raw["holders"] == [
+        {"object": "cup", "holder": "right", "start_frame": 50, "end_frame": 75, "start_s": 1.666667, "end_s": 2.5}
+    ]
+    assert (raw["consistency"], raw["inventory_source"]) == ({"name-change": 1}, "task-text")
+    row = raw["streams"]["right"][0]
+    assert row["partner"] == {"stream": "left", "index": 0}
+    assert row["confidence"] == 0.6123
+    back = rows_from_file(read_streams(path))["right"][0]
+    assert (back.composition, back.role, back.partner) == ("handover", "receive", ("left", 0))
+    assert back.flags == ("name-change",)
+    assert (back.confidence, back.confidence_reasons) == (0.6123, ("samples:verb 2/3",))

@@ -62,7 +62,8 @@ RIGHT_LINE = (
     '"object": "tasse «bleue»", "event": "ACQUIRE", "description": "Pick up the \\"cup\\",\\ncarefully.", '
     '"phase_ids": [1, 2], "gripper_events": [{"arm": "right", "kind": "close", "frame": 12, "t_s": 1.2}, '
     '{"arm": "right", "kind": "open", "frame": 20, "t_s": 2.0}], "provenance": ["llm", "R2"], '
-    '"extra": {"lemmas": ["pick up"], "facing_deg": 12.5}, "fps": 10.0}\n'
+    '"composition": null, "role": null, "partner": null, "flags": [], "confidence": null, '
+    '"confidence_reasons": [], "extra": {"lemmas": ["pick up"], "facing_deg": 12.5}, "fps": 10.0}\n'
 )
 
 
@@ -71,7 +72,8 @@ def _base_line(index: int) -> str:
         f'{{"episode_index": {index}, "episode_id": "ep-{index}", "stream": "base", "start_frame": 0, '
         '"end_frame": 10, "start_s": 0.0, "end_s": 1.0, "kind": "navigate", "verb": "drive", "verbs": ["drive"], '
         '"object": null, "event": "OTHERS", "description": "Drive, then stop.", "phase_ids": [0], '
-        '"gripper_events": [], "provenance": ["kinematic"], "direction": "forward", "fps": 10.0}\n'
+        '"gripper_events": [], "provenance": ["kinematic"], "composition": null, "role": null, "partner": null, '
+        '"flags": [], "confidence": null, "confidence_reasons": [], "direction": "forward", "fps": 10.0}\n'
     )
 
 
@@ -121,12 +123,15 @@ def test_write_csv_exact_content(tmp_path: Path) -> None:
     path = write_csv(tmp_path / "rows.csv", table_rows(_episodes()))
     expected = (
         "episode_index,episode_id,stream,start_frame,end_frame,start_s,end_s,kind,verb,verbs,object,event,"
-        "description,direction,phase_ids,gripper_events,provenance,extra,fps\n"
-        '3,ep-3,base,0,10,0.0,1.0,navigate,drive,drive,,OTHERS,"Drive, then stop.",forward,0,,kinematic,,10.0\n'
+        "description,direction,phase_ids,gripper_events,provenance,extra,fps,"
+        "composition,role,partner,flags,confidence,confidence_reasons\n"
+        '3,ep-3,base,0,10,0.0,1.0,navigate,drive,drive,,OTHERS,"Drive, then stop.",forward,0,,kinematic,,10.0,'
+        ",,,,,\n"
         "3,ep-3,right,10,25,1.0,2.5,grasp,pick up,pick up;lift,tasse «bleue»,ACQUIRE,"
         '"Pick up the ""cup"",\ncarefully.",,1;2,right:close@12;right:open@20,llm;R2,'
-        '"{""facing_deg"":12.5,""lemmas"":[""pick up""]}",10.0\n'
-        '7,ep-7,base,0,10,0.0,1.0,navigate,drive,drive,,OTHERS,"Drive, then stop.",forward,0,,kinematic,,10.0\n'
+        '"{""facing_deg"":12.5,""lemmas"":[""pick up""]}",10.0,,,,,,\n'
+        '7,ep-7,base,0,10,0.0,1.0,navigate,drive,drive,,OTHERS,"Drive, then stop.",forward,0,,kinematic,,10.0,'
+        ",,,,,\n"
     )
     assert path.read_bytes() == expected.encode("utf-8")
     assert expected.splitlines()[0].split(",") == list(CSV_COLUMNS)

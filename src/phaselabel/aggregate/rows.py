@@ -7,9 +7,13 @@ from typing import Any, Literal
 
 from phaselabel.segment.gripper import GripperEvent
 
-__all__ = ["ARM_KINDS", "MISSED_GRASP_RULE", "STREAMS", "Stream", "StreamRow"]
+__all__ = ["ARM_KINDS", "MISSED_GRASP_RULE", "STREAMS", "Composition", "Role", "Stream", "StreamRow"]
 
 Stream = Literal["base", "left", "right"]
+#: How an arm row acts with the other arm (design §4.1).
+Composition = Literal["handover", "bimanual"]
+#: An arm's part in a handover.
+Role = Literal["give", "receive"]
 STREAMS: tuple[Stream, Stream, Stream] = ("base", "left", "right")
 #: Canonical classes of an arm row.
 ARM_KINDS = ("approach", "grasp", "hold", "release", "retract", "contact", "tool-use", "idle")
@@ -35,6 +39,13 @@ class StreamRow:
         provenance: how the row came to be: the answers' provenance and every rule that shaped it
             (e.g. ``merge:compatible``, ``approach+acquire->grasp``, ``R2``).
         direction: for base rows, the facing/motion direction (``forward``, ``turn_left``, …).
+        composition: how the row acts with the other arm (design §4.1): ``handover``, ``bimanual`` or None
+            (the arm works alone or in parallel with the other).
+        role: in a handover, ``give`` or ``receive``; else None.
+        partner: the other stream's row the composition pairs this one with, as ``(stream, row index)``.
+        flags: contradictions the consistency check could not repair, left for review (``name-change``, …).
+        confidence: how sure the row is, 0–1 (design §5.1), or None before it is computed.
+        confidence_reasons: what lowered (or set) :attr:`confidence`, short stable strings.
     """
 
     stream: Stream
@@ -52,6 +63,12 @@ class StreamRow:
     provenance: tuple[str, ...] = ()
     direction: str | None = None
     extra: dict[str, Any] = field(default_factory=dict)
+    composition: Composition | None = None
+    role: Role | None = None
+    partner: tuple[Stream, int] | None = None
+    flags: tuple[str, ...] = ()
+    confidence: float | None = None
+    confidence_reasons: tuple[str, ...] = ()
 
     @property
     def verb(self) -> str:

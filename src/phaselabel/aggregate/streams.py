@@ -43,6 +43,7 @@ from numpy.typing import ArrayLike
 
 from phaselabel._shared.arrays import BoolArray, FloatArray
 from phaselabel.aggregate.activity import end_at_own_activity
+from phaselabel.aggregate.graph import PossessionGraph
 from phaselabel.aggregate.lexicon import base_class, canonical_class, normalise_verb
 from phaselabel.aggregate.merge import (
     approach_acquire_to_grasp,
@@ -92,10 +93,11 @@ class AggregationReport:
 
 @dataclass(frozen=True)
 class Aggregation:
-    """Result of :func:`aggregate`: the rows of every stream and the report."""
+    """Result of :func:`aggregate`: the rows of every stream, the report and the possession graph."""
 
     streams: dict[str, list[StreamRow]]
     report: AggregationReport
+    graph: PossessionGraph = field(default_factory=PossessionGraph)
 
 
 def check_cover(rows: Sequence[StreamRow], n_frames: int) -> None:

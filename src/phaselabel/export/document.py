@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from pathlib import Path
 from typing import TypeVar
 
@@ -32,14 +32,17 @@ def validation_problems(exc: ValidationError) -> str:
     )
 
 
-def read_document(path: str | os.PathLike[str], model: type[M], *, what: str, versions: Mapping[str, int]) -> M:
+def read_document(
+    path: str | os.PathLike[str], model: type[M], *, what: str, versions: Mapping[str, int | Collection[int]]
+) -> M:
     """Read and validate one JSON artifact.
 
     Args:
         path: the file.
         model: the artifact's pydantic model.
         what: the artifact's name in messages (``streams.json``).
-        versions: version keys the file must carry with exactly these values (e.g. ``{"schema_version": 1}``).
+        versions: version keys the file must carry with exactly these values (e.g. ``{"schema_version": 1}``), or
+            one of a collection of values (``{"schema_version": (1, 2)}``: a reader that still reads version 1).
 
     Returns:
         The validated document.
@@ -56,7 +59,9 @@ def read_document(path: str | os.PathLike[str], model: type[M], *, what: str, ve
     return parse_document(text, model, where=str(p), what=what, versions=versions)
 
 
-def parse_document(text: str, model: type[M], *, where: str, what: str, versions: Mapping[str, int]) -> M:
+def parse_document(
+    text: str, model: type[M], *, where: str, what: str, versions: Mapping[str, int | Collection[int]]
+) -> M:
     """Parse and validate one JSON artifact's text (read from a file, an fsspec store, …).
 
     Args:
@@ -64,7 +69,7 @@ def parse_document(text: str, model: type[M], *, where: str, what: str, versions
         model: the artifact's pydantic model.
         where: the file or URL, for messages.
         what: the artifact's name in messages (``streams.json``).
-        versions: version keys the document must carry with exactly these values.
+        versions: version keys the document must carry with exactly these values (or one of a collection).
 
     Returns:
         The validated document.
@@ -80,8 +85,10 @@ def parse_document(text: str, model: type[M], *, where: str, what: str, versions
         raise PhaselabelError(f"{where}: {what} must hold a JSON object, got {type(raw).__name__}")
     for key, expected in versions.items():
         found = raw.get(key)
-        if found != expected:
-            raise PhaselabelError(f"{where}: {key} {found!r} is not supported (this phaselabel reads {expected})")
+        allowed = (expected,) if isinstance(expected, int) else tuple(expected)
+        if isinstance(found, bool) or found not in allowed:
+            reads = " and ".join(str(v) for v in allowed)
+            raise PhaselabelError(f"{where}: {key} {found!r} is not supported (this phaselabel reads {reads})")
     try:
         return model.model_validate(raw)
     except ValidationError as exc:

@@ -109,6 +109,7 @@ def _streams_doc(labels: Labels, aggregate_config: AggregateConfig | None) -> di
         labels.streams,
         extra=extra,
         possession=labels.segmentation.possession,
+        graph=labels.graph,
     )
 
 

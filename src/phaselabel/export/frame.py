@@ -23,7 +23,8 @@ __all__ = ["FRAME_DTYPES", "read_labels"]
 #: The columns of :func:`read_labels` and their dtypes, in order; columns a row has beyond these follow them
 #: (``object``). ``category`` columns list the design's values first, then any other value found.
 #: ``string`` columns hold ``<NA>`` where a row has no value; list columns hold Python lists
-#: (``verbs``, ``phase_ids``, ``provenance`` of str/int, ``gripper_events`` of dicts), ``extra`` a dict or None.
+#: (``verbs``, ``phase_ids``, ``provenance``, ``flags``, ``confidence_reasons`` of str/int, ``gripper_events`` of
+#: dicts), ``extra`` and ``partner`` a dict or None; ``confidence`` is NaN where unknown.
 FRAME_DTYPES: dict[str, str] = {
     "dataset": "category",
     "episode_index": "Int64",
@@ -46,12 +47,20 @@ FRAME_DTYPES: dict[str, str] = {
     "gripper_events": "object",
     "provenance": "object",
     "extra": "object",
+    "composition": "category",
+    "role": "category",
+    "partner": "object",
+    "flags": "object",
+    "confidence": "float64",
+    "confidence_reasons": "object",
 }
 
 _FIRST_CATEGORIES: dict[str, Sequence[str]] = {
     "stream": STREAMS,
     "kind": tuple(dict.fromkeys((*ARM_KINDS, *BASE_KINDS))),
     "event": EVENTS,
+    "composition": ("handover", "bimanual"),
+    "role": ("give", "receive"),
 }
 
 

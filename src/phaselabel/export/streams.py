@@ -1,4 +1,14 @@
-"""``streams.json`` (design §7): the schema of the labelled streams, its writer and a validating reader."""
+"""``streams.json`` (design §7): the schema of the labelled streams, its writer and a validating reader.
+
+Version 2 (this writer) adds, per row, ``composition`` (``handover``/``bimanual``/null), ``role``
+(``give``/``receive``/null), ``partner`` (``{"stream", "index"}`` of the other arm's row, or null), ``flags``
+(contradictions left for review), ``confidence`` and ``confidence_reasons``; and at the top level
+``objects`` (the episode's canonical object names with their synonyms), ``holders`` (the possession graph:
+who holds which object when) and ``consistency`` (contradictions repaired or flagged, by rule). Arm rows'
+``description`` is one sentence about that arm alone. Version 1 files are still read: their rows get
+the version 2 defaults (no composition, no partner, no flags, confidence unknown) and the top-level
+lists are empty.
+"""
 
 from __future__ import annotations
 
@@ -11,6 +21,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from phaselabel._shared.atomic import atomic_write_json
 from phaselabel._version import __version__
+from phaselabel.aggregate.graph import PossessionGraph
 from phaselabel.aggregate.rows import STREAMS, StreamRow
 from phaselabel.export.document import read_document
 from phaselabel.export.phases import EventRecord, HoldRecord, PossessionSourceRecord, hold_records, possession_sources
@@ -18,7 +29,11 @@ from phaselabel.reason.schema import UNNAMED_OBJECT
 from phaselabel.segment.possession import Hold, PossessionTrack
 
 __all__ = [
+    "STREAMS_READABLE_VERSIONS",
     "STREAMS_SCHEMA_VERSION",
+    "HolderRecord",
+    "ObjectRecord",
+    "PartnerRecord",
     "RowRecord",
     "StreamsFile",
     "held_object",
@@ -30,7 +45,34 @@ __all__ = [
 ]
 
 #: Version of the ``streams.json`` layout; bump it (and keep a reader) when a field is renamed or removed.
-STREAMS_SCHEMA_VERSION = 1
+STREAMS_SCHEMA_VERSION = 2
+#: Every version :func:`read_streams` reads.
+STREAMS_READABLE_VERSIONS = (1, 2)
+
+
+class PartnerRecord(BaseModel):
+    """The other arm's row a composed row pairs with: its stream and its index in that stream."""
+
+    stream: Literal["left", "right"]
+    index: int = Field(ge=0)
+
+
+class ObjectRecord(BaseModel):
+    """One object of the episode: its canonical name and the other names it went by."""
+
+    name: str
+    synonyms: list[str] = Field(default_factory=list)
+
+
+class HolderRecord(BaseModel):
+    """One interval of the possession graph: ``holder`` (``left``, ``right`` or ``both``) holds ``object``."""
+
+    object: str | None
+    holder: Literal["left", "right", "both"]
+    start_frame: int = Field(ge=0)
+    end_frame: int = Field(ge=1)
+    start_s: float
+    end_s: float
 
 
 class RowRecord(BaseModel):
@@ -49,6 +91,12 @@ class RowRecord(BaseModel):
     phase_ids: list[int]
     gripper_events: list[EventRecord]
     provenance: list[str]
+    composition: Literal["handover", "bimanual"] | None = None
+    role: Literal["give", "receive"] | None = None
+    partner: PartnerRecord | None = None
+    flags: list[str] = Field(default_factory=list)
+    confidence: float | None = Field(default=None, ge=0.0, le=1.0)
+    confidence_reasons: list[str] = Field(default_factory=list)
 
 
 class StreamsFile(BaseModel):
@@ -60,9 +108,12 @@ class StreamsFile(BaseModel):
     """
 
     model_config = ConfigDict(extra="allow")
-    schema_version: Literal[1]
+    schema_version: Literal[1, 2]
     episode_index: int
     streams: dict[str, list[RowRecord]]
+    objects: list[ObjectRecord] = Field(default_factory=list, description="canonical object names (version 2)")
+    holders: list[HolderRecord] = Field(default_factory=list, description="the possession graph (version 2)")
+    consistency: dict[str, int] = Field(default_factory=dict, description="contradictions by rule (version 2)")
     possession: dict[str, list[HoldRecord]] = Field(default_factory=dict)
     possession_sources: dict[str, PossessionSourceRecord] = Field(default_factory=dict)
     fallback_phases: list[int] = Field(
@@ -102,6 +153,12 @@ def row_dict(row: StreamRow) -> dict[str, Any]:
         "phase_ids": list(row.phase_ids),
         "gripper_events": [e.to_dict() for e in row.gripper_events],
         "provenance": list(row.provenance),
+        "composition": row.composition,
+        "role": row.role,
+        "partner": None if row.partner is None else {"stream": row.partner[0], "index": row.partner[1]},
+        "flags": list(row.flags),
+        "confidence": None if row.confidence is None else round(row.confidence, 4),
+        "confidence_reasons": list(row.confidence_reasons),
     }
     if row.stream == "base":
         out["direction"] = row.direction
@@ -135,6 +192,7 @@ def streams_document(
     *,
     extra: Mapping[str, object] | None = None,
     possession: Mapping[str, PossessionTrack] | None = None,
+    graph: PossessionGraph | None = None,
 ) -> dict[str, object]:
     """The JSON document for one labelled episode (design §7 keys plus provenance).
 
@@ -148,6 +206,8 @@ def streams_document(
         extra: further top-level fields (they may not replace the contract keys).
         possession: per arm, its possession track; written as ``possession`` (the holds, each with its
             evidence and :func:`held_object`) and ``possession_sources``.
+        graph: the episode's possession graph (design §4.1); written as ``objects``, ``holders`` and
+            ``consistency`` (empty lists without one).
 
     Returns:
         The document, ready for :func:`json.dumps`.
@@ -170,8 +230,13 @@ def streams_document(
         "fps": fps,
         "n_frames": n_frames,
         "streams": out_streams,
+        "objects": [] if graph is None else [o.to_dict() for o in graph.objects],
+        "holders": [] if graph is None else [h.to_dict() for h in graph.spans],
+        "consistency": {} if graph is None else dict(sorted(graph.consistency.items())),
         "generator": f"phaselabel {__version__}",
     }
+    if graph is not None:
+        doc["inventory_source"] = graph.inventory_source
     if possession is not None:
         doc["possession"] = {
             arm: hold_records(track, [held_object(h, streams.get(arm, ())) for h in track.holds])
@@ -179,7 +244,8 @@ def streams_document(
         }
         doc["possession_sources"] = possession_sources(possession)
     if extra:
-        clash = sorted({"schema_version", "episode_index", "streams", "possession", "possession_sources"} & set(extra))
+        reserved = {"schema_version", "episode_index", "streams", "possession", "possession_sources"}
+        clash = sorted((reserved | {"objects", "holders", "consistency"}) & set(extra))
         if clash:
             raise ValueError(f"extra may not replace {', '.join(clash)}")
         doc.update(extra)
@@ -196,14 +262,19 @@ def write_streams(
     *,
     extra: Mapping[str, object] | None = None,
     possession: Mapping[str, PossessionTrack] | None = None,
+    graph: PossessionGraph | None = None,
 ) -> Path:
     """Write ``streams.json`` atomically (see :func:`streams_document`) and return its path."""
-    doc = streams_document(episode_index, episode_id, fps, n_frames, streams, extra=extra, possession=possession)
+    doc = streams_document(
+        episode_index, episode_id, fps, n_frames, streams, extra=extra, possession=possession, graph=graph
+    )
     return atomic_write_json(path, doc)
 
 
 def read_streams(path: str | os.PathLike[str]) -> StreamsFile:
-    """Read and validate a ``streams.json``.
+    """Read and validate a ``streams.json`` of any readable version (:data:`STREAMS_READABLE_VERSIONS`).
+
+    A version 1 file reads as it was written; the version 2 fields take their defaults.
 
     Args:
         path: the file.
@@ -215,7 +286,7 @@ def read_streams(path: str | os.PathLike[str]) -> StreamsFile:
         PhaselabelError: the file cannot be read, is not valid JSON, has an unknown schema version or misses fields;
             the message names the file.
     """
-    return read_document(path, StreamsFile, what="streams.json", versions={"schema_version": STREAMS_SCHEMA_VERSION})
+    return read_document(path, StreamsFile, what="streams.json", versions={"schema_version": STREAMS_READABLE_VERSIONS})
 
 
 def rows_from_file(doc: StreamsFile) -> dict[str, list[StreamRow]]:
@@ -247,6 +318,12 @@ def rows_from_file(doc: StreamsFile) -> dict[str, list[StreamRow]]:
                     ),
                     provenance=tuple(r.provenance),
                     direction=extra.get("direction") if isinstance(extra.get("direction"), str) else None,
+                    composition=r.composition,
+                    role=r.role,
+                    partner=None if r.partner is None else (r.partner.stream, r.partner.index),
+                    flags=tuple(r.flags),
+                    confidence=r.confidence,
+                    confidence_reasons=tuple(r.confidence_reasons),
                 )
             )
         out[stream] = rows

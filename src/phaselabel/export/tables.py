@@ -37,6 +37,12 @@ CSV_COLUMNS: tuple[str, ...] = (
     "provenance",
     "extra",
     "fps",
+    "composition",
+    "role",
+    "partner",
+    "flags",
+    "confidence",
+    "confidence_reasons",
 )
 
 #: Keys that identify a row's episode and stream; they come first in every table line.
@@ -112,12 +118,14 @@ def append_jsonl(path: str | os.PathLike[str], episodes: Iterable[Episode]) -> P
 
 
 def csv_cell(column: str, value: Any) -> str:
-    """One CSV cell: empty for None, gripper events as ``arm:kind@frame;…``, lists joined, mappings (``extra``) as
-    compact JSON, the rest as text."""
+    """One CSV cell: empty for None, gripper events as ``arm:kind@frame;…``, a partner as ``stream:index``, lists
+    joined, mappings (``extra``) as compact JSON, the rest as text."""
     if value is None:
         return ""
     if column == "gripper_events":
         return ";".join(f"{e['arm']}:{e['kind']}@{e['frame']}" for e in value)
+    if column == "partner" and isinstance(value, Mapping):
+        return f"{value['stream']}:{value['index']}"
     if isinstance(value, Mapping):
         return json.dumps(value, ensure_ascii=False, sort_keys=True, separators=(",", ":"))
     if isinstance(value, list | tuple):
