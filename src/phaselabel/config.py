@@ -384,6 +384,12 @@ class ReasonConfig:
         price_out_per_mtok: price of a million output tokens.
         evidence: how the kinematic evidence of each phase is read from the signals.
         kinematic: thresholds of the offline kinematic reasoner (also the fallback answer).
+        samples: answers asked per phase (K >= 1). With K > 1 each phase is asked K times at
+            ``sample_temperature`` (sample k sends seed ``seed + k`` and has its own cache entry) and the
+            answers are majority-voted per field (:mod:`phaselabel.reason.vote`); the shares feed the row
+            confidence (design §5.1). The offline kinematic reasoner is deterministic and answers once.
+        sample_temperature: sampling temperature of each of K > 1 samples (> 0); with K = 1, ``temperature``
+            applies.
     """
 
     temperature: float = 0.0
@@ -400,8 +406,18 @@ class ReasonConfig:
     price_out_per_mtok: float = 0.0
     evidence: EvidenceConfig = field(default_factory=EvidenceConfig)
     kinematic: KinematicReasonerConfig = field(default_factory=KinematicReasonerConfig)
+    samples: int = 1
+    sample_temperature: float = 0.7
+
+    @property
+    def answer_temperature(self) -> float:
+        """The temperature sent with every answer: ``temperature`` for one sample, ``sample_temperature`` for K > 1."""
+        return self.temperature if self.samples == 1 else self.sample_temperature
 
     def __post_init__(self) -> None:
+        if isinstance(self.samples, bool) or not isinstance(self.samples, int) or self.samples < 1:
+            raise ConfigError(f"ReasonConfig.samples must be an integer >= 1, got {self.samples!r}")
+        _check_positive(self, "sample_temperature")
         _check_positive(
             self,
             "temperature",

@@ -22,6 +22,7 @@ from phaselabel.cli.common import (
     reason_config,
     segment_config,
 )
+from phaselabel.cli.reason import add_samples_args, with_samples
 from phaselabel.datasets.base import EpisodeSource
 from phaselabel.datasets.lerobot import LeRobotDataset
 from phaselabel.errors import ConfigError
@@ -57,6 +58,7 @@ def register(sub: Subparsers) -> None:
 
 def _add_label_args(p: argparse.ArgumentParser) -> None:
     add_reason_args(p)
+    add_samples_args(p)
     p.add_argument(
         "more_datasets",
         nargs="*",
@@ -159,8 +161,8 @@ def _check_write_back(args: argparse.Namespace, source: EpisodeSource | None) ->
 
 def label(args: argparse.Namespace) -> int:
     """Label the selected episodes of every named dataset; exit code 1 when an episode failed."""
-    config = reason_config(args)
     spec = backend_spec(args)
+    config = with_samples(reason_config(args), args, spec)
     backend = checked_backend(spec, config, preflight=False)  # the server is asked once the flags are checked
     executor = make_executor(args.executor, workers=args.workers, address=args.address)
     out: str = args.out

@@ -4,16 +4,56 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import replace
 from typing import TYPE_CHECKING
 
+from phaselabel.batch.tasks import BackendSpec
 from phaselabel.cli.common import ReasonSession, add_reason_args, frames_config, reason_totals, segment_config
+from phaselabel.config import ReasonConfig
 from phaselabel.layout import episode_dir, reason_summary_file_name, reasoning_file_name
 from phaselabel.run import reason_dataset
 
 if TYPE_CHECKING:
     from phaselabel.cli.common import Subparsers
 
-__all__ = ["reason", "register"]
+__all__ = ["add_samples_args", "reason", "register", "with_samples"]
+
+
+def add_samples_args(p: argparse.ArgumentParser) -> None:
+    """``--samples K`` and ``--sample-temperature T`` (read by :func:`with_samples`)."""
+    p.add_argument(
+        "--samples",
+        type=int,
+        default=None,
+        metavar="K",
+        help="answers asked per phase (default 1); K > 1 samples each phase K times at --sample-temperature and "
+        "majority-votes every field (the shares set the rows' confidence); each sample is cached on its own. "
+        "The offline kinematic reasoner is deterministic and answers once",
+    )
+    p.add_argument(
+        "--sample-temperature",
+        type=float,
+        default=None,
+        metavar="T",
+        help="temperature of each of K > 1 samples (default 0.7; with one answer --temperature applies)",
+    )
+
+
+def with_samples(config: ReasonConfig, args: argparse.Namespace, spec: BackendSpec) -> ReasonConfig:
+    """``config`` with ``--samples`` and ``--sample-temperature`` applied; a note on stderr when the offline
+    reasoner is asked for samples it will not take."""
+    out = replace(
+        config,
+        samples=config.samples if args.samples is None else args.samples,
+        sample_temperature=config.sample_temperature if args.sample_temperature is None else args.sample_temperature,
+    )
+    if out.samples > 1 and not spec.visual:
+        print(
+            f"note: --samples {out.samples} applies to a model backend; the offline kinematic reasoner is "
+            "deterministic and answers each phase once",
+            file=sys.stderr,
+        )
+    return out
 
 
 def register(sub: Subparsers) -> None:
@@ -25,13 +65,14 @@ def register(sub: Subparsers) -> None:
         "offline kinematic reasoner (design §3); writes DIR/episode_XXXXXX/reasoning.json next to phases.json.",
     )
     add_reason_args(rea, repeat=True)
+    add_samples_args(rea)
     rea.set_defaults(func=reason)
 
 
 def reason(args: argparse.Namespace) -> int:
     """Reason the selected episodes into ``--out``; exit code 1 when an episode failed."""
     run = ReasonSession(args)
-    config, out = run.config, run.out
+    config, out = with_samples(run.config, args, run.spec), run.out
     try:
         summary = reason_dataset(
             run.source,

@@ -7,6 +7,11 @@
   asked again with its validation error, and a phase that still fails gets the kinematic answer
   (provenance ``vl_failed``) while the run goes on. Only valid answers are cached, so an interrupted
   episode resumes without repeating a paid call.
+* With ``ReasonConfig.samples`` K > 1 a visual backend is asked each phase K times (sample k: its own
+  cache entry, seed ``seed + k``, temperature ``sample_temperature``) and the valid answers are
+  majority-voted per field (:func:`phaselabel.reason.vote.vote`); the next phase's prompt carries the voted
+  answer, and the record keeps the samples and the per-field shares. A phase falls back only when every
+  sample failed. The offline kinematic reasoner is deterministic and answers once whatever K.
 
 Whole datasets are reasoned by the batch runner's ``reason`` stage (:func:`phaselabel.run.reason_dataset`),
 which writes the files; nothing here touches the disk.
@@ -34,6 +39,7 @@ from phaselabel.reason.limits import RequestLimiter
 from phaselabel.reason.prompt import build_request
 from phaselabel.reason.retry import call_with_retries
 from phaselabel.reason.schema import AnswerError, PhaseAnswer, parse_answer
+from phaselabel.reason.vote import Vote, vote
 from phaselabel.segment.pipeline import Segmentation
 
 __all__ = [
@@ -42,6 +48,7 @@ __all__ = [
     "EpisodeReasoning",
     "PhaseReasoning",
     "ReasonTotals",
+    "SampleRecord",
     "reason_episode",
 ]
 
@@ -86,6 +93,44 @@ class CallRecord:
 
 
 @dataclass(frozen=True, kw_only=True)
+class SampleRecord:
+    """One of the K sampled answers of a phase (``ReasonConfig.samples`` > 1).
+
+    Attributes:
+        sample: the sample index k (0 … K - 1).
+        answer: the valid answer, or None when this sample failed.
+        provenance: ``("vl",)``, ``("vl", "reasked")``, ``("vl", "cached")``, or ``("vl_failed",)``.
+        cached: the answer came from the response cache.
+        request_hash: this sample's cache key.
+        fallback: why the sample failed (one of :data:`FALLBACK_REASONS`), None when it has an answer.
+        error: the last error of a failed sample.
+        calls: its backend calls.
+    """
+
+    sample: int
+    answer: PhaseAnswer | None
+    provenance: tuple[str, ...]
+    cached: bool = False
+    request_hash: str = ""
+    fallback: Fallback | None = None
+    error: str | None = None
+    calls: tuple[CallRecord, ...] = ()
+
+    def to_dict(self) -> dict[str, object]:
+        """JSON-ready dict (an entry of a phase's ``samples[]`` in ``reasoning.json``)."""
+        return {
+            "sample": self.sample,
+            "answer": None if self.answer is None else self.answer.model_dump(mode="json"),
+            "provenance": list(self.provenance),
+            "cached": self.cached,
+            "request_hash": self.request_hash,
+            "fallback": self.fallback,
+            "error": self.error,
+            "attempts": len(self.calls),
+        }
+
+
+@dataclass(frozen=True, kw_only=True)
 class PhaseReasoning:
     """One phase's final answer and how it was obtained.
 
@@ -110,7 +155,9 @@ class PhaseReasoning:
         image_bytes: JPEG bytes of the images sent (per call).
         fallback: why the kinematic answer replaced the model's (one of :data:`FALLBACK_REASONS`).
         error: the last error when the phase fell back.
-        calls: every backend call.
+        calls: every backend call (of every sample, in sample order).
+        samples: with ``ReasonConfig.samples`` K > 1, the K sampled answers (empty for one answer).
+        vote: with K > 1, the voted answer's per-field agreement (None otherwise, and when every sample failed).
     """
 
     index: int
@@ -133,10 +180,12 @@ class PhaseReasoning:
     fallback: Fallback | None = None
     error: str | None = None
     calls: tuple[CallRecord, ...] = ()
+    samples: tuple[SampleRecord, ...] = ()
+    vote: Vote | None = None
 
     def to_dict(self) -> dict[str, object]:
-        """JSON-ready dict (the ``phases[]`` entry of ``reasoning.json``)."""
-        return {
+        """JSON-ready dict (the ``phases[]`` entry of ``reasoning.json``; ``samples`` and ``votes`` only for K > 1)."""
+        out: dict[str, object] = {
             "index": self.index,
             "start_frame": self.start_frame,
             "end_frame": self.end_frame,
@@ -158,6 +207,10 @@ class PhaseReasoning:
             "error": self.error,
             "calls": [c.to_dict() for c in self.calls],
         }
+        if self.samples:
+            out["samples"] = [s.to_dict() for s in self.samples]
+            out["votes"] = None if self.vote is None else self.vote.to_dict()
+        return out
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -307,6 +360,69 @@ def _offline_phase(episode: Episode, evidence: PhaseEvidence, backend: Backend, 
     return PhaseReasoning(**_phase_fields(evidence), answer=answer, provenance=(backend.name,), visual=False)
 
 
+def _ask_sample(
+    episode: Episode,
+    request: PhaseRequest,
+    backend: Backend,
+    params: dict[str, Any],
+    *,
+    config: ReasonConfig,
+    cache: ResponseCache | None,
+    limiter: RequestLimiter,
+) -> SampleRecord:
+    """One answer to ``request``: from the cache, or asked (retries, re-asks); only valid answers are stored."""
+    key = request.cache_key(backend.name, backend.model, params)
+    where = f"episode {episode.episode_id} phase {request.phase_index}" + (
+        f" sample {request.sample}" if request.sample else ""
+    )
+    if cache is not None:
+        hit = cache.get(key)
+        if hit is not None:
+            try:
+                answer = parse_answer(hit.text, episode.objects)
+            except AnswerError as exc:
+                log.warning("%s: cached reply is invalid now (%s)", where, exc)
+            else:
+                return SampleRecord(
+                    sample=request.sample, answer=answer, provenance=("vl", "cached"), cached=True, request_hash=key
+                )
+    calls = _CallLog(backend, request, limiter)
+    feedback: str | None = None
+    fallback: Fallback = "invalid_answer"
+    error = ""
+    for ask in range(config.reask_on_invalid + 1):
+        try:
+            reply = call_with_retries(partial(calls.call, ask, feedback), config=config)
+        except BackendError as exc:
+            fallback, error = ("retries_exhausted" if exc.retryable else "backend_error"), str(exc)
+            break
+        try:
+            answer = parse_answer(reply.text, episode.objects)
+        except AnswerError as exc:
+            calls.mark_invalid(str(exc))
+            feedback = error = str(exc)
+            log.info("%s: invalid answer (%s)", where, exc)
+            continue
+        if cache is not None:
+            cache.put(key, reply)
+        return SampleRecord(
+            sample=request.sample,
+            answer=answer,
+            provenance=("vl", "reasked") if ask else ("vl",),
+            request_hash=key,
+            calls=tuple(calls.calls),
+        )
+    return SampleRecord(
+        sample=request.sample,
+        answer=None,
+        provenance=("vl_failed",),
+        request_hash=key,
+        fallback=fallback,
+        error=error,
+        calls=tuple(calls.calls),
+    )
+
+
 def _reason_phase(
     episode: Episode,
     evidence: PhaseEvidence,
@@ -336,58 +452,75 @@ def _reason_phase(
     images = tuple(jpeg for _, jpeg in shots)
     times = tuple(t for t, _ in shots)
     request = build_request(episode, evidence, images=images, image_times_s=times, repeat=repeat)
-    key = request.cache_key(backend.name, backend.model, params)
-    shown: dict[str, Any] = {"request_hash": key, "image_times_s": times, "image_bytes": sum(len(b) for b in images)}
-    if cache is not None:
-        hit = cache.get(key)
-        if hit is not None:
-            try:
-                answer = parse_answer(hit.text, episode.objects)
-            except AnswerError as exc:
-                log.warning(
-                    "episode %s phase %d: cached reply is invalid now (%s)", episode.episode_id, phase.index, exc
-                )
-            else:
-                return PhaseReasoning(
-                    **fields, **shown, answer=answer, provenance=("vl", "cached"), visual=True, cached=True
-                )
-    calls = _CallLog(backend, request, limiter)
-    feedback: str | None = None
-    fallback: Fallback = "invalid_answer"
-    error = ""
-    for ask in range(config.reask_on_invalid + 1):
-        try:
-            reply = call_with_retries(partial(calls.call, ask, feedback), config=config)
-        except BackendError as exc:
-            fallback, error = ("retries_exhausted" if exc.retryable else "backend_error"), str(exc)
-            break
-        try:
-            answer = parse_answer(reply.text, episode.objects)
-        except AnswerError as exc:
-            calls.mark_invalid(str(exc))
-            feedback = error = str(exc)
-            log.info("episode %s phase %d: invalid answer (%s)", episode.episode_id, phase.index, exc)
-            continue
-        if cache is not None:
-            cache.put(key, reply)
+    # the K samples share the pictures and the prompt (it carries the previous phase's voted answer)
+    samples = [
+        _ask_sample(
+            episode,
+            request if k == 0 else replace(request, sample=k),
+            backend,
+            params,
+            config=config,
+            cache=cache,
+            limiter=limiter,
+        )
+        for k in range(config.samples)
+    ]
+    calls = [c for s in samples for c in s.calls]
+    shown: dict[str, Any] = {
+        "request_hash": samples[0].request_hash,
+        "image_times_s": times,
+        "image_bytes": sum(len(b) for b in images),
+    }
+    if config.samples > 1:
+        shown["samples"] = tuple(samples)
+    valid = [s for s in samples if s.answer is not None]
+    for failed in (s for s in samples if s.answer is None and valid):
+        log.warning(
+            "episode %s phase %d sample %d: %s (%s); voting over the other samples",
+            episode.episode_id,
+            phase.index,
+            failed.sample,
+            failed.fallback,
+            failed.error,
+        )
+    if not valid:
+        last = samples[-1]
+        assert last.fallback is not None
+        log.warning(
+            "episode %s phase %d: %s (%s); kinematic answer", episode.episode_id, phase.index, last.fallback, last.error
+        )
         return _with_calls(
             PhaseReasoning(
-                **fields, **shown, answer=answer, provenance=("vl", "reasked") if ask else ("vl",), visual=True
+                **fields,
+                **shown,
+                answer=kinematic_answer(evidence, config=config.kinematic),
+                provenance=("vl_failed", "kinematic"),
+                visual=False,
+                fallback=last.fallback,
+                error=last.error,
             ),
-            calls.calls,
+            calls,
         )
-    log.warning("episode %s phase %d: %s (%s); kinematic answer", episode.episode_id, phase.index, fallback, error)
+    cached = all(s.cached for s in samples)
+    if cached:
+        provenance: tuple[str, ...] = ("vl", "cached")
+    elif any("reasked" in s.provenance for s in valid):
+        provenance = ("vl", "reasked")
+    else:
+        provenance = ("vl",)
+    if config.samples == 1:
+        answer = valid[0].answer
+        assert answer is not None
+        return _with_calls(
+            PhaseReasoning(**fields, **shown, answer=answer, provenance=provenance, visual=True, cached=cached),
+            calls,
+        )
+    voted = vote([s.answer for s in valid if s.answer is not None], of=config.samples)
     return _with_calls(
         PhaseReasoning(
-            **fields,
-            **shown,
-            answer=kinematic_answer(evidence, config=config.kinematic),
-            provenance=("vl_failed", "kinematic"),
-            visual=False,
-            fallback=fallback,
-            error=error,
+            **fields, **shown, answer=voted.answer, provenance=provenance, visual=True, cached=cached, vote=voted
         ),
-        calls.calls,
+        calls,
     )
 
 
@@ -427,7 +560,8 @@ def reason_episode(
         limiter: the in-flight and rate limits shared with other episodes; None: a limiter of this
             episode's own from ``config`` (made only when the backend is visual).
         repeat: the repeat index sent with every request (stability runs use 1, 2, …; it is part of
-            the cache key, so a new index asks again by design).
+            the cache key, so a new index asks again by design). ``config.samples`` K > 1 asks each phase
+            K times within each repeat (sample indices are cache-key parts of their own).
         on_phase: told each phase's record as soon as it is final (an exception from it stops the
             episode; the answers so far stay cached).
 

@@ -48,6 +48,8 @@ class PhaseRequest:
         schema: the JSON schema of the answer (objects limited to the inventory).
         evidence: the kinematic facts (used by the offline reasoner and as the fallback).
         repeat: repeat index: 0 normally; stability runs ask the same request again with 1, 2, …
+        sample: sample index k of ``ReasonConfig.samples`` K answers per phase (0, 1, …, K - 1); a backend
+            that samples sends seed ``seed + k``, so the K answers differ.
     """
 
     episode_id: str
@@ -61,11 +63,18 @@ class PhaseRequest:
     schema: dict[str, Any]
     evidence: PhaseEvidence
     repeat: int = 0
+    sample: int = 0
 
     def cache_key(self, backend: str, model: str, params: dict[str, Any]) -> str:
-        """SHA-256 of everything that determines the answer: backend, model, prompts, images, parameters, repeat."""
+        """SHA-256 of everything that determines the answer: backend, model, prompts, images, parameters, repeat
+        and sample index.
+
+        Sample 0 hashes exactly as before samples existed (the cache entries of one-answer runs stay valid);
+        sample k > 0 adds ``sample=k``, a part no repeat index can spell, so sample k of repeat r and sample
+        0 of repeat k never share a key.
+        """
         h = hashlib.sha256()
-        for part in (
+        parts = [
             backend,
             model,
             self.system,
@@ -73,7 +82,10 @@ class PhaseRequest:
             json.dumps(params, sort_keys=True),
             json.dumps(self.schema, sort_keys=True),
             str(self.repeat),
-        ):
+        ]
+        if self.sample:
+            parts.append(f"sample={self.sample}")
+        for part in parts:
             h.update(part.encode("utf-8"))
             h.update(b"\x00")
         for image in self.images:

@@ -184,9 +184,13 @@ class OpenAICompatBackend:
 
     # ------------------------------------------------------------------ Backend protocol
     def generation_params(self) -> dict[str, Any]:
-        """Temperature, seed, max_tokens and the configured structured mode (part of the cache key)."""
+        """Temperature, seed, max_tokens and the configured structured mode (part of the cache key).
+
+        The temperature is ``config.answer_temperature`` (``sample_temperature`` when K > 1 samples are
+        asked); the seed is the base seed (sample k sends ``seed + k``, and its cache key holds k).
+        """
         return {
-            "temperature": self.config.temperature,
+            "temperature": self.config.answer_temperature,
             "seed": self.config.seed,
             "max_tokens": self.config.max_tokens,
             "structured": self.structured,
@@ -356,11 +360,11 @@ class OpenAICompatBackend:
         kwargs: dict[str, Any] = {
             "model": self.model,
             "messages": self._messages(request, feedback, mode),
-            "temperature": self.config.temperature,
+            "temperature": self.config.answer_temperature,
             "max_tokens": self.config.max_tokens,
         }
         if self.config.seed is not None:
-            kwargs["seed"] = self.config.seed
+            kwargs["seed"] = self.config.seed + request.sample
         if mode == "json_schema":
             kwargs["response_format"] = {
                 "type": "json_schema",
