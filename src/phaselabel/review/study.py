@@ -1,10 +1,20 @@
-"""Review study set-up and storage: clips cut from labelled episodes, reviewers, assignments and answers.
+"""Review study set-up and storage: clips cut from labelled episodes, reviewers, assignments, answers and
+corrections.
 
 A *clip* is a time window of one labelled episode, cut at row boundaries where possible
 (:func:`clip_windows`). A *study* lives in one SQLite file (:mod:`phaselabel.review.schema`): the clips,
-the reviewers with their profile and shuffle seed, which clips each reviewer sees in which order, and
-one answer per (reviewer, clip, question). :class:`Study` is the only writer; every method is safe to
-call from several threads.
+the reviewers with their profile and shuffle seed, which clips each reviewer sees in which order, one
+answer per (reviewer, clip, question) and the append-only log of row corrections
+(:mod:`phaselabel.review.corrections`). :class:`Study` is the only writer; every method is safe to call
+from several threads.
+
+Disagreements: after every correction, the corrected rows of the corrected stream are compared, clip by
+clip of the episode, with those of every other reviewer who changed that stream of the episode
+(:func:`~phaselabel.review.corrections.disagreement`, tolerance :attr:`StudyConfig.conflict_tolerance_s`).
+The first disagreement on a (clip, stream) is recorded in ``conflicts`` and the clip handed to a third
+reviewer who has not seen it (no answer and no correction on it): one already assigned the clip if there
+is one, else the reviewer with the fewest clips (ties: id); the clip moves to the front of that
+reviewer's queue. With no such reviewer the next reviewer to register gets it first.
 """
 
 from __future__ import annotations
@@ -26,8 +36,18 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from phaselabel.errors import ConfigError, PhaselabelError
+from phaselabel.export.streams import read_streams
 from phaselabel.layout import STREAMS_FILE, episode_dir, episode_index_of
-from phaselabel.review.schema import ANSWERS, EXPERIENCE_LEVELS, FAMILIARITY, QUESTIONS, connect
+from phaselabel.review.corrections import CorrectionEntry, CorrectionError, Replay, apply_edit, disagreement, replay
+from phaselabel.review.schema import (
+    ANSWERS,
+    CLIP_ORDERS,
+    CORRECTION_ACTIONS,
+    EXPERIENCE_LEVELS,
+    FAMILIARITY,
+    QUESTIONS,
+    connect,
+)
 
 if TYPE_CHECKING:
     from phaselabel.export.streams import RowRecord
@@ -36,6 +56,7 @@ __all__ = [
     "QUESTION_STREAM",
     "ClipConfig",
     "ClipRecord",
+    "EpisodeRows",
     "ReviewError",
     "Study",
     "StudyConfig",
@@ -44,6 +65,7 @@ __all__ = [
     "hidden_questions",
     "labelled_episodes",
     "meta_for",
+    "row_confidence",
 ]
 
 log = logging.getLogger(__name__)
@@ -103,12 +125,24 @@ class StudyConfig:
             stay in time order).
         seed: study seed; with it every reviewer's shuffle seed is derived from it and the reviewer id
             (reproducible), without it each reviewer gets a random seed. Either way the seed is recorded.
+        order: the order a new reviewer's clips are given in: ``shuffled`` (episodes in the seeded
+            shuffle) or ``confidence`` (every assigned clip, least confident first: a clip's confidence is
+            the least ``confidence`` of the rows overlapping it; clips with none known come last; ties in
+            the shuffled order). Fixed when the reviewer registers.
+        low_confidence: rows whose confidence lies below this (a fraction in [0, 1]) are marked on the page
+            with their reasons.
+        conflict_tolerance_s: two reviewers' row boundaries more than this apart disagree, seconds (see
+            :func:`~phaselabel.review.corrections.disagreement`); 0.5 s is about the ±0.5 s margin the
+            boundary metrics use (design §5).
     """
 
     reviewers_per_episode: int = 3
     episodes_per_reviewer: int | None = None
     shuffle_clips: bool = False
     seed: int | None = None
+    order: str = "shuffled"
+    low_confidence: float = 0.5
+    conflict_tolerance_s: float = 0.5
 
     def __post_init__(self) -> None:
         if isinstance(self.reviewers_per_episode, bool) or self.reviewers_per_episode < 1:
@@ -117,6 +151,13 @@ class StudyConfig:
             raise ConfigError(
                 f"StudyConfig.episodes_per_reviewer must be >= 1 or None, got {self.episodes_per_reviewer!r}"
             )
+        if self.order not in CLIP_ORDERS:
+            raise ConfigError(f"StudyConfig.order must be one of {', '.join(CLIP_ORDERS)}, got {self.order!r}")
+        if not (isinstance(self.low_confidence, (int, float)) and 0.0 <= self.low_confidence <= 1.0):
+            raise ConfigError(f"StudyConfig.low_confidence must lie in [0, 1], got {self.low_confidence!r}")
+        tol = self.conflict_tolerance_s
+        if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not math.isfinite(tol) or tol < 0:
+            raise ConfigError(f"StudyConfig.conflict_tolerance_s must be seconds >= 0, got {tol!r}")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -132,6 +173,7 @@ class ClipRecord:
     idle_left: bool
     idle_right: bool
     idle_base: bool
+    confidence: float | None = None
 
     def idle(self, stream: str) -> bool:
         """Whether ``stream`` (``left``, ``right`` or ``base``) is wholly idle in the clip."""
@@ -148,6 +190,7 @@ class ClipRecord:
             "end_s": self.end_s,
             "idle": {s: self.idle(s) for s in _STREAMS},
             "hidden": sorted(hidden_questions(self), key=QUESTIONS.index),
+            "confidence": self.confidence,
         }
 
 
@@ -212,6 +255,26 @@ def _idle_in(rows: Sequence[RowRecord], start_s: float, end_s: float) -> bool:
     return all(r.kind == "idle" for r in rows if r.start_s < end_s and r.end_s > start_s)
 
 
+def row_confidence(row: RowRecord | Mapping[str, Any]) -> float | None:
+    """A row's ``confidence`` (a fraction in [0, 1]), or None where it is absent, null or not such a number."""
+    value = row.get("confidence") if isinstance(row, Mapping) else getattr(row, "confidence", None)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value <= 1.0:
+        return None
+    return float(value)
+
+
+def _least_confidence(rows: Iterable[RowRecord | Mapping[str, Any]], start_s: float, end_s: float) -> float | None:
+    """The least confidence of the rows overlapping ``[start_s, end_s)`` (None: none known)."""
+    known = [
+        c
+        for r in rows
+        if (r["start_s"] if isinstance(r, Mapping) else r.start_s) < end_s
+        and (r["end_s"] if isinstance(r, Mapping) else r.end_s) > start_s
+        and (c := row_confidence(r)) is not None
+    ]
+    return min(known) if known else None
+
+
 def build_clips(
     labels_dir: str | Path,
     *,
@@ -260,9 +323,65 @@ def build_clips(
                     idle_left=_idle_in(rows["left"], start, end),
                     idle_right=_idle_in(rows["right"], start, end),
                     idle_base=_idle_in(rows["base"], start, end),
+                    confidence=_least_confidence([r for rs in rows.values() for r in rs], start, end),
                 )
             )
     return out
+
+
+@dataclass(frozen=True, kw_only=True)
+class EpisodeRows:
+    """The original rows of one labelled episode, as the corrections replay them.
+
+    Attributes:
+        episode_index: the episode.
+        fps: its frame rate, Hz.
+        n_frames: its number of frames.
+        streams: per stream (``base``, ``left``, ``right``), the rows as in ``streams.json`` (dicts).
+        objects: the object inventory: every object name the rows use, then the names of the file's
+            top-level ``objects`` list (``{"name", "synonyms"}``) when it has one, each once, with its synonyms.
+    """
+
+    episode_index: int
+    fps: float
+    n_frames: int
+    streams: dict[str, list[dict[str, Any]]]
+    objects: tuple[tuple[str, tuple[str, ...]], ...] = ()
+
+
+def read_episode_rows(labels_dir: str | Path, index: int) -> EpisodeRows:
+    """The :class:`EpisodeRows` of ``labels_dir/episode_XXXXXX/streams.json``.
+
+    Raises:
+        PhaselabelError: the file is missing or not a valid ``streams.json``.
+    """
+    doc = read_streams(episode_dir(Path(labels_dir), index) / STREAMS_FILE)
+    dump = doc.model_dump(mode="json", exclude_unset=True)
+    extra = doc.model_extra or {}
+    streams = {name: list(dump["streams"][name]) for name in _STREAMS}
+    names: dict[str, tuple[str, ...]] = {}
+    for rows in streams.values():
+        for r in rows:
+            if isinstance(r.get("object"), str) and r["object"]:
+                names.setdefault(r["object"], ())
+    listed = extra.get("objects")
+    for item in listed if isinstance(listed, list) else ():
+        name = item.get("name") if isinstance(item, Mapping) else item if isinstance(item, str) else None
+        if not isinstance(name, str) or not name:
+            continue
+        syn = item.get("synonyms") if isinstance(item, Mapping) else None
+        synonyms = tuple(x for x in syn if isinstance(x, str)) if isinstance(syn, list) else ()
+        names[name] = tuple(dict.fromkeys((*names.get(name, ()), *synonyms)))
+    fps = float(extra.get("fps") or 0.0)
+    if fps <= 0:
+        raise PhaselabelError(f"episode {index}: streams.json has no fps; corrections need the frame rate")
+    return EpisodeRows(
+        episode_index=index,
+        fps=fps,
+        n_frames=int(extra.get("n_frames") or max((r["end_frame"] for rs in streams.values() for r in rs), default=0)),
+        streams=streams,
+        objects=tuple(names.items()),
+    )
 
 
 # ---------------------------------------------------------------------------------------------- storage
@@ -286,16 +405,22 @@ class Study:
     """One review study in a SQLite database (WAL, synchronous commits): the only writer of that file.
 
     Args:
-        db_path: the database file (created with its tables when missing).
+        db_path: the database file (created with its tables when missing; a layout-1 one is migrated).
         config: assignment rules for reviewers registered through this object.
+        labels_dir: the labels folder the corrections apply to (default: the one the study was set up from,
+            ``meta.labels_dir``).
     """
 
-    def __init__(self, db_path: str | Path, *, config: StudyConfig | None = None) -> None:
+    def __init__(
+        self, db_path: str | Path, *, config: StudyConfig | None = None, labels_dir: str | Path | None = None
+    ) -> None:
         self.path = Path(db_path)
         self.config = config or StudyConfig()
         self._con = connect(self.path)
         self._lock = threading.Lock()
         self._clips: dict[str, ClipRecord] = {}
+        self._labels_dir = Path(labels_dir) if labels_dir is not None else None
+        self._originals: dict[int, EpisodeRows] = {}
         self._load_clips()
 
     # ------------------------------------------------------------------ plumbing
@@ -333,6 +458,64 @@ class Study:
             str(r["clip_id"]): ClipRecord(**{**r, **{f"idle_{s}": bool(r[f"idle_{s}"]) for s in _STREAMS}})
             for r in rows
         }
+
+    # ------------------------------------------------------------------ the labels corrected
+    @property
+    def labels_dir(self) -> Path:
+        """The labels folder the corrections apply to.
+
+        Raises:
+            ReviewError: 409, neither given nor recorded in the study.
+        """
+        if self._labels_dir is not None:
+            return self._labels_dir
+        known = self.meta().get("labels_dir")
+        if not known:
+            raise ReviewError("the study records no labels folder; open it with labels_dir=", status=409)
+        return Path(known)
+
+    def set_labels_dir(self, labels_dir: str | Path) -> None:
+        """Use ``labels_dir`` for the original rows from now on."""
+        with self._lock:
+            self._labels_dir = Path(labels_dir)
+            self._originals.clear()
+
+    def original(self, episode_index: int) -> EpisodeRows:
+        """The episode's original rows (read once from the labels folder).
+
+        Raises:
+            ReviewError: 404, the episode has no clip in this study; 409, its ``streams.json`` cannot be read.
+        """
+        if episode_index not in {c.episode_index for c in self._clips.values()}:
+            raise ReviewError(f"episode {episode_index} is not part of this study", status=404)
+        with self._lock:
+            cached = self._originals.get(episode_index)
+        if cached is not None:
+            return cached
+        try:
+            rows = read_episode_rows(self.labels_dir, episode_index)
+        except PhaselabelError as exc:
+            raise ReviewError(str(exc), status=409) from None
+        with self._lock:
+            self._originals[episode_index] = rows
+        return rows
+
+    def refresh_confidence(self) -> int:
+        """Set every clip's confidence from the labels (a layout-1 study, or labels made again since).
+
+        Returns:
+            The number of clips whose confidence changed.
+        """
+        values: dict[str, float | None] = {}
+        for c in self._clips.values():
+            rows = self.original(c.episode_index)
+            values[c.clip_id] = _least_confidence([r for rs in rows.streams.values() for r in rs], c.start_s, c.end_s)
+        new = {k: v for k, v in values.items() if v != self._clips[k].confidence}
+        if new:
+            with self._write() as con:
+                con.executemany("UPDATE clips SET confidence = ? WHERE clip_id = ?", [(v, k) for k, v in new.items()])
+            self._load_clips()
+        return len(new)
 
     # ------------------------------------------------------------------ set-up
     def meta(self) -> dict[str, str]:
@@ -431,15 +614,46 @@ class Study:
             if self.config.shuffle_clips:
                 rng.shuffle(ids)
             order.extend(ids)
+        if self.config.order == "confidence":  # least confident first, unknown last, ties as shuffled
+            rank = {cid: k for k, cid in enumerate(order)}
+
+            def doubt(cid: str) -> tuple[bool, float, int]:
+                conf = self._clips[cid].confidence
+                return (conf is None, 0.0 if conf is None else conf, rank[cid])
+
+            order.sort(key=doubt)
+        # clips two reviewers disagree on and nobody else could take yet: this reviewer's first
+        waiting = [
+            str(r[0])
+            for r in con.execute(
+                "SELECT clip_id, min(created_at) FROM conflicts WHERE assigned_to IS NULL "
+                "GROUP BY clip_id ORDER BY min(created_at), clip_id"
+            )
+        ]
+        order = [*waiting, *(cid for cid in order if cid not in waiting)]
         con.execute(
-            "INSERT INTO reviewers (reviewer_id, name, seed, created_at) VALUES (?, ?, ?, ?)",
-            (reviewer_id, name, seed, _now()),
+            "INSERT INTO reviewers (reviewer_id, name, seed, created_at, clip_order) VALUES (?, ?, ?, ?, ?)",
+            (reviewer_id, name, seed, _now(), self.config.order),
         )
         con.executemany(
             "INSERT INTO assignments (reviewer_id, clip_id, position) VALUES (?, ?, ?)",
             [(reviewer_id, cid, pos) for pos, cid in enumerate(order)],
         )
-        log.info("reviewer %s: %d clips of episodes %s (seed %d)", reviewer_id, len(order), chosen, seed)
+        if waiting:
+            con.execute(
+                f"UPDATE conflicts SET assigned_to = ? WHERE assigned_to IS NULL AND clip_id IN "
+                f"({', '.join('?' * len(waiting))})",
+                (reviewer_id, *waiting),
+            )
+            log.info("reviewer %s takes the disputed clips %s first", reviewer_id, waiting)
+        log.info(
+            "reviewer %s: %d clips of episodes %s (seed %d, %s order)",
+            reviewer_id,
+            len(order),
+            chosen,
+            seed,
+            self.config.order,
+        )
 
     def reviewer(self, reviewer_id: str) -> dict[str, Any]:
         """A reviewer's record: id, name, profile (``None`` until answered), seed and ``n_clips``.
@@ -459,6 +673,7 @@ class Study:
             "profile": {k: r[k] for k in profile_keys} if all(r[k] is not None for k in profile_keys) else None,
             "seed": r["seed"],
             "created_at": r["created_at"],
+            "clip_order": r["clip_order"],
             "n_clips": n,
         }
 
@@ -502,6 +717,9 @@ class Study:
             "ORDER BY a.position",
             (reviewer_id,),
         )
+        disputed: dict[str, list[str]] = {}
+        for c in self._read("SELECT clip_id, stream FROM conflicts WHERE assigned_to = ?", (reviewer_id,)):
+            disputed.setdefault(str(c["clip_id"]), []).append(str(c["stream"]))
         out = []
         for r in rows:
             clip = self._clips[str(r["clip_id"])]
@@ -511,6 +729,7 @@ class Study:
                     "position": r["position"],
                     "answered": int(r["answered"]),
                     "n_questions": len(QUESTIONS) - len(hidden_questions(clip)),
+                    "disputed": sorted(disputed.get(clip.clip_id, []), key=_STREAMS.index),
                 }
             )
         return out
@@ -593,6 +812,253 @@ class Study:
         order = {q: i for i, q in enumerate(QUESTIONS)}
         rows.sort(key=lambda r: (r["reviewer_id"], r["position"], order[r["question"]]))
         return rows
+
+    # ------------------------------------------------------------------ corrections
+    def _entries(
+        self, con: sqlite3.Connection, *, episode_index: int, reviewer_id: str | None = None
+    ) -> list[CorrectionEntry]:
+        sql = "SELECT * FROM corrections WHERE episode_index = ?"
+        params: list[object] = [episode_index]
+        if reviewer_id is not None:
+            sql += " AND reviewer_id = ?"
+            params.append(reviewer_id)
+        cur = con.execute(sql + " ORDER BY seq", params)
+        names = [d[0] for d in cur.description]
+        return [CorrectionEntry.from_row(dict(zip(names, row, strict=True))) for row in cur.fetchall()]
+
+    def corrections(self, reviewer_id: str | None = None, episode_index: int | None = None) -> list[CorrectionEntry]:
+        """Log entries in ``seq`` order, of one reviewer and/or one episode (``None``: every one)."""
+        sql, params = "SELECT * FROM corrections WHERE 1 = 1", list[object]()
+        if reviewer_id is not None:
+            sql, params = sql + " AND reviewer_id = ?", [*params, reviewer_id]
+        if episode_index is not None:
+            sql, params = sql + " AND episode_index = ?", [*params, episode_index]
+        return [CorrectionEntry.from_row(r) for r in self._read(sql + " ORDER BY seq", params)]
+
+    def corrected(self, reviewer_id: str, episode_index: int) -> Replay:
+        """A reviewer's corrected rows of an episode: :func:`~phaselabel.review.corrections.replay` of the log.
+
+        Raises:
+            ReviewError: 404, unknown reviewer or an episode outside the study.
+        """
+        self.reviewer(reviewer_id)
+        rows = self.original(episode_index)
+        entries = self.corrections(reviewer_id, episode_index)
+        return replay(rows.streams, entries, fps=rows.fps, reviewer_id=reviewer_id)
+
+    def append_correction(
+        self,
+        reviewer_id: str,
+        clip_id: str,
+        *,
+        stream: str,
+        row_index: int | None,
+        action: str,
+        payload: Mapping[str, Any],
+        client_id: str,
+        expect: tuple[int, int] | None = None,
+    ) -> dict[str, Any]:
+        """Append one correction to the log, once: a ``client_id`` the reviewer already sent is not stored again.
+
+        The action is checked against the reviewer's corrected rows as the log leaves them (so the log
+        only ever holds actions that applied); then the corrected stream is compared with the other
+        reviewers' (module docstring) in the same transaction.
+
+        Args:
+            reviewer_id: the reviewer.
+            clip_id: the clip the action was made in (assigned to the reviewer); it names the episode.
+            stream: ``base``, ``left`` or ``right``.
+            row_index: the row acted on (index in the reviewer's corrected rows); ``None`` for undo/redo.
+            action: one of :data:`~phaselabel.review.schema.CORRECTION_ACTIONS`.
+            payload: the action's payload (:mod:`phaselabel.review.corrections`).
+            client_id: the page's idempotency key of this action.
+            expect: the ``(start_frame, end_frame)`` the page showed for the row; another range is a 409.
+
+        Returns:
+            ``{"entry": …, "duplicate": bool, "conflicts": [new conflicts]}``.
+
+        Raises:
+            ReviewError: 404, unknown reviewer or clip, or a clip not assigned to the reviewer; 409, the row
+                is not the one the page showed, or undo/redo names another change than the latest; 422, an
+                unknown action or stream, or an action that does not apply.
+        """
+        clip = self.clip(clip_id)
+        if action not in CORRECTION_ACTIONS:
+            raise ReviewError(f"unknown action {action!r}; actions are {', '.join(CORRECTION_ACTIONS)}")
+        if stream not in _STREAMS:
+            raise ReviewError(f"unknown stream {stream!r}; streams are {', '.join(_STREAMS)}")
+        if not client_id or len(client_id) > 128:
+            raise ReviewError("client_id must be 1-128 characters")
+        rows = self.original(clip.episode_index)
+        with self._write() as con:
+            cur = con.execute(
+                "SELECT * FROM corrections WHERE reviewer_id = ? AND client_id = ?", (reviewer_id, client_id)
+            )
+            known = cur.fetchone()
+            if known is not None:
+                names = [d[0] for d in cur.description]
+                entry = CorrectionEntry.from_row(dict(zip(names, known, strict=True)))
+                return {"entry": entry.to_dict(), "duplicate": True, "conflicts": []}
+            self._assigned(con, reviewer_id, clip_id)
+            mine = self._entries(con, episode_index=clip.episode_index, reviewer_id=reviewer_id)
+            state = replay(rows.streams, mine, fps=rows.fps, reviewer_id=reviewer_id)
+            if action in ("undo", "redo"):
+                stack = state.done if action == "undo" else state.undone
+                if not stack:
+                    raise ReviewError(f"nothing to {action}", status=409)
+                if payload.get("target") != stack[-1] or set(payload) != {"target"}:
+                    raise ReviewError(
+                        f"{action} must name the latest change ({stack[-1]!r}), got {dict(payload)!r}", status=409
+                    )
+                row_index = None
+            else:
+                current = state.streams[stream]
+                if expect is not None:
+                    shown = current[row_index] if row_index is not None and 0 <= row_index < len(current) else None
+                    if shown is None or (shown["start_frame"], shown["end_frame"]) != tuple(expect):
+                        raise ReviewError(
+                            f"{stream} row {row_index} is not the row the page showed ({expect[0]}, {expect[1]}): "
+                            "the corrections changed elsewhere; reload the page",
+                            status=409,
+                        )
+                try:
+                    apply_edit(current, action, row_index, payload, stream=stream, fps=rows.fps)
+                except CorrectionError as exc:
+                    raise ReviewError(exc.message, status=exc.status) from None
+            now = _now()
+            cur = con.execute(
+                "INSERT INTO corrections (reviewer_id, episode_index, stream, row_index, action, payload, clip_id, "
+                "created_at, client_id) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (
+                    reviewer_id,
+                    clip.episode_index,
+                    stream,
+                    row_index,
+                    action,
+                    json.dumps(dict(payload), sort_keys=True),
+                    clip_id,
+                    now,
+                    client_id,
+                ),
+            )
+            entry = CorrectionEntry(
+                seq=int(cur.lastrowid or 0),
+                reviewer_id=reviewer_id,
+                episode_index=clip.episode_index,
+                stream=stream,
+                row_index=row_index,
+                action=action,
+                payload=dict(payload),
+                client_id=client_id,
+                created_at=now,
+                clip_id=clip_id,
+            )
+            conflicts = self._find_conflicts(con, rows, reviewer_id, stream, [*mine, entry], now)
+        return {"entry": entry.to_dict(), "duplicate": False, "conflicts": conflicts}
+
+    def _find_conflicts(
+        self,
+        con: sqlite3.Connection,
+        rows: EpisodeRows,
+        reviewer_id: str,
+        stream: str,
+        mine: Sequence[CorrectionEntry],
+        now: str,
+    ) -> list[dict[str, Any]]:
+        """Record (and hand to a third reviewer) the clips where the reviewer's ``stream`` now disagrees."""
+        state = replay(rows.streams, mine, fps=rows.fps, reviewer_id=reviewer_id)
+        if stream not in state.edited_streams:
+            return []
+        others: dict[str, list[CorrectionEntry]] = {}
+        for e in self._entries(con, episode_index=rows.episode_index):
+            if e.reviewer_id != reviewer_id:
+                others.setdefault(e.reviewer_id, []).append(e)
+        clips = [c for c in self._clips.values() if c.episode_index == rows.episode_index]
+        known = {
+            str(r[0])
+            for r in con.execute(
+                "SELECT clip_id FROM conflicts WHERE episode_index = ? AND stream = ?", (rows.episode_index, stream)
+            )
+        }
+        found: list[dict[str, Any]] = []
+        for other, entries in sorted(others.items()):
+            theirs = replay(rows.streams, entries, fps=rows.fps, reviewer_id=other)
+            if stream not in theirs.edited_streams:
+                continue
+            for c in clips:
+                if c.clip_id in known:
+                    continue
+                why = disagreement(
+                    state.streams[stream],
+                    theirs.streams[stream],
+                    start_s=c.start_s,
+                    end_s=c.end_s,
+                    tolerance_s=self.config.conflict_tolerance_s,
+                )
+                if why is None:
+                    continue
+                pair = sorted((reviewer_id, other))
+                third = self._hand_over(con, c.clip_id, pair)
+                con.execute(
+                    "INSERT INTO conflicts (clip_id, stream, episode_index, reviewers, assigned_to, created_at) "
+                    "VALUES (?, ?, ?, ?, ?, ?)",
+                    (c.clip_id, stream, rows.episode_index, json.dumps(pair), third, now),
+                )
+                known.add(c.clip_id)
+                log.info("clip %s, %s: %s and %s disagree (%s); handed to %s", c.clip_id, stream, *pair, why, third)
+                found.append(
+                    {"clip_id": c.clip_id, "stream": stream, "reviewers": pair, "assigned_to": third, "why": why}
+                )
+        return found
+
+    def _hand_over(self, con: sqlite3.Connection, clip_id: str, pair: Sequence[str]) -> str | None:
+        """Give a disputed clip to a reviewer who has not seen it (module docstring); None when nobody can take it."""
+        seen = {
+            str(r[0])
+            for r in con.execute(
+                "SELECT reviewer_id FROM answers WHERE clip_id = ? UNION SELECT reviewer_id FROM corrections "
+                "WHERE clip_id = ?",
+                (clip_id, clip_id),
+            )
+        }
+        assigned = {str(r[0]) for r in con.execute("SELECT reviewer_id FROM assignments WHERE clip_id = ?", (clip_id,))}
+        load = {
+            str(r[0]): int(r[1])
+            for r in con.execute(
+                "SELECT r.reviewer_id, count(a.clip_id) FROM reviewers r LEFT JOIN assignments a USING (reviewer_id) "
+                "GROUP BY r.reviewer_id"
+            )
+        }
+        free = [rid for rid in load if rid not in pair and rid not in seen]
+        if not free:
+            return None
+        third = min(free, key=lambda rid: (rid not in assigned, load[rid], rid))
+        first = con.execute("SELECT min(position) FROM assignments WHERE reviewer_id = ?", (third,)).fetchone()[0]
+        front = (int(first) if first is not None else 0) - 1
+        if third in assigned:
+            con.execute(
+                "UPDATE assignments SET position = ? WHERE reviewer_id = ? AND clip_id = ?", (front, third, clip_id)
+            )
+        else:
+            con.execute(
+                "INSERT INTO assignments (reviewer_id, clip_id, position) VALUES (?, ?, ?)", (third, clip_id, front)
+            )
+        return third
+
+    def conflicts(self) -> list[dict[str, Any]]:
+        """Every disputed (clip, stream): ``clip_id``, ``stream``, ``episode_index``, ``reviewers`` (the two who
+        disagree), ``assigned_to`` (None while nobody could take it) and ``created_at``, oldest first."""
+        rows = self._read("SELECT * FROM conflicts ORDER BY created_at, clip_id, stream")
+        return [{**r, "reviewers": json.loads(r["reviewers"])} for r in rows]
+
+    def seen(self, reviewer_id: str, clip_id: str) -> bool:
+        """Whether the reviewer has answered or corrected anything on the clip."""
+        rows = self._read(
+            "SELECT 1 FROM answers WHERE reviewer_id = ? AND clip_id = ? UNION "
+            "SELECT 1 FROM corrections WHERE reviewer_id = ? AND clip_id = ?",
+            (reviewer_id, clip_id, reviewer_id, clip_id),
+        )
+        return bool(rows)
 
     def check(self) -> list[str]:
         """Consistency problems of the database (empty when it is sound): SQLite's integrity and foreign keys."""
