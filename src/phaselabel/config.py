@@ -453,16 +453,23 @@ class AggregateConfig:
     withdrawal as usual. The pieces keep the phase's id, object and description; each records
     ``split:gripper-event`` in its provenance.
 
+    The cut also applies to phases in which the arm is still (design §4.1): in a handover both arms stand
+    while the receiver closes and the giver opens, and the giver holds until its own open event, the
+    receiver grasps from its close on (``split_still_phases``).
+
     Attributes:
         split_at_events: cut the rows of arm-active phases at this arm's gripper events.
+        split_still_phases: also cut the rows of phases in which this arm is still (with ``split_at_events``).
         grasp_settle_s: how long after a close event the grasp row lasts (the gripper closing on
             the object and settling), seconds.
         min_piece_s: no cut is made that would leave a piece shorter than this, seconds.
-        end_at_own_activity: end an arm's approach/retract/release rows where that arm itself stops moving
-            (the rest of a phase the other arm still moves in becomes idle, or hold while something is held).
+        end_at_own_activity: end an arm's approach/retract/release rows where that arm itself stops moving, and
+            start its approach/retract/grasp rows where it starts (the rest of a phase the other arm still moves
+            in becomes idle, or hold while something is held).
     """
 
     split_at_events: bool = True
+    split_still_phases: bool = True
     grasp_settle_s: float = 0.6
     min_piece_s: float = 0.4
     end_at_own_activity: bool = True

@@ -25,6 +25,7 @@ from phaselabel.aggregate.possession import (
 from phaselabel.aggregate.rows import MISSED_GRASP_RULE, StreamRow
 from phaselabel.aggregate.split import SPLIT_RULE
 from phaselabel.aggregate.streams import aggregate
+from phaselabel.config import AggregateConfig
 from phaselabel.reason.schema import ArmAnswer, Holding, PhaseAnswer
 from phaselabel.segment.gripper import GripperEvent
 from phaselabel.segment.pipeline import Phase
@@ -33,6 +34,8 @@ from support.answered import answered
 from support.hands import hand_pick_episode
 
 FPS = 10.0
+#: Still phases left whole: the tests of a rule on one phase's row, not of the gripper-event cut.
+WHOLE_STILL = AggregateConfig(split_still_phases=False)
 Row = tuple[str, int, int, str, str | None, tuple[str, ...]]
 
 
@@ -78,6 +81,7 @@ def _rows(
     *,
     effector: str = "hand",
     sources: str = "command+state",
+    config: AggregateConfig | None = None,
 ) -> tuple[list[Row], list[StreamRow], Counter[str]]:
     """The left rows as (kind, start, end, event, object, provenance without the answer's ``vl``)."""
     phases = [
@@ -104,6 +108,7 @@ def _rows(
         timestamps=np.arange(n) / FPS,
         fps=FPS,
         possession={"left": track},
+        config=config,
     )
     rows = agg.streams["left"]
     summary = [(r.kind, r.start_frame, r.end_frame, r.event, r.object, r.provenance[1:]) for r in rows]
@@ -160,7 +165,7 @@ def test_a_pre_grasp_opening_the_model_calls_a_release_is_repaired_to_approach()
         for i, (lo, hi, state) in enumerate(spans)
     ]
     old = aggregate(answered(phases, answers, [["vl"]] * 4), legacy, timestamps=np.arange(100) / FPS, fps=FPS)
-    assert old.streams["left"][0].kind == "release"
+    assert [(r.kind, r.start_frame) for r in old.streams["left"][:2]] == [("hold", 0), ("release", 10)]
 
 
 # ------------------------------------------------------------------ missed grasp, then a retry
@@ -195,7 +200,9 @@ def test_a_missed_grasp_is_a_row_of_its_own() -> None:
 def test_a_missed_grasp_the_model_calls_an_acquire_grasps_nothing() -> None:
     events = [_close(25, "missed_grasp", "unblocked")]
     spans = [(0, 20, "LEFT"), (20, 40, "STABLE"), (40, 60, "STABLE")]
-    rows, out, _ = _rows(spans, [_answer("reach"), _answer("grasp", "ACQUIRE"), _answer("grasp", "ACQUIRE")], events)
+    rows, out, _ = _rows(
+        spans, [_answer("reach"), _answer("grasp", "ACQUIRE"), _answer("grasp", "ACQUIRE")], events, config=WHOLE_STILL
+    )
     assert rows == [
         ("grasp", 0, 40, "OTHERS", None, (MISSED_GRASP_RULE, "approach+missed->grasp")),
         ("approach", 40, 60, "OTHERS", "cup", (GRASP_OF_NOTHING_RULE,)),
@@ -344,13 +351,17 @@ def test_a_hand_pick_is_labelled_grasp_hold_release_idle(with_state: bool, evide
     (hold,) = track.holds
     rows = labels.streams["left"]
     assert [(r.kind, r.event) for r in rows] == [
+        ("idle", "STABLE"),
         ("grasp", "ACQUIRE"),
         ("hold", "OTHERS"),
         ("release", "RELEASE"),
         ("idle", "STABLE"),
     ]
-    grasp, held, release, idle = rows
-    assert grasp.start_frame == 0 and grasp.start_frame <= hold.start_frame < grasp.end_frame
+    still, grasp, held, release, idle = rows
+    # the hand rests until its reach starts at 0.5 s (design §4.1: rows start at the arm's own activity); the
+    # smooth ramp is detected as motion from frame 10 (0.67 s)
+    assert (still.start_frame, grasp.start_frame) == (0, 10)
+    assert grasp.start_frame <= hold.start_frame < grasp.end_frame
     assert release.start_frame <= hold.end_frame < release.end_frame
     assert [e.role for e in grasp.gripper_events] == ["pre_grasp", "grasp"]
     assert [e.role for e in idle.gripper_events] == ["relax"]
@@ -367,6 +378,7 @@ def test_a_missed_grasp_merges_with_no_other_grasp_row() -> None:
         spans,
         [_answer("reach"), _answer("grasp", "ACQUIRE"), _answer("grasp", "ACQUIRE")],
         track_events,
+        config=WHOLE_STILL,
     )
     assert [(k, a, b, ev, obj) for k, a, b, ev, obj, _ in rows] == [
         ("grasp", 0, 40, "OTHERS", None),

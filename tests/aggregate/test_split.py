@@ -126,17 +126,27 @@ def test_answer_verb_kept_where_it_names_the_piece_class() -> None:
     ]
 
 
-def test_still_phase_and_other_arm_events_are_not_cut() -> None:
+def test_other_arm_events_are_not_cut_and_still_phases_only_by_choice() -> None:
     events = [_ev(15, "close"), _ev(45, "close", arm="right")]
-    rows = _rows(
-        [(0, 30, "STABLE"), (30, 60, "LEFT")],
-        [_answer("grasp", "ACQUIRE"), _answer("lift")],
-        events,
-    )
-    assert rows == [
+    spans = [(0, 30, "STABLE"), (30, 60, "LEFT")]
+    answers = [_answer("grasp", "ACQUIRE"), _answer("lift")]
+    assert _rows(spans, answers, events, AggregateConfig(split_still_phases=False)) == [
         ("grasp", 0, 30, "grasp", ("vl",)),
         ("hold", 30, 60, "lift", ("vl",)),
     ]
+    # by default a still phase is cut too: the grasp ends grasp_settle_s after the close, the hold follows
+    assert _rows(spans, answers, events) == [
+        ("grasp", 0, 21, "reach", ("vl", SPLIT_RULE, "approach+acquire->grasp")),
+        ("hold", 21, 60, "hold", ("vl", SPLIT_RULE, "merge:compatible")),
+    ]
+
+
+def test_a_still_giver_holds_until_it_opens() -> None:
+    """A handover's giver stands still while the receiver closes; its row is hold up to its own open event,
+    release from it (the phase is still for both arms)."""
+    events = [_ev(12, "close", arm="right"), _ev(20, "open")]
+    rows = _rows([(0, 10, "LEFT"), (10, 30, "STABLE")], [_answer("carry"), _answer("let go of", "RELEASE")], events)
+    assert [(k, a, b) for k, a, b, _, _ in rows] == [("hold", 0, 20), ("release", 20, 30)]
 
 
 def test_release_piece_absorbs_the_retract_after_it() -> None:

@@ -4,7 +4,9 @@ Phases are shared by both arms: when one arm withdraws while the other still mov
 so the withdrawing arm's ``approach``/``retract``/``release`` row — runs on until the *other* arm
 stops. The segmentation knows each arm's own activity (:attr:`Segmentation.arm_active`), so a
 moving row is cut where its arm is still for at least ``AggregateConfig.min_piece_s`` at the row's
-end (or, for approach and retract rows, at its start) with no gripper event of that arm inside: the
+end (approach, retract and release rows) or at its start (approach, retract and grasp rows: a receiver
+that waits while the giver brings the object starts its grasp when it starts to move) with no gripper
+event of that arm inside: the
 still piece becomes ``hold`` while the arm holds something, else ``idle`` (provenance
 ``activity:own-edge``), and the rows are merged again.
 
@@ -28,8 +30,10 @@ __all__ = ["OWN_EDGE_RULE", "end_at_own_activity"]
 #: Provenance entry (and rule count key) of a still piece cut from a moving row.
 OWN_EDGE_RULE = "activity:own-edge"
 
-#: Row kinds of a moving arm that can outlast the arm's own motion.
+#: Row kinds of a moving arm that can outlast the arm's own motion (their still end is cut off).
 _MOVING = ("approach", "retract", "release")
+#: Row kinds that can start before the arm itself moves (their still start is cut off).
+_STARTS_MOVING = ("approach", "retract", "grasp")
 
 
 def _still_piece(row: StreamRow, start: int, end: int, held: BoolArray, times: FloatArray) -> StreamRow:
@@ -74,16 +78,16 @@ def end_at_own_activity(
     out: list[StreamRow] = []
     for row in rows:
         span = active[row.start_frame : row.end_frame]
-        if row.kind not in _MOVING or not span.any() or span.all():
+        if row.kind not in (*_MOVING, *_STARTS_MOVING) or not span.any() or span.all():
             out.append(row)
             continue
         moving = np.flatnonzero(span)
         first, last = row.start_frame + int(moving[0]), row.start_frame + int(moving[-1]) + 1
         events = [e.frame for e in row.gripper_events]
         start, end = row.start_frame, row.end_frame
-        if row.kind != "release" and first - start >= min_frames and not any(start <= f < first for f in events):
+        if row.kind in _STARTS_MOVING and first - start >= min_frames and not any(start <= f < first for f in events):
             start = first
-        if end - last >= min_frames and not any(last <= f < end for f in events):
+        if row.kind in _MOVING and end - last >= min_frames and not any(last <= f < end for f in events):
             end = last
         if start > row.start_frame:
             out.append(_still_piece(row, row.start_frame, start, held, times))

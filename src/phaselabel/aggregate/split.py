@@ -18,6 +18,12 @@ events and the track imply:
 
 Unclassified events (no track) are read as before: a close is a grasp, an open a release.
 
+Rows of phases in which the arm is still are cut the same way (``split_still_phases``, on by default): a
+handover is mostly still arms whose grippers act — the giver holds until it opens, the receiver grasps
+from its close on — and a still arm that opens holds until the open. ``bench/labels.py`` on the
+synthetic suite with the offline reasoner: row F1 ±1 s left 0.944 → 0.997, right 0.963 → 0.992; class
+accuracy on handovers 0.904/0.929 → 0.952/0.972 (left/right).
+
 No cut leaves a piece shorter than ``min_piece_s``. Pieces keep the phase id, object and
 description; their verb is the answer's verb when it names the piece's class, else the class's
 plain verb. The later design §4 rules then merge them like any other rows (the approach piece and the
@@ -102,7 +108,8 @@ def split_at_events(
         times: (T+1,) frame times with the episode end appended, seconds.
         fps: frame rate, Hz (converts the config's seconds to frames).
         active: per row, whether this arm moves in the row's phase; rows of still phases (where a
-            pause of one second or more was kept as its own phase) are left whole.
+            pause of one second or more was kept as its own phase) are left whole unless
+            ``config.split_still_phases``.
         config: the settle time and minimum piece length.
         counts: rule counter (``split:gripper-event`` += one per row cut, and the missed grasps).
         track: this arm's possession track (what is held, the events' roles); None: rebuilt from the
@@ -123,7 +130,7 @@ def split_at_events(
     out: list[StreamRow] = []
     for row, is_active in zip(rows, active, strict=True):
         events = sorted(row.gripper_events, key=lambda e: e.frame)
-        cuts = _cuts(row, events, settle, min_len) if (is_active and events) else []
+        cuts = _cuts(row, events, settle, min_len) if ((is_active or cfg.split_still_phases) and events) else []
         if not cuts:
             out.append(row)
             continue
