@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from phaselabel import label, plots
+from phaselabel.aggregate.graph import Holder, HolderSpan, ObjectName, PossessionGraph
 from phaselabel.aggregate.rows import Stream, StreamRow
 from phaselabel.aggregate.streams import raw_class
 from phaselabel.datasets.synthetic import generate
@@ -22,7 +23,17 @@ from phaselabel.episode import Episode
 from phaselabel.plots import CLASS_COLORS, LABEL_COLORS
 from phaselabel.reason.schema import PhaseAnswer
 from phaselabel.segment.pipeline import Phase
-from support.figures import Rail, delta_e, figure_legend, legend_colors, rails, time_ticks, title
+from support.figures import (
+    Connector,
+    Rail,
+    connectors,
+    delta_e,
+    figure_legend,
+    legend_colors,
+    rails,
+    time_ticks,
+    title,
+)
 
 pytest.importorskip("matplotlib")
 
@@ -236,7 +247,7 @@ def _meaning(text: str) -> str:
     t = text.lower()
     if t.startswith(("±θ", "θ", "still θ")):
         return "threshold"  # the dashed ±θ lines, whatever the axis
-    for name in ("left", "right", "torso"):
+    for name in ("left", "right", "torso", "both"):  # an arm's (or both arms') colour means that arm
         if t.startswith(name):
             return name
     return "base NAV" if t in ("nav", "unrefined extent") else t
@@ -363,3 +374,202 @@ def test_every_base_segment_is_labelled(scenario: str) -> None:
         assert edges[s.start] <= x <= edges[s.end]
         whole = plots._nav_texts(seg.base.velocity[s.start : s.end], seg.base.thresholds, seg.fps)
         assert text in whole or f"{text}: {whole[0]}" in legend
+
+
+# --------------------------------------------------------------------------- possession rail, composition marks
+
+FPS = 15.0
+# the hand-made episode below: a cup handed over from the left arm to the right (both hold it 4–4.5 s), then a
+# box lifted with both arms 8–11 s
+HANDOVER_RAILS = [*RAILS[:5], "cup\nheld by", "box\nheld by", *RAILS[5:]]
+HOLDER_LEGEND = ["left holds", "right holds", "both hold"]
+
+
+def _row(stream: Stream, a: float, b: float, kind: str, obj: str | None = None, **kw: object) -> StreamRow:
+    return StreamRow(
+        stream=stream,
+        start_frame=round(a * FPS),
+        end_frame=round(b * FPS),
+        start_s=a,
+        end_s=b,
+        kind=kind,
+        verbs=(kind,),
+        object=obj,
+        event="OTHERS",
+        description=f"The {stream} arm: {kind}.",
+        phase_ids=(),
+        **kw,  # type: ignore[arg-type]
+    )
+
+
+def _span(obj: str | None, holder: Holder, a: float, b: float) -> HolderSpan:
+    return HolderSpan(
+        object=obj, holder=holder, start_frame=round(a * FPS), end_frame=round(b * FPS), start_s=a, end_s=b
+    )
+
+
+def _handover_streams(*, giver: Stream = "left") -> dict[str, list[StreamRow]]:
+    """Left and right rows of the hand-made episode: the ``giver`` hands the cup over (its row 3 / the other's
+    row 1, or mirrored), the box is lifted by both (left row 5, right row 4)."""
+    taker: Stream = "right" if giver == "left" else "left"
+    give = [
+        _row(giver, 0.0, 1.0, "idle"),
+        _row(giver, 1.0, 2.0, "grasp", "cup"),
+        _row(giver, 2.0, 4.0, "hold", "cup"),
+        _row(giver, 4.0, 4.5, "release", "cup", composition="handover", role="give", partner=(taker, 1)),
+        _row(giver, 4.5, 8.0, "idle"),
+        _row(giver, 8.0, 11.0, "hold", "box", composition="bimanual", partner=(taker, 4)),
+        _row(giver, 11.0, 12.0, "idle"),
+    ]
+    take = [
+        _row(taker, 0.0, 4.0, "idle"),
+        _row(taker, 4.0, 4.5, "grasp", "cup", composition="handover", role="receive", partner=(giver, 3)),
+        _row(taker, 4.5, 7.0, "hold", "cup"),
+        _row(taker, 7.0, 8.0, "idle"),
+        _row(taker, 8.0, 11.0, "hold", "box", composition="bimanual", partner=(giver, 5)),
+        _row(taker, 11.0, 12.0, "idle"),
+    ]
+    return {giver: give, taker: take, "base": [_row("base", 0.0, 12.0, "idle")]}
+
+
+def _handover_graph(*, giver: Holder = "left") -> PossessionGraph:
+    taker: Holder = "right" if giver == "left" else "left"
+    return PossessionGraph(
+        objects=(ObjectName("cup", ("mug",)), ObjectName("box")),
+        spans=(
+            _span("cup", giver, 1.0, 4.0),
+            _span("cup", "both", 4.0, 4.5),
+            _span("cup", taker, 4.5, 7.0),
+            _span("box", "both", 8.0, 11.0),
+        ),
+    )
+
+
+def test_possession_rail_has_one_lane_per_held_object_coloured_by_holder() -> None:
+    fig = plots.build_streams([], [], _handover_streams(), graph=_handover_graph())
+    r = _by_name(fig)
+    assert list(r) == HANDOVER_RAILS  # under the arms' rails, before the base's
+    left, right, both = LABEL_COLORS["LEFT"], LABEL_COLORS["RIGHT"], LABEL_COLORS["BOTH"]
+    assert plots.HOLDER_COLORS == {"left": left, "right": right, "both": both}
+    assert r["cup\nheld by"].bars == [(1.0, 4.0, left), (4.0, 4.5, both), (4.5, 7.0, right)]
+    assert r["box\nheld by"].bars == [(8.0, 11.0, both)]
+    assert figure_legend(fig) == [*CLASS_COLORS, "aggregated row", *HOLDER_LEGEND, "handover", "bimanual"]
+
+
+def test_composed_rows_are_outlined_hatched_and_joined() -> None:
+    fig = plots.build_streams([], [], _handover_streams(), graph=_handover_graph())
+    r = _by_name(fig)
+    # the handover rows outlined in bold, the bimanual rows hatched, on both arms
+    assert r["left arm\naggregated"].outlines == [(4.0, 4.5, "", 1.8), (8.0, 11.0, "//", 0.0)]
+    assert r["right arm\naggregated"].outlines == [(4.0, 4.5, "", 1.8), (8.0, 11.0, "//", 0.0)]
+    assert all(not rail.outlines for name, rail in r.items() if "aggregated" not in name or name.startswith("base"))
+    # an arrow from the giving row to the receiving one in the middle of their overlap; a bracket across the lift
+    assert connectors(fig) == [
+        Connector(("left arm\naggregated", (4.25, 0.06)), ("right arm\naggregated", (4.25, 0.76)), "CurveFilledB"),
+        Connector(("left arm\naggregated", (9.5, 0.06)), ("right arm\naggregated", (9.5, 0.76)), "BarAB"),
+    ]
+    assert "hold (box) · bimanual" in r["left arm\naggregated"].texts
+    assert "hold (box) · bimanual" in r["right arm\naggregated"].texts
+
+
+def test_a_handover_from_the_right_arm_points_up() -> None:
+    fig = plots.build_streams([], [], _handover_streams(giver="right"), graph=_handover_graph(giver="right"))
+    assert connectors(fig)[0] == Connector(
+        ("right arm\naggregated", (4.25, 0.76)), ("left arm\naggregated", (4.25, 0.06)), "CurveFilledB"
+    )
+    assert _by_name(fig)["cup\nheld by"].bar_colors() == [
+        LABEL_COLORS["RIGHT"],
+        LABEL_COLORS["BOTH"],
+        LABEL_COLORS["LEFT"],
+    ]
+
+
+def test_composed_row_texts_say_the_part() -> None:
+    streams = _handover_streams()
+    give, receive, lift = streams["left"][3], streams["right"][1], streams["left"][5]
+    assert plots._row_texts(give) == ("release (cup) · gives", "release (cup)", "release")
+    assert plots._row_texts(receive)[0] == "grasp (cup) · receives"
+    assert plots._row_texts(replace(lift, provenance=("R2",))) == (
+        "hold (box) [R2] · bimanual",
+        "hold (box) · bimanual",
+        "hold (box)",
+        "hold",
+    )
+    assert plots._row_texts(replace(give, role=None))[0] == "release (cup) · handover"
+
+
+def test_no_rail_when_nothing_is_held() -> None:
+    streams = _handover_streams()
+    bare = plots.build_streams([], [], streams)
+    for graph in (None, PossessionGraph(), PossessionGraph(objects=(ObjectName("cup"),))):
+        fig = plots.build_streams([], [], streams, graph=graph)
+        assert [r.name for r in rails(fig)] == RAILS  # no lane, and no room kept for one
+        assert tuple(fig.get_size_inches()) == tuple(bare.get_size_inches())
+        assert not [h for h in figure_legend(fig) if h in HOLDER_LEGEND]
+    # rows without composition: no outline, no connector, no composition legend entry
+    plain = {
+        s: [replace(row, composition=None, role=None, partner=None) for row in rows] for s, rows in streams.items()
+    }
+    fig = plots.build_streams([], [], plain, graph=_handover_graph())
+    assert connectors(fig) == [] and all(rail.outlines == [] for rail in rails(fig))
+    assert figure_legend(fig) == [*CLASS_COLORS, "aggregated row", *HOLDER_LEGEND]
+
+
+def test_lanes_follow_the_graphs_objects_then_unknown_then_unnamed() -> None:
+    graph = PossessionGraph(
+        objects=(ObjectName("box"), ObjectName("cup"), ObjectName("never held")),
+        spans=(
+            _span(None, "left", 0.5, 1.0),
+            _span("cup", "right", 1.0, 2.0),
+            _span("lid", "left", 2.0, 3.0),
+            _span("box", "left", 3.0, 4.0),
+        ),
+    )
+    fig = plots.build_streams([], [], _handover_streams(), graph=graph)
+    lanes = [r for r in rails(fig) if r.name.endswith("held by")]
+    assert [r.name for r in lanes] == ["box\nheld by", "cup\nheld by", "lid\nheld by", "unnamed object\nheld by"]
+    assert [r.spans() for r in lanes] == [[(3.0, 4.0)], [(1.0, 2.0)], [(2.0, 3.0)], [(0.5, 1.0)]]
+    assert figure_legend(fig)[-4:] == ["left holds", "right holds", "handover", "bimanual"]  # no "both hold"
+
+
+def test_wrapped_blocks_each_have_the_rail_and_their_own_connectors() -> None:
+    fig = plots.build_streams([], [], _handover_streams(), graph=_handover_graph(), wrap_s=6.0)
+    blocks = [fig.axes[i : i + len(HANDOVER_RAILS)] for i in range(0, len(fig.axes), len(HANDOVER_RAILS))]
+    assert len(blocks) == 2 and all([ax.get_ylabel() for ax in block] == HANDOVER_RAILS for block in blocks)
+    # the handover's arrow in the first block (0–6 s), the lift's bracket in the second (6–12 s)
+    assert [len(sub.artists) for sub in fig.subfigs] == [1, 1]
+    assert [c.start[1][0] for c in connectors(fig)] == [4.25, 9.5]
+    # the composed rows are marked in the block they show in
+    assert [[r.outlines for r in rails(sub) if r.name == "left arm\naggregated"] for sub in fig.subfigs] == [
+        [[(4.0, 4.5, "", 1.8)]],
+        [[(8.0, 11.0, "//", 0.0)]],
+    ]
+
+
+def test_possession_colours_have_one_meaning() -> None:
+    fig = plots.build_streams([], [], _handover_streams(), graph=_handover_graph())
+    r = _by_name(fig)
+    pairs = legend_colors(fig)
+    graph = _handover_graph()
+    for name in ("cup", "box"):
+        holders = [sp.holder for sp in graph.spans if sp.object == name]
+        pairs += [(c + "ff", h) for c, h in zip(r[f"{name}\nheld by"].bar_colors(), holders, strict=True)]
+    _assert_one_meaning_per_colour(pairs)
+
+
+def test_write_labels_draws_the_graph(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from phaselabel.export.episode import write_labels
+
+    ep = generate("pick_place", seed=0, fps=15.0).episode
+    labels = replace(label(ep), graph=_handover_graph())
+    seen: list[object] = []
+    build = plots.build_streams
+
+    def spy(*args: object, **kwargs: object) -> object:
+        seen.append(kwargs.get("graph"))
+        return build(*args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(plots, "build_streams", spy)
+    files = write_labels(tmp_path, labels, ep, source_name="synthetic", figures=True)
+    assert tmp_path / "streams.png" in files
+    assert seen == [labels.graph]

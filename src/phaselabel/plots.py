@@ -38,6 +38,7 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
     from matplotlib.text import Text
 
+    from phaselabel.aggregate.graph import HolderSpan, PossessionGraph
     from phaselabel.aggregate.rows import Stream, StreamRow
     from phaselabel.reason.schema import PhaseAnswer
     from phaselabel.segment.pipeline import Phase
@@ -45,6 +46,7 @@ if TYPE_CHECKING:
 __all__ = [
     "CLASS_COLORS",
     "DPI",
+    "HOLDER_COLORS",
     "LABEL_COLORS",
     "blank_figure",
     "build_arm_segmentation",
@@ -1213,6 +1215,21 @@ CLASS_COLORS: dict[str, str] = {
     "turn": "#8f8f8f",
 }
 _REPAIR_RE = re.compile(r"^R[1-4]\b")
+#: Who holds an object on the possession rail: the arm's colour, or the BOTH label's red for both arms at once.
+HOLDER_COLORS: dict[str, str] = {
+    "left": LABEL_COLORS["LEFT"],
+    "right": LABEL_COLORS["RIGHT"],
+    "both": LABEL_COLORS["BOTH"],
+}
+_HOLDER_NAMES = {"left": "left holds", "right": "right holds", "both": "both hold"}
+# the possession rail's lane for what is held but never named
+_UNNAMED_LANE = "unnamed object"
+# composition marks on the arm rails: a handover row is outlined (and an arrow points from the giving row to the
+# receiving one); a bimanual row is hatched (and a bracket joins the two arms' rows)
+_HANDOVER_EDGE = "#000000"
+_HANDOVER_LW = 1.8
+_BIMANUAL_EDGE = "#6e6e6e"
+_BIMANUAL_HATCH = "//"
 _STREAM_ORDER: tuple[Stream, Stream, Stream] = ("left", "right", "base")
 _NOT_VISUAL_RE = re.compile(r"\s*\(kinematic evidence only, not visual\)\s*$")
 
@@ -1338,15 +1355,120 @@ def _row_texts(row: StreamRow) -> tuple[str, ...]:
         full = f"{kind}: {_verb_object('/'.join(verbs), row.object)}" if verbs else _verb_object(kind, row.object)
         head = f"{kind}: {_verb_object(verbs[0], row.object)}" if verbs else _verb_object(kind, row.object)
     rules = _repairs(row)
+    tag = _composition_tag(row)
     cands: list[str] = []
     if rules:
-        cands.append(f"{full} [{', '.join(rules)}]")
+        cands.append(f"{full} [{', '.join(rules)}]" + (f" · {tag}" if tag else ""))
+    if tag:
+        cands.append(f"{full} · {tag}")
     cands += [full, head, kind]  # no abbreviation: a bar too narrow for its kind is named by the colour legend
     seen: list[str] = []
     for c in cands:
         if c and c not in seen:
             seen.append(c)
     return tuple(seen)
+
+
+def _composition_tag(row: StreamRow) -> str:
+    """How the row acts with the other arm, in a word: ``gives``, ``receives``, ``handover``, ``bimanual`` or ``""``."""
+    if row.composition == "handover":
+        return {"give": "gives", "receive": "receives"}.get(row.role or "", "handover")
+    return "bimanual" if row.composition == "bimanual" else ""
+
+
+def _possession_lanes(graph: PossessionGraph | None) -> list[tuple[str, list[HolderSpan]]]:
+    """One lane per held object of ``graph``: its canonical name (objects in the graph's order, then names the
+    spans use that are not among its objects, then what was held unnamed) and its holder spans by start time.
+
+    Objects that are never held get no lane; nothing held, no lane at all.
+    """
+    if graph is None:
+        return []
+    by_object: dict[str | None, list[HolderSpan]] = {}
+    for span in graph.spans:
+        by_object.setdefault(span.object, []).append(span)
+    names = [o.name for o in graph.objects if o.name in by_object]
+    names += [n for n in by_object if n is not None and n not in names]
+    order: list[str | None] = [*names, *([None] if None in by_object else [])]
+    return [(name or _UNNAMED_LANE, sorted(by_object[name], key=lambda sp: sp.start_s)) for name in order]
+
+
+def _partner_row(row: StreamRow, streams: Mapping[str, Sequence[StreamRow]]) -> StreamRow | None:
+    """The other arm's row a composed row names as its partner, or None (no partner, or an index out of range)."""
+    if row.partner is None:
+        return None
+    stream, index = row.partner
+    rows = streams.get(stream, ())
+    return rows[index] if 0 <= index < len(rows) else None
+
+
+def _partner_pairs(streams: Mapping[str, Sequence[StreamRow]]) -> list[tuple[StreamRow, StreamRow]]:
+    """The composed ``(left row, right row)`` pairs, each once, whichever of the two names the other."""
+    pairs: dict[tuple[int, int], tuple[StreamRow, StreamRow]] = {}
+    for stream, other in (("left", "right"), ("right", "left")):
+        for i, row in enumerate(streams.get(stream, ())):
+            partner = _partner_row(row, streams)
+            if row.composition is None or partner is None or row.partner is None or partner.stream != other:
+                continue
+            j = row.partner[1]
+            key, pair = ((i, j), (row, partner)) if stream == "left" else ((j, i), (partner, row))
+            pairs.setdefault(key, pair)
+    return [pairs[k] for k in sorted(pairs)]
+
+
+def _composition_marks(
+    agg_axes: Mapping[str, Axes], streams: Mapping[str, Sequence[StreamRow]], window: tuple[float, float]
+) -> None:
+    """Mark the composed rows on the arms' aggregated rails within ``window`` (s).
+
+    A handover row is outlined and an arrow runs from the giving row to the receiving one; a bimanual row is
+    hatched and a bracket joins it to the other arm's row. Arrow and bracket stand at the middle of the two
+    rows' overlap (of the gap between them when they do not overlap).
+    """
+    from matplotlib.patches import ConnectionPatch, Rectangle
+
+    lo, hi = window
+    for stream in ("left", "right"):
+        ax = agg_axes.get(stream)
+        for row in streams.get(stream, ()):
+            if ax is None or row.composition is None or row.end_s <= lo or row.start_s >= hi:
+                continue
+            if row.composition == "handover":
+                style: dict[str, Any] = {"edgecolor": _HANDOVER_EDGE, "linewidth": _HANDOVER_LW}
+            else:
+                # under the row's text (zorder 3), over its bar
+                style = {"edgecolor": _BIMANUAL_EDGE, "linewidth": 0.0, "hatch": _BIMANUAL_HATCH, "zorder": 2}
+            style.setdefault("zorder", 4)
+            ax.add_patch(Rectangle((row.start_s, 0.06), row.end_s - row.start_s, 0.64, fill=False, **style))
+    upper, lower = agg_axes.get("left"), agg_axes.get("right")
+    if upper is None or lower is None:
+        return
+    for left, right in _partner_pairs(streams):
+        a, b = max(left.start_s, right.start_s), min(left.end_s, right.end_s)
+        x = (a + b) / 2.0  # the middle of the overlap, or of the gap between the rows
+        if not lo <= x <= hi:
+            continue
+        composition = left.composition or right.composition
+        # from the left rail's bar bottom to the right rail's bar top; a handover's arrow points at the receiver
+        points = [(upper, (x, 0.06)), (lower, (x, 0.76))]
+        if composition == "handover" and (left.role == "receive" or right.role == "give"):
+            points.reverse()
+        (ax_a, xy_a), (ax_b, xy_b) = points
+        con = ConnectionPatch(
+            xyA=xy_a,
+            coordsA="data",
+            axesA=ax_a,
+            xyB=xy_b,
+            coordsB="data",
+            axesB=ax_b,
+            arrowstyle="-|>" if composition == "handover" else "|-|,widthA=0.6,widthB=0.6",
+            mutation_scale=8.0,
+            color=_HANDOVER_EDGE if composition == "handover" else _BIMANUAL_EDGE,
+            linewidth=1.0,
+            zorder=7,
+        )
+        con.set_in_layout(False)
+        upper.figure.add_artist(con)
 
 
 def _time_range(
@@ -1401,11 +1523,13 @@ def _stream_block(
     fitter: _TextFitter,
     sep: float,
     *,
+    lanes: Sequence[tuple[str, Sequence[HolderSpan]]] = (),
     legend: bool = True,
 ) -> bool:
     """Draw the rails of :func:`plot_streams` for the time ``window`` (s); returns whether a repair mark shows.
 
-    ``raw`` holds, per stream, each phase's raw class and text (:func:`_raw_stream`, computed once).
+    ``raw`` holds, per stream, each phase's raw class and text (:func:`_raw_stream`, computed once);
+    ``lanes`` the possession rail's lanes (:func:`_possession_lanes`), drawn under the arms' rails.
     """
     lo, hi = window
 
@@ -1447,7 +1571,21 @@ def _stream_block(
         _legend(ax, [_patch(LABEL_COLORS[lab], lab) for lab in seen_labels], ncol=2)
 
     repaired = False
+    agg_axes: dict[str, Axes] = {}
     for stream in _STREAM_ORDER:
+        if stream == "base":
+            for obj, spans in lanes:
+                ax = next(rows)
+                _bars(
+                    ax,
+                    [sp.start_s for sp in spans],
+                    [sp.end_s for sp in spans],
+                    (0.14, 0.72),
+                    [HOLDER_COLORS[sp.holder] for sp in spans],
+                    edgecolor="white",
+                    linewidth=0.5,
+                )
+                _rail(ax, f"{obj}\nheld by")
         name = f"{stream} arm" if stream != "base" else "base"
         ax = next(rows)
         texts = [cands if kind != "idle" else () for kind, cands in raw[stream]]
@@ -1458,6 +1596,7 @@ def _stream_block(
         ax = next(rows)
         if stream != "base":
             _stream_events(ax, phases, stream, window)
+            agg_axes[stream] = ax
         srows = sorted(streams.get(stream, ()), key=lambda row: row.start_s)
         if not srows:
             _note(ax, f"{name}\naggregated", f"no {name} rows")
@@ -1486,6 +1625,7 @@ def _stream_block(
                 zorder=5,
             )
         _rail(ax, f"{name}\naggregated")
+    _composition_marks(agg_axes, streams, window)
 
     for level in levels:
         ax = next(rows)
@@ -1513,6 +1653,7 @@ def build_streams(
     reference: Sequence[ReferenceAnnotation] = (),
     title: str | None = None,
     wrap_s: float = STREAM_WRAP_S,
+    graph: PossessionGraph | None = None,
 ) -> Figure:
     """Phase-localised descriptions and within-stream aggregation (the paper's aggregation figure).
 
@@ -1523,6 +1664,13 @@ def build_streams(
     the dataset's reference annotations, one rail per level. Classes have one colour throughout
     (:data:`CLASS_COLORS`). Text is written only where it fits its bar.
 
+    With a possession graph, a possession rail sits under the arms' rails (before the base's): one
+    lane per held object, named by its canonical name, its bars coloured by who holds it
+    (:data:`HOLDER_COLORS`: the arm's colour, red for both). Composed arm rows are marked on the
+    aggregated rails: a handover row outlined in bold, with an arrow from the giving arm's row to the
+    receiving arm's; a bimanual row hatched, with a bracket joining the two arms' rows; the row text
+    ends with ``gives``, ``receives`` or ``bimanual`` where it fits. Nothing held, no rail.
+
     Args:
         phases: the phases (:attr:`Segmentation.phases`).
         answers: one answer per phase, in phase order.
@@ -1532,6 +1680,8 @@ def build_streams(
         title: figure title; default counts phases and rows.
         wrap_s: longest stretch of time on one line, seconds; a longer episode is drawn as several
             stacked blocks of equal length (all rails each), so a 10-minute episode stays legible.
+        graph: the episode's possession graph (:attr:`phaselabel.pipeline.Labels.graph`): draws the
+            possession rail; None or a graph with no holder spans draws none.
 
     Returns:
         The laid-out figure (Agg canvas, bar texts fitted) that :func:`plot_streams` writes.
@@ -1555,7 +1705,9 @@ def build_streams(
     width = figure_width_in(duration) if n_blocks == 1 else _WRAPPED_WIDTH_IN
     # thin separators where phases are only a few pixels wide
     sep = 0.6 if width * DPI / block_s >= 8.0 else 0.25
+    lanes = _possession_lanes(graph)
     heights = [_RAIL_H] + [_RAIL_H * 0.8, _RAIL_H] * len(_STREAM_ORDER) + [_RAIL_H * 0.8] * len(levels)
+    heights[5:5] = [_RAIL_H * 0.65] * len(lanes)  # the possession lanes, after the right arm's aggregated rail
     if title is None:
         n_rows = sum(len(streams.get(s, ())) for s in _STREAM_ORDER)
         title = (
@@ -1576,7 +1728,7 @@ def build_streams(
         window = (x0 + i * block_s, x0 + (i + 1) * block_s)
         axes = _rails(container, window[0], window[1], heights, width)
         repaired |= _stream_block(
-            axes, window, phases, answers, raw, streams, reference, levels, fitter, sep, legend=i == 0
+            axes, window, phases, answers, raw, streams, reference, levels, fitter, sep, lanes=lanes, legend=i == 0
         )
 
     handles: list[Artist] = [_patch(CLASS_COLORS[k], k, edgecolor="#999999", linewidth=0.4) for k in CLASS_COLORS]
@@ -1586,6 +1738,13 @@ def build_streams(
     handles += _event_handles(event_arms)
     if repaired:
         handles.append(_marker("black", "D", "repaired (R1–R4)"))
+    holders = {sp.holder for _, spans in lanes for sp in spans}
+    handles += [_patch(HOLDER_COLORS[h], _HOLDER_NAMES[h]) for h in ("left", "right", "both") if h in holders]
+    compositions = {r.composition for stream in ("left", "right") for r in streams.get(stream, ())}
+    if "handover" in compositions:
+        handles.append(_patch("none", "handover", edgecolor=_HANDOVER_EDGE, linewidth=_HANDOVER_LW))
+    if "bimanual" in compositions:
+        handles.append(_patch("none", "bimanual", edgecolor=_BIMANUAL_EDGE, linewidth=0.0, hatch=_BIMANUAL_HATCH))
     _bottom_legend(fig, handles, ncol=min(len(handles), max(4, int(fig.get_figwidth() / _LEGEND_ENTRY_IN))))
     return _finish(fig, fitter)
 
@@ -1599,6 +1758,7 @@ def plot_streams(
     reference: Sequence[ReferenceAnnotation] = (),
     title: str | None = None,
     wrap_s: float = STREAM_WRAP_S,
+    graph: PossessionGraph | None = None,
 ) -> Path:
     """Write :func:`build_streams` (same arguments) to the PNG file ``path`` (folders are created).
 
@@ -1609,4 +1769,5 @@ def plot_streams(
         ValueError: ``answers`` does not have one answer per phase.
         MissingExtraError: matplotlib is not installed.
     """
-    return save_figure(build_streams(phases, answers, streams, reference=reference, title=title, wrap_s=wrap_s), path)
+    fig = build_streams(phases, answers, streams, reference=reference, title=title, wrap_s=wrap_s, graph=graph)
+    return save_figure(fig, path)

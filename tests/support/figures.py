@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -20,6 +20,8 @@ class Rail:
         texts: the visible texts inside the axes (bar texts after fitting, notes).
         legend: the legend's entries (empty without a legend).
         yticks: the y tick labels.
+        outlines: every unfilled rectangle drawn over the bars (a mark on a row), in drawing order:
+            ``(start_s, end_s, hatch or "", edge line width in points)``.
     """
 
     name: str
@@ -29,6 +31,7 @@ class Rail:
     texts: list[str]
     legend: list[str]
     yticks: list[str]
+    outlines: list[tuple[float, float, str, float]] = field(default_factory=list)
 
     def bar_colors(self) -> list[str]:
         """The face colours of :attr:`bars`."""
@@ -43,6 +46,7 @@ def rails(fig: Any) -> list[Rail]:
     """Every axes of ``fig`` (subfigures included), top to bottom per block."""
     from matplotlib.collections import PolyCollection
     from matplotlib.colors import to_hex
+    from matplotlib.patches import Rectangle
 
     out = []
     for ax in fig.axes:
@@ -63,6 +67,16 @@ def rails(fig: Any) -> list[Rail]:
             if line.get_linestyle() in ("None", "none", "") and line.get_marker() not in (None, "None", "none", "")
         ]
         lines = [str(line.get_label()) for line in ax.lines if not str(line.get_label()).startswith("_")]
+        outlines = [
+            (
+                round(float(p.get_x()), 6),
+                round(float(p.get_x() + p.get_width()), 6),
+                p.get_hatch() or "",
+                p.get_linewidth(),
+            )
+            for p in ax.patches
+            if isinstance(p, Rectangle) and not p.get_fill()
+        ]
         legend = ax.get_legend()
         out.append(
             Rail(
@@ -73,9 +87,45 @@ def rails(fig: Any) -> list[Rail]:
                 texts=[t.get_text() for t in ax.texts if t.get_visible()],
                 legend=[] if legend is None else [t.get_text() for t in legend.get_texts()],
                 yticks=[t.get_text() for t in ax.get_yticklabels()],
+                outlines=outlines,
             )
         )
     return out
+
+
+@dataclass(frozen=True)
+class Connector:
+    """A line drawn from one rail to another (a :class:`matplotlib.patches.ConnectionPatch`).
+
+    Attributes:
+        start: the rail it starts on (its name) and where, ``(x s, y)`` in that rail's data units.
+        end: the rail it ends on and where.
+        style: the arrow style's class name (``CurveFilledB`` for an arrow ``-|>``, ``BarAB`` for a bracket).
+    """
+
+    start: tuple[str, tuple[float, float]]
+    end: tuple[str, tuple[float, float]]
+    style: str
+
+
+def connectors(fig: Any) -> list[Connector]:
+    """Every rail-to-rail connector of ``fig`` (and its subfigures), in drawing order, positions rounded to 1 µs."""
+    from matplotlib.patches import ConnectionPatch
+
+    def point(xy: Any) -> tuple[float, float]:
+        return (round(float(xy[0]), 6), round(float(xy[1]), 6))
+
+    figures = [fig, *fig.subfigs]
+    return [
+        Connector(
+            start=(a.axesA.get_ylabel(), point(a.xy1)),
+            end=(a.axesB.get_ylabel(), point(a.xy2)),
+            style=type(a.get_arrowstyle()).__name__,
+        )
+        for f in figures
+        for a in f.artists
+        if isinstance(a, ConnectionPatch)
+    ]
 
 
 def title(fig: Any) -> str:

@@ -164,6 +164,7 @@ def write_labels(
                 folder / "streams.png",
                 reference=episode.reference,
                 title=f"Episode {episode.episode_id}: phases and label streams",
+                graph=labels.graph,
             )
         )
     written.append(atomic_write_json(folder / STREAMS_FILE, _streams_doc(labels, aggregate_config)))
