@@ -201,3 +201,27 @@ def serve_synthetic(tmp_path: Path) -> Iterator[Served]:
         review = open_review(tmp_path / "labels", source, db, study=study, reviewers=("s1",), clip_config=ClipConfig())
         with running(create_app(review)) as url:
             yield Served(url=url, review=review, db=db)
+
+
+@pytest.fixture
+def browser_pages(chromium: Path) -> Iterator[Callable[[int], list[Any]]]:
+    """A factory of Playwright pages, each in its own browser context (own storage: one reviewer each);
+    fails the test on an uncaught page error."""
+    from playwright.sync_api import sync_playwright
+
+    errors: list[str] = []
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=str(chromium), args=CHROMIUM_ARGS)
+
+        def make(n: int) -> list[Any]:
+            pages = []
+            for _ in range(n):
+                pg = browser.new_context(viewport={"width": 1440, "height": 900}).new_page()
+                pg.on("pageerror", lambda e: errors.append(str(e)))
+                pg.set_default_timeout(15_000)
+                pages.append(pg)
+            return pages
+
+        yield make
+        browser.close()
+    assert errors == []

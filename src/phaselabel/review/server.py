@@ -9,7 +9,11 @@ Routes (every error is JSON ``{"error": message, "status": code}``):
 ``PUT /api/reviewers/{id}/profile``         ``{"robotics_experience", "annotation_experience", "dataset_familiarity"}``
 ``GET /api/reviewers/{id}/answers/{clip}``  the reviewer's answers to one clip
 ``POST /api/answers``                       ``{"reviewer_id", "clip_id", "answers": {question: answer}, "client_id"?}``
-``GET /api/episodes/{index}``               streams, phases, events, reference annotations and cameras of an episode
+``GET /api/corrections/{id}/{index}``       the reviewer's log for an episode and the corrected rows it gives
+``POST /api/corrections``                   ``{"reviewer_id", "clip_id", "stream", "row", "action", "payload",
+                                            "client_id", "expect"?}``: append one correction (once per client id)
+``GET /api/episodes/{index}``               streams (with frames, confidence and reasons), phases, events, reference
+                                            annotations, cameras, the object inventory and the verb lexicon
 ``GET /video/{index}/{camera}.mp4``         H.264 video of one camera (range requests)
 ``GET /api/export.json``, ``/api/export.csv`` every answer
 
@@ -42,13 +46,23 @@ from starlette.responses import FileResponse, JSONResponse, Response
 from starlette.routing import Mount, Route
 from starlette.staticfiles import StaticFiles
 
+from phaselabel.aggregate.lexicon import LEXICON
 from phaselabel.datasets.base import EpisodeSource
 from phaselabel.errors import ConfigError
 from phaselabel.layout import episode_dir
+from phaselabel.review.corrections import EDIT_ACTIONS, FLAGS, LABEL_FIELDS, kinds_of
 from phaselabel.review.export import answers_csv, answers_json
 from phaselabel.review.media import VideoCache
-from phaselabel.review.schema import ANSWERS, EXPERIENCE_LEVELS, FAMILIARITY, QUESTIONS
-from phaselabel.review.study import ClipConfig, ReviewError, Study, build_clips, labelled_episodes, meta_for
+from phaselabel.review.schema import ANSWERS, CORRECTION_ACTIONS, EXPERIENCE_LEVELS, FAMILIARITY, QUESTIONS
+from phaselabel.review.study import (
+    ClipConfig,
+    ReviewError,
+    Study,
+    build_clips,
+    labelled_episodes,
+    meta_for,
+    row_confidence,
+)
 
 __all__ = ["MAX_BODY_BYTES", "ReviewApp", "create_app", "is_loopback", "open_review", "serve"]
 
@@ -102,6 +116,17 @@ class AnswersIn(_Strict):
     clip_id: str = Field(min_length=1, max_length=64)
     answers: dict[str, str] = Field(max_length=len(QUESTIONS))
     client_id: str | None = Field(default=None, max_length=128)
+
+
+class CorrectionIn(_Strict):
+    reviewer_id: str = Field(min_length=1, max_length=64)
+    clip_id: str = Field(min_length=1, max_length=64)
+    stream: str = Field(min_length=1, max_length=16)
+    row: int | None = Field(default=None, ge=0)
+    action: str = Field(min_length=1, max_length=16)
+    payload: dict[str, Any] = Field(default_factory=dict, max_length=8)
+    client_id: str = Field(min_length=1, max_length=128)
+    expect: tuple[int, int] | None = None
 
 
 async def _json_body(request: Request, model: type[M], limit: int) -> M:
@@ -163,16 +188,33 @@ class ReviewApp:
             ]
         finally:
             episode.close()
-        keep = ("start_s", "end_s", "kind", "verb", "object", "event", "description", "phase_ids")
+        keep: tuple[str, ...] = ("start_frame", "end_frame", "start_s", "end_s", "kind", "verb", "object")
+        keep += ("event", "description", "phase_ids")
+        original = self.study.original(index)
+
+        def row_doc(r: Any) -> dict[str, Any]:
+            extra = r.model_extra or {}
+            reasons = getattr(r, "confidence_reasons", None) or extra.get("confidence_reasons") or []
+            return {
+                **{k: getattr(r, k) for k in keep},
+                "verbs": list(extra.get("verbs") or ([r.verb] if r.verb else [])),
+                "gripper_events": [e.model_dump(mode="json", exclude_unset=True) for e in r.gripper_events],
+                "provenance": list(r.provenance),
+                **r.model_dump(mode="json", include={"composition", "role", "partner", "flags"}),
+                "confidence": row_confidence(r),
+                "confidence_reasons": [str(x) for x in reasons] if isinstance(reasons, list) else [],
+            }
+
         doc = {
             "episode_index": index,
             "task": task,
-            "fps": fps,
+            "fps": original.fps,
+            "video_fps": fps,
+            "n_frames": original.n_frames,
             "duration_s": duration,
-            "streams": {
-                name: [{k: getattr(r, k) for k in keep} for r in streams.streams[name]]
-                for name in ("left", "right", "base")
-            },
+            "streams": {name: [row_doc(r) for r in streams.streams[name]] for name in ("left", "right", "base")},
+            "objects": [{"name": n, "synonyms": list(syn)} for n, syn in original.objects],
+            "holders": [h.model_dump(mode="json") for h in streams.holders],  # the possession graph
             "phases": [
                 {"index": p.index, "start_s": p.start_s, "end_s": p.end_s, "label": p.label, "context": p.context}
                 for p in (phases.phases if phases else [])
@@ -212,7 +254,8 @@ def open_review(
     episodes = labelled_episodes(root)
     if not episodes:
         raise ReviewError(f"{root} holds no labelled episode (episode_XXXXXX/streams.json); run phaselabel label")
-    study = study or Study(db_path)
+    study = study or Study(db_path, labels_dir=root)
+    study.set_labels_dir(root)
     name = getattr(source, "name", "") or str(root)
     if not study.clips:
         tasks: dict[int, str] = {}
@@ -230,6 +273,9 @@ def open_review(
         known = study.meta().get("labels_dir")
         if known and Path(known) != root.resolve():
             log.warning("the review database was set up for %s, serving labels from %s", known, root.resolve())
+    changed = study.refresh_confidence()
+    if changed:
+        log.info("clip confidence set from the labels for %d clip(s)", changed)
     study_episodes = sorted({c.episode_index for c in study.clips.values()})
     for rid in reviewers:
         study.register(rid)
@@ -341,6 +387,15 @@ def create_app(
                 "n_clips": len(study.clips),
                 "n_episodes": len(review.videos.episodes),
                 "max_body_bytes": max_body_bytes,
+                "kinds": {s: list(kinds_of(s)) for s in ("left", "right", "base")},
+                "verbs": sorted(LEXICON),
+                "actions": list(CORRECTION_ACTIONS),
+                "edit_actions": list(EDIT_ACTIONS),
+                "label_fields": list(LABEL_FIELDS),
+                "flags": list(FLAGS),
+                "low_confidence": study.config.low_confidence,
+                "order": study.config.order,
+                "conflict_tolerance_s": study.config.conflict_tolerance_s,
             }
         )
 
@@ -375,6 +430,40 @@ def create_app(
         return JSONResponse(
             {"reviewer_id": body.reviewer_id, "clip_id": body.clip_id, "answers": stored, "client_id": body.client_id}
         )
+
+    async def corrections(request: Request) -> Response:
+        rid, index = request.path_params["reviewer_id"], request.path_params["index"]
+        state = await run_in_threadpool(study.corrected, rid, index)
+        entries = await run_in_threadpool(study.corrections, rid, index)
+        return JSONResponse(
+            {
+                "reviewer_id": rid,
+                "episode_index": index,
+                "entries": [e.to_dict() for e in entries],
+                "streams": state.streams,
+                "changed": state.changed,
+                "flagged": state.flagged,
+                "done": list(state.done),
+                "undone": list(state.undone),
+                "skipped": [list(x) for x in state.skipped],
+            }
+        )
+
+    async def post_correction(request: Request) -> Response:
+        body = await _json_body(request, CorrectionIn, max_body_bytes)
+        stored = await run_in_threadpool(
+            lambda: study.append_correction(
+                body.reviewer_id,
+                body.clip_id,
+                stream=body.stream,
+                row_index=body.row,
+                action=body.action,
+                payload=body.payload,
+                client_id=body.client_id,
+                expect=body.expect,
+            )
+        )
+        return JSONResponse(stored)
 
     async def episode(request: Request) -> Response:
         return JSONResponse(await run_in_threadpool(review.episode_document, request.path_params["index"]))
@@ -421,6 +510,8 @@ def create_app(
         Route("/api/reviewers/{reviewer_id}/profile", profile, methods=["PUT"]),
         Route("/api/reviewers/{reviewer_id}/answers/{clip_id}", clip_answers, methods=["GET"]),
         Route("/api/answers", post_answers, methods=["POST"]),
+        Route("/api/corrections/{reviewer_id}/{index:int}", corrections, methods=["GET"]),
+        Route("/api/corrections", post_correction, methods=["POST"]),
         Route("/api/episodes/{index:int}", episode, methods=["GET"]),
         Route("/video/{index:int}/{camera}.mp4", video, methods=["GET", "HEAD"]),
         Route("/api/export.json", exporter(answers_json, "application/json", "answers.json"), methods=["GET"]),

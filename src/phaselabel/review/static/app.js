@@ -54,7 +54,10 @@
     retryMs: 1000,
     flushing: false,
     retryTimer: null,
+    corr: null,       // this episode's corrections: {episode, entries, result}
+    selected: null,   // the row corrections act on: {stream, row}
   };
+  const PC = window.PhaselabelCorrections;
   window.review = state;  // for tests and curious reviewers
 
   // ------------------------------------------------------------------ server
@@ -113,18 +116,43 @@
 
   function showSaveState(error) {
     const n = Object.keys(loadPending()).length;
+    const k = loadCorrQueue().length;
+    const what = [n ? `${n} clip(s)` : "", k ? `${k} correction(s)` : ""].filter(Boolean).join(" and ");
     const box = $("save-status");
     if (error) {
       box.dataset.state = "error";
-      $("save-text").textContent = `${n} clip(s) unsent — retrying`;
-    } else if (n > 0) {
+      $("save-text").textContent = `${what} unsent — retrying`;
+    } else if (n + k > 0) {
       box.dataset.state = "pending";
-      $("save-text").textContent = `saving ${n} clip(s)…`;
+      $("save-text").textContent = `saving ${what}…`;
     } else {
       box.dataset.state = "saved";
-      $("save-text").textContent = "all answers saved";
+      $("save-text").textContent = "all answers and corrections saved";
     }
   }
+
+  // ------------------------------------------------------------------ unsent corrections (kept in localStorage, in order)
+  const corrKey = () => `phaselabel.review.corrections.${state.reviewer.reviewer_id}`;
+  function loadCorrQueue() {
+    if (!state.reviewer) return [];
+    try { return JSON.parse(localStorage.getItem(corrKey()) || "[]"); } catch (_) { return []; }
+  }
+  function saveCorrQueue(q) { localStorage.setItem(corrKey(), JSON.stringify(q)); }
+  function queueCorrection(e, expect) {
+    const q = loadCorrQueue();
+    q.push({
+      episode_index: state.episode.episode_index,
+      body: {
+        reviewer_id: state.reviewer.reviewer_id, clip_id: state.clip.clip_id, stream: e.stream,
+        row: e.row_index, action: e.action, payload: e.payload, client_id: e.client_id,
+        ...(expect ? { expect } : {}),
+      },
+    });
+    saveCorrQueue(q);
+    showSaveState();
+    flush();
+  }
+  function dropCorrection(clientId) { saveCorrQueue(loadCorrQueue().filter((x) => x.body.client_id !== clientId)); }
 
   async function flush() {
     if (state.flushing) return;
@@ -151,6 +179,23 @@
           }
         }
       }
+      let refused = false;
+      for (const item of failed ? [] : loadCorrQueue()) {
+        try {
+          await api("POST", "/api/corrections", item.body);
+          dropCorrection(item.body.client_id);
+        } catch (err) {
+          if (err.status && err.status >= 400 && err.status < 500) {
+            dropCorrection(item.body.client_id);  // never taken: the page reloads the server's rows below
+            toast(`correction not saved: ${err.message}`, "error");
+            refused = true;
+          } else {
+            failed = true;
+            break;
+          }
+        }
+      }
+      if (refused && state.episode) await loadCorrections(state.episode, true);
     } finally {
       state.flushing = false;
     }
@@ -161,7 +206,7 @@
     } else {
       state.retryMs = 1000;
       showSaveState(false);
-      if (Object.keys(loadPending()).length) flush();
+      if (Object.keys(loadPending()).length || loadCorrQueue().length) flush();
     }
   }
   window.addEventListener("online", () => { state.retryMs = 1000; flush(); });
@@ -248,12 +293,28 @@
       row.appendChild(label);
       const lane = el("div", "lane");
       lane.id = `lane-${s.id}`;
+      const all = state.episode.streams[s.id];
+      const changed = new Set(state.corr && state.corr.result ? state.corr.result.changed[s.id] : []);
       for (const r of rowsInClip(s.id)) {
-        const seg = segment(lane, r, `kind-${r.kind}`, rowLabel(r),
-          `${r.kind}: ${r.description}\n${fmt(r.start_s)}–${fmt(r.end_s)} s`);
+        const low = isLow(r) && !changed.has(r.i);
+        const lines = [`${r.kind}: ${r.description}`, `${fmt(r.start_s)}–${fmt(r.end_s)} s (frames ${r.start_frame}–${r.end_frame})`];
+        if (r.confidence !== null && r.confidence !== undefined) lines.push(confidenceText(r));
+        if (changed.has(r.i)) lines.push("corrected by you");
+        if (r.review_flag) lines.push(`marked ${r.review_flag}`);
+        const cls = [`kind-${r.kind}`, changed.has(r.i) ? "corrected" : "", low ? "low-conf" : "",
+          r.review_flag ? `flag-${r.review_flag}` : ""].filter(Boolean).join(" ");
+        const seg = segment(lane, r, cls, rowLabel(r), lines.join("\n"));
         seg.dataset.row = r.i;
         seg.dataset.stream = s.id;
         seg.dataset.rowEnd = r.end_s;
+        if (changed.has(r.i)) seg.dataset.corrected = "1";
+        if (low) seg.appendChild(el("span", "conf-mark", "?"));
+        if (r.review_flag) seg.appendChild(el("span", "flag-mark", r.review_flag === "wrong" ? "✗" : "~"));
+        const sel = state.selected;
+        if (sel && sel.stream === s.id && sel.row === r.i) seg.classList.add("selected");
+        // boundary handles: an edge inside the clip that a neighbour shares (the episode's ends stay put)
+        if (r.i > 0 && r.start_s >= c.start_s) addEdge(seg, s.id, r.i, "start");
+        if (r.i < all.length - 1 && r.end_s <= c.end_s) addEdge(seg, s.id, r.i, "end");
       }
       if (s.id !== "base") {
         for (const e of state.episode.events.filter((e) => e.arm === s.id && e.t_s >= c.start_s && e.t_s < c.end_s)) {
@@ -295,6 +356,13 @@
       axis.appendChild(tick);
     }
     state.current = { left: -1, right: -1, base: -1 };
+    renderSelection();
+  }
+
+  const isLow = (r) => r.confidence !== null && r.confidence !== undefined && r.confidence < state.study.low_confidence;
+  function confidenceText(r) {
+    const reasons = (r.confidence_reasons || []).join("; ");
+    return `confidence ${r.confidence.toFixed(2)}${reasons ? `: ${reasons}` : ""}`;
   }
 
   function renderQuestions() {
@@ -429,6 +497,7 @@
         const desc = el("div", "now-desc", "");
         desc.addEventListener("click", () => desc.classList.toggle("open"));
         box.appendChild(desc);
+        box.appendChild(el("div", "now-conf", ""));
         now.appendChild(box);
       }
       now.dataset.built = "1";
@@ -445,6 +514,10 @@
       const desc = box.querySelector(".now-desc");
       desc.textContent = r ? r.description : "—";
       desc.title = r ? r.description : "";
+      const conf = box.querySelector(".now-conf");
+      const known = r && r.confidence !== null && r.confidence !== undefined;
+      conf.textContent = known ? confidenceText(r) : "";
+      conf.classList.toggle("low", !!(r && isLow(r)));
       for (const seg of document.querySelectorAll(`#lane-${s.id} .seg`)) {
         seg.classList.toggle("current", Number(seg.dataset.row) === i);
       }
@@ -491,7 +564,10 @@
     if (dir > 0) target = starts.find((s) => s > t + 1e-3);
     else target = starts.filter((s) => s < t - 0.25).pop();
     if (target === undefined) target = dir > 0 ? null : state.clip.start_s;
-    if (target !== null) seek(target);
+    if (target !== null) {
+      seek(target);
+      select(state.focusStream, rowAt(state.focusStream, Math.max(target, state.clip.start_s)));
+    }
   }
   function toggleLoop() {
     if (state.loop) { state.loop = null; renderLoop(); return; }
@@ -514,10 +590,12 @@
   }
 
   function laneClick(ev) {
+    if (ev.target.closest(".edge") || state.dragging) return;  // a boundary drag, not a click
     const seg = ev.target.closest(".seg");
     const lane = ev.target.closest(".lane");
     if (!lane) return;
     if (seg && seg.dataset.stream) setFocus(seg.dataset.stream);
+    if (seg && seg.dataset.row !== undefined) select(seg.dataset.stream, Number(seg.dataset.row));
     if (seg && seg.dataset.rowStart !== undefined) {
       seek(Math.max(Number(seg.dataset.rowStart), state.clip.start_s));
       return;
@@ -531,11 +609,40 @@
   }
   const seekFraction = (f) => seek(state.clip.start_s + f * (state.clip.end_s - state.clip.start_s));
 
+  // corrections: every one a key (the help overlay lists them); Ctrl/Cmd+Z and Ctrl+Y as in editors
+  function correctionKey(ev) {
+    const k = ev.key, lower = k.toLowerCase(), mod = ev.ctrlKey || ev.metaKey;
+    if (mod && lower === "z") { undoRedo(ev.shiftKey ? "redo" : "undo"); return true; }
+    if (mod && lower === "y") { undoRedo("redo"); return true; }
+    if (mod || ev.altKey) return false;
+    if (k === "ArrowUp") focusStreamBy(-1);
+    else if (k === "ArrowDown") focusStreamBy(1);
+    else if (lower === "s") selectAtPlayhead();
+    else if (lower === "b") moveEdge("start", playheadFrame());
+    else if (lower === "e") moveEdge("end", playheadFrame());
+    else if (k === ",") nudgeEdge("start", -1);
+    else if (k === ".") nudgeEdge("start", 1);
+    else if (k === "<") nudgeEdge("end", -1);
+    else if (k === ">") nudgeEdge("end", 1);
+    else if (lower === "k") openEditor("kind");
+    else if (lower === "v") openEditor("verb");
+    else if (lower === "o") openEditor("object");
+    else if (lower === "x") act("split", { frame: playheadFrame() });
+    else if (lower === "m") act("merge", {});
+    else if (lower === "w") toggleFlag("wrong");
+    else if (lower === "u") toggleFlag("unsure");
+    else if (k === "z") undoRedo("undo");
+    else if (k === "Z" || lower === "y") undoRedo("redo");
+    else return false;
+    return true;
+  }
+
   function onKey(ev) {
     if (ev.target && ["INPUT", "SELECT", "TEXTAREA"].includes(ev.target.tagName)) return;
-    if (!$("login").hidden || !$("profile").hidden) return;
+    if (!$("login").hidden || !$("profile").hidden || !$("editor").hidden) return;
     if (!$("help").hidden) { if (ev.key === "Escape" || ev.key === "?") $("help").hidden = true; return; }
     if (!state.clip) return;
+    if (correctionKey(ev)) { ev.preventDefault(); return; }
     const k = ev.key;
     const choice = ev.ctrlKey || ev.metaKey ? undefined : CHOICES.find((c) => c.key === k.toLowerCase());
     let handled = true;
@@ -555,6 +662,206 @@
     else if (k === "?") $("help").hidden = false;
     else handled = false;
     if (handled) ev.preventDefault();
+  }
+
+  // ------------------------------------------------------------------ corrections
+  const STREAM_TITLE = Object.fromEntries(STREAMS.map((x) => [x.id, x.title]));
+  const playheadFrame = () => Math.round(state.player.time * state.episode.fps);
+
+  async function loadCorrections(ep, force) {
+    if (!force && state.corr && state.corr.episode === ep.episode_index) return;
+    if (!ep.original) ep.original = JSON.parse(JSON.stringify(ep.streams));
+    const rid = state.reviewer.reviewer_id;
+    const server = await api("GET", `/api/corrections/${encodeURIComponent(rid)}/${ep.episode_index}`);
+    const entries = server.entries.map((e) => ({
+      client_id: e.client_id, stream: e.stream, row_index: e.row_index, action: e.action, payload: e.payload,
+    }));
+    const known = new Set(entries.map((e) => e.client_id));
+    for (const item of loadCorrQueue()) {  // made here but not yet stored: they stay in effect
+      if (item.episode_index !== ep.episode_index || known.has(item.body.client_id)) continue;
+      const b = item.body;
+      entries.push({ client_id: b.client_id, stream: b.stream, row_index: b.row, action: b.action, payload: b.payload });
+    }
+    state.corr = { episode: ep.episode_index, entries, result: null };
+    recompute(false);
+  }
+
+  function recompute(render = true) {
+    const ep = state.episode && state.episode.episode_index === state.corr.episode ? state.episode : state.episodes[state.corr.episode];
+    const result = PC.replay(ep.original, state.corr.entries, ep.fps, state.reviewer.reviewer_id);
+    state.corr.result = result;
+    ep.streams = result.streams;
+    if (state.selected) {
+      const n = ep.streams[state.selected.stream].length;
+      if (state.selected.row >= n) state.selected.row = n - 1;
+    }
+    if (render && state.clip) { renderTimeline(); renderLoop(); }
+  }
+
+  function select(stream, row) {
+    if (row === undefined || row === null || row < 0) return;
+    state.selected = { stream, row };
+    setFocus(stream);
+    for (const seg of document.querySelectorAll(".lane .seg.selected")) seg.classList.remove("selected");
+    const seg = document.querySelector(`#lane-${stream} .seg[data-row="${row}"]`);
+    if (seg) seg.classList.add("selected");
+    renderSelection();
+  }
+  const selectAtPlayhead = () => select(state.focusStream, rowAt(state.focusStream, state.player.time));
+
+  function focusStreamBy(dir) {
+    const order = STREAMS.map((x) => x.id);
+    const i = order.indexOf(state.focusStream);
+    setFocus(order[(i + dir + order.length) % order.length]);
+    selectAtPlayhead();
+  }
+
+  function renderSelection() {
+    const box = $("selection");
+    if (!box) return;
+    box.textContent = "";
+    const sel = state.selected;
+    const r = sel && state.episode ? state.episode.streams[sel.stream][sel.row] : null;
+    if (!r) {
+      box.appendChild(el("span", "sel-hint", "No row selected: S selects the row under the playhead, ↑ ↓ change the stream, click a row."));
+      return;
+    }
+    const changed = state.corr && state.corr.result && state.corr.result.changed[sel.stream].includes(sel.row);
+    box.appendChild(el("span", "sel-what", `${STREAM_TITLE[sel.stream]} · row ${sel.row + 1}`));
+    box.appendChild(el("span", `badge kind-${r.kind}`, r.kind));
+    box.appendChild(el("span", "sel-labels", [r.verb, r.object].filter(Boolean).join(" · ") || "—"));
+    box.appendChild(el("span", "sel-span", `${fmt(r.start_s)}–${fmt(r.end_s)} s · frames ${r.start_frame}–${r.end_frame}`));
+    if (changed) box.appendChild(el("span", "sel-tag corrected-tag", "corrected"));
+    if (r.review_flag) box.appendChild(el("span", `sel-tag flag-tag-${r.review_flag}`, `marked ${r.review_flag}`));
+    if (r.confidence !== null && r.confidence !== undefined) box.appendChild(el("span", `sel-conf${isLow(r) ? " low" : ""}`, confidenceText(r)));
+    const n = state.corr && state.corr.result ? state.corr.result.done.length : 0;
+    box.appendChild(el("span", "sel-count", `${n} change(s) in this episode · Z undo · Shift+Z redo`));
+  }
+
+  // append one change made to the selected row: shown at once, stored (or queued) in the background
+  function act(action, payload) {
+    const sel = state.selected;
+    if (!sel) { toast("Select a row first: S (the row under the playhead) or click a row", "error"); return false; }
+    const ep = state.episode;
+    const rows = ep.streams[sel.stream];
+    const r = rows[sel.row];
+    try { PC.applyEdit(rows, action, sel.row, payload, sel.stream, ep.fps); }
+    catch (err) { toast(err.message, "error"); return false; }
+    const e = { client_id: newClientId(), stream: sel.stream, row_index: sel.row, action, payload };
+    state.corr.entries.push(e);
+    recompute();
+    if (action === "split") select(sel.stream, sel.row + 1);  // the part after the playhead
+    queueCorrection(e, [r.start_frame, r.end_frame]);
+    return true;
+  }
+
+  function undoRedo(which) {
+    const res = state.corr.result;
+    const stack = which === "undo" ? res.doneEntries : res.undoneEntries;
+    if (!stack.length) { toast(`nothing to ${which}`, "info"); return; }
+    const top = stack[stack.length - 1];
+    const e = { client_id: newClientId(), stream: top.stream, row_index: null, action: which, payload: { target: top.client_id } };
+    state.corr.entries.push(e);
+    state.selected = { stream: top.stream, row: Math.max(0, top.row_index) };
+    recompute();
+    select(top.stream, Math.min(top.row_index, state.episode.streams[top.stream].length - 1));
+    queueCorrection(e, null);
+    toast(`${which === "undo" ? "undone" : "redone"}: ${top.action.replace("_", " ")} on ${STREAM_TITLE[top.stream]}`, "info");
+  }
+
+  function moveEdge(edge, frame) {
+    return act(edge === "start" ? "move_start" : "move_end", { frame });
+  }
+  function nudgeEdge(edge, dir) {
+    const sel = state.selected;
+    if (!sel) { act("move_start", {}); return; }
+    const r = state.episode.streams[sel.stream][sel.row];
+    moveEdge(edge, (edge === "start" ? r.start_frame : r.end_frame) + dir);
+  }
+  function toggleFlag(flag) {
+    const sel = state.selected;
+    const r = sel ? state.episode.streams[sel.stream][sel.row] : null;
+    act("mark", { flag: r && r.review_flag === flag ? null : flag });
+  }
+
+  // the label editor: kind / verb / object with completion (the lexicon, the episode's objects)
+  function openEditor(field) {
+    const sel = state.selected;
+    if (!sel) { toast("Select a row first: S (the row under the playhead) or click a row", "error"); return; }
+    const r = state.episode.streams[sel.stream][sel.row];
+    const fill = (id, values) => {
+      const list = $(id);
+      list.textContent = "";
+      for (const v of values) {
+        const o = el("option");
+        o.value = typeof v === "string" ? v : v.name;
+        if (typeof v !== "string" && v.synonyms && v.synonyms.length) o.label = v.synonyms.join(", ");
+        list.appendChild(o);
+      }
+    };
+    fill("list-kinds", state.study.kinds[sel.stream]);
+    fill("list-verbs", state.study.verbs);
+    fill("list-objects", state.episode.objects || []);
+    $("editor-title").textContent = `${STREAM_TITLE[sel.stream]} · row ${sel.row + 1} · ${fmt(r.start_s)}–${fmt(r.end_s)} s`;
+    $("edit-kind").value = r.kind;
+    $("edit-verb").value = r.verb || "";
+    $("edit-object").value = r.object || "";
+    $("editor-error").textContent = "";
+    if (state.player) state.player.pause();
+    $("editor").hidden = false;
+    const input = $(`edit-${field}`);
+    input.focus();
+    input.select();
+  }
+  function closeEditor() { $("editor").hidden = true; }
+  function submitEditor(ev) {
+    ev.preventDefault();
+    const sel = state.selected;
+    const r = state.episode.streams[sel.stream][sel.row];
+    const kind = $("edit-kind").value.trim(), verb = $("edit-verb").value.trim(), obj = $("edit-object").value.trim();
+    if (!state.study.kinds[sel.stream].includes(kind)) {
+      $("editor-error").textContent = `kind must be one of ${state.study.kinds[sel.stream].join(", ")}`;
+      return;
+    }
+    const payload = {};
+    if (kind !== r.kind) payload.kind = kind;
+    if (verb !== (r.verb || "")) payload.verb = verb;
+    if ((obj || null) !== (r.object || null)) payload.object = obj || null;
+    closeEditor();
+    if (Object.keys(payload).length) act("set", payload);
+  }
+
+  // dragging a boundary handle with the mouse
+  function addEdge(seg, stream, row, edge) {
+    const h = el("div", `edge edge-${edge}`);
+    h.dataset.edge = edge;
+    h.title = `drag to move the ${edge} (or ${edge === "start" ? "B" : "E"}: at the playhead)`;
+    h.addEventListener("pointerdown", (ev) => startDrag(ev, stream, row, edge));
+    seg.appendChild(h);
+  }
+  function startDrag(ev, stream, row, edge) {
+    ev.preventDefault();
+    ev.stopPropagation();
+    select(stream, row);
+    const lane = $(`lane-${stream}`);
+    const box = lane.getBoundingClientRect();
+    const ghost = el("div", "drag-ghost");
+    lane.appendChild(ghost);
+    state.dragging = true;
+    const timeAt = (x) => state.clip.start_s + Math.max(0, Math.min(1, (x - box.left) / box.width)) * (state.clip.end_s - state.clip.start_s);
+    let t = null;
+    const move = (e) => { t = timeAt(e.clientX); ghost.style.left = pct(t); };
+    const up = (e) => {
+      window.removeEventListener("pointermove", move);
+      window.removeEventListener("pointerup", up);
+      ghost.remove();
+      setTimeout(() => { state.dragging = false; }, 0);
+      if (t === null) return;  // a click on the handle, no drag
+      t = timeAt(e.clientX);
+      moveEdge(edge, Math.round(t * state.episode.fps));
+    };
+    window.addEventListener("pointermove", move);
+    window.addEventListener("pointerup", up);
   }
 
   // ------------------------------------------------------------------ clips
@@ -616,6 +923,8 @@
     const switching = !state.episode || state.episode.episode_index !== ep.episode_index;
     state.clip = clip;
     state.episode = ep;
+    if (switching) state.selected = null;
+    await loadCorrections(ep, false);
     state.loop = null;
     state.answers = {};
     for (const [q, a] of Object.entries(stored.answers)) if (a !== "not_applicable") state.answers[q] = a;
@@ -626,7 +935,12 @@
     $("clip-info").textContent = "";
     $("clip-info").appendChild(el("div", "task", ep.task || `episode ${ep.episode_index}`));
     $("clip-info").appendChild(el("div", "sub",
-      `episode ${ep.episode_index} · ${fmt(clip.start_s)}–${fmt(clip.end_s)} s of ${fmt(ep.duration_s)} s`));
+      `episode ${ep.episode_index} · ${fmt(clip.start_s)}–${fmt(clip.end_s)} s of ${fmt(ep.duration_s)} s`
+      + (clip.confidence !== null && clip.confidence !== undefined ? ` · least row confidence ${clip.confidence.toFixed(2)}` : "")));
+    if (clip.disputed && clip.disputed.length) {
+      $("clip-info").appendChild(el("div", "disputed",
+        `Two reviewers corrected ${clip.disputed.map((x) => STREAM_TITLE[x]).join(", ")} differently here: your review decides`));
+    }
     renderTimeline();
     renderQuestions();
     renderLoop();
@@ -765,6 +1079,9 @@
   $("video-head").addEventListener("click", togglePlay);
   $("help-button").addEventListener("click", () => { $("help").hidden = false; });
   $("help-close").addEventListener("click", () => { $("help").hidden = true; });
+  $("editor-form").addEventListener("submit", submitEditor);
+  $("editor-form").addEventListener("keydown", (ev) => { if (ev.key === "Escape") { ev.preventDefault(); closeEditor(); } });
+  $("editor-cancel").addEventListener("click", closeEditor);
   document.addEventListener("keydown", onKey);
   // a clicked button gives the focus back, so that Space and Enter stay shortcuts and never re-click it
   document.addEventListener("click", (e) => {
