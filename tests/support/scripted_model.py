@@ -23,7 +23,7 @@ from typing import Any
 from phaselabel.datasets.synthetic import GroundTruth, LabelInterval
 from support.oai_server import RecordedRequest, answer_dict
 
-__all__ = ["PHRASES", "ScriptedModel"]
+__all__ = ["PHRASES", "ScriptedModel", "phase_range", "salient"]
 
 #: Free-form phrasings per primitive, used in turn (adjacent phases disagree in wording).
 PHRASES: dict[str, tuple[str, ...]] = {
@@ -42,6 +42,28 @@ def _overlap(iv: LabelInterval, lo: float, hi: float) -> float:
     return max(0.0, min(iv.end_s, hi) - max(iv.start_s, lo))
 
 
+def phase_range(request: RecordedRequest) -> tuple[float, float]:
+    """The phase's time range ``(start_s, end_s)`` as the prompt states it."""
+    found = _RANGE_RE.search(request.prompt_text)
+    if found is None:
+        raise ValueError("the prompt does not say the phase's time range")
+    return float(found.group(1)), float(found.group(2))
+
+
+def salient(truth: GroundTruth, arm: str, lo: float, hi: float) -> tuple[str, str | None]:
+    """The phase's most salient true primitive of ``arm`` and its target: a grasp when the arm closes on an
+    object in ``[lo, hi)``, a release when it lets go, else the primitive that fills most of it."""
+    rows = [iv for iv in truth.labels[arm] if _overlap(iv, lo, hi) > 0]
+    labels = {iv.label for iv in rows}
+    if "grasp" in labels:
+        primitive = "grasp"
+    elif "release" in labels:
+        primitive = "release"
+    else:
+        primitive = max(rows, key=lambda iv: _overlap(iv, lo, hi)).label
+    return primitive, next((iv.target for iv in rows if iv.label == primitive), None)
+
+
 @dataclass
 class ScriptedModel:
     """Answer function for :class:`~support.oai_server.OpenAITestServer` (``answer=ScriptedModel(truth)``).
@@ -58,24 +80,19 @@ class ScriptedModel:
     _turn: Counter[str] = field(default_factory=Counter)
 
     def _arm(self, arm: str, lo: float, hi: float, hallucinate: bool) -> tuple[dict[str, Any], str | None]:
-        rows = [iv for iv in self.truth.labels[arm] if _overlap(iv, lo, hi) > 0]
         if hallucinate:
-            primitive = "release"
-            target = next((iv.target for iv in rows if iv.target), None)
+            rows = [iv for iv in self.truth.labels[arm] if _overlap(iv, lo, hi) > 0]
+            primitive, target = "release", next((iv.target for iv in rows if iv.target), None)
         else:
-            labels = {iv.label for iv in rows}
-            if "grasp" in labels:
-                primitive = "grasp"
-            elif "release" in labels:
-                primitive = "release"
-            else:
-                primitive = max(rows, key=lambda iv: _overlap(iv, lo, hi)).label
-            target = next((iv.target for iv in rows if iv.label == primitive), None)
+            primitive, target = salient(self.truth, arm, lo, hi)
+        return self.say(arm, primitive, target, holding=primitive in ("grasp", "hold"))
+
+    def say(self, arm: str, primitive: str, target: str | None, *, holding: bool) -> tuple[dict[str, Any], str | None]:
+        """The arm answer for ``primitive`` on ``target`` in the next phrasing of it, and what the hand holds."""
         phrases = PHRASES[primitive]
         verb = phrases[self._turn[primitive] % len(phrases)]
         self._turn[primitive] += 1
         self.verbs.append((arm, verb))
-        holding = primitive in ("grasp", "hold") or (hallucinate and primitive == "release")
         obj = target if primitive != "idle" else None
         return (
             {
@@ -88,10 +105,7 @@ class ScriptedModel:
         )
 
     def __call__(self, request: RecordedRequest) -> dict[str, Any]:
-        found = _RANGE_RE.search(request.prompt_text)
-        if found is None:
-            raise ValueError("the prompt does not say the phase's time range")
-        lo, hi = float(found.group(1)), float(found.group(2))
+        lo, hi = phase_range(request)
         hallucinate = self.spurious_release_s is not None and lo <= self.spurious_release_s < hi
         left, held_left = self._arm("left", lo, hi, hallucinate)
         right, held_right = self._arm("right", lo, hi, False)
