@@ -60,6 +60,8 @@ def _streams() -> dict[str, list[StreamRow]]:
                 event="ACQUIRE",
                 provenance=("llm", "R2"),
                 gripper_events=(GripperEvent(arm="right", kind="close", frame=25, t_s=25 / 30),),
+                confidence=0.8,
+                confidence_reasons=("repair:R2",),
             ),
             _row("right", 50, 61, "idle", (), None),
         ],
@@ -107,9 +109,9 @@ def _references() -> list[ReferenceAnnotation]:
 
 DATE = datetime(2026, 1, 2, 3, 4, 5, tzinfo=timezone.utc)
 CHILDREN = {
-    "base": ["base:verb", "base:object", "base:event", "base:direction", "base:provenance"],
-    "left": ["left:verb", "left:object", "left:event", "left:provenance"],
-    "right": ["right:verb", "right:object", "right:event", "right:provenance"],
+    "base": ["base:verb", "base:object", "base:event", "base:direction", "base:provenance", "base:confidence"],
+    "left": ["left:verb", "left:object", "left:event", "left:provenance", "left:confidence"],
+    "right": ["right:verb", "right:object", "right:event", "right:provenance", "right:confidence"],
 }
 TIERS = [
     "base",
@@ -194,7 +196,13 @@ def test_child_values() -> None:
     right = _streams()["right"]
     assert [child_values(r) for r in right] == [
         {"verb": "reach", "object": "cup", "event": "OTHERS"},
-        {"verb": "pick up", "object": "cup", "event": "ACQUIRE", "provenance": "llm, R2"},
+        {
+            "verb": "pick up",
+            "object": "cup",
+            "event": "ACQUIRE",
+            "provenance": "llm, R2",
+            "confidence": "0.800 (repair:R2)",
+        },
         {"event": "OTHERS"},
     ]
     assert child_values(_streams()["base"][0]) == {
@@ -258,7 +266,7 @@ def test_pympi_reads_media_types_vocabularies_tiers_and_every_value(tmp_path: Pa
                 "CONSTRAINTS": "Symbolic_Association",
                 **({"CONTROLLED_VOCABULARY_REF": "event"} if name == "event" else {}),
             }
-            for name in ("verb", "object", "event", "direction", "provenance")
+            for name in ("verb", "object", "event", "direction", "provenance", "confidence")
         },
         "phase": {"GRAPHIC_REFERENCES": "false", "LINGUISTIC_TYPE_ID": "phase", "TIME_ALIGNABLE": "true"},
         "reference": {"GRAPHIC_REFERENCES": "false", "LINGUISTIC_TYPE_ID": "reference", "TIME_ALIGNABLE": "true"},
@@ -305,10 +313,12 @@ def test_pympi_reads_media_types_vocabularies_tiers_and_every_value(tmp_path: Pa
         "base:event": [(0, 1500, "OTHERS", "navigate")],
         "base:direction": [(0, 1500, "forward", "navigate")],
         "base:provenance": [(0, 1500, "kinematic", "navigate")],
+        "base:confidence": [],
         "left:verb": [],
         "left:object": [],
         "left:event": [],
         "left:provenance": [],
+        "left:confidence": [],
         "right:verb": [(0, 667, "reach", "approach"), (667, 1667, "pick up", "grasp")],
         "right:object": [(0, 667, "cup", "approach"), (667, 1667, "cup", "grasp")],
         "right:event": [
@@ -317,15 +327,16 @@ def test_pympi_reads_media_types_vocabularies_tiers_and_every_value(tmp_path: Pa
             (1667, 2033, "OTHERS", "idle"),
         ],
         "right:provenance": [(667, 1667, "llm, R2", "grasp")],
+        "right:confidence": [(667, 1667, "0.800 (repair:R2)", "grasp")],
     }
     assert sorted(eaf.get_annotation_data_for_tier("reference:subtask")) == [
         (0, 1500, "go to the table"),
         (1500, 2000, "pick up the cup"),
     ]
     assert eaf.get_annotation_data_for_tier("reference:task") == [(0, 2000, "fetch the cup")]
-    # annotation ids a1..a21 tier by tier; time slots numbered in time order, two per time-aligned annotation
-    assert ("lastUsedAnnotationId", "21") in eaf.properties
-    assert sorted(eaf.annotations, key=lambda a: int(a[1:])) == [f"a{k}" for k in range(1, 22)]
+    # annotation ids a1..a22 tier by tier; time slots numbered in time order, two per time-aligned annotation
+    assert ("lastUsedAnnotationId", "22") in eaf.properties
+    assert sorted(eaf.annotations, key=lambda a: int(a[1:])) == [f"a{k}" for k in range(1, 23)]
     times = [eaf.timeslots[f"ts{k}"] for k in range(1, len(eaf.timeslots) + 1)]
     assert times == sorted(times) and len(times) == 2 * 9
 
@@ -356,8 +367,8 @@ def test_element_order_follows_the_eaf_schema() -> None:
     tags = [child.tag for child in root]
     assert tags == (
         ["HEADER", "TIME_ORDER"]
-        + ["TIER"] * 17
-        + ["LINGUISTIC_TYPE"] * 9
+        + ["TIER"] * 20
+        + ["LINGUISTIC_TYPE"] * 10
         + ["LANGUAGE"]
         + ["CONSTRAINT"] * 4
         + ["CONTROLLED_VOCABULARY"] * 3

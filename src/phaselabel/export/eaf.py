@@ -8,7 +8,8 @@ What ELAN shows when the file is opened:
 * one time-aligned tier per stream (``base``, ``left``, ``right``) whose annotations are the rows' kinds,
   taken from a controlled vocabulary (``base-kind`` or ``arm-kind``), and below each the child tiers
   ``STREAM:verb``, ``STREAM:object``, ``STREAM:event`` (controlled vocabulary ``event``),
-  ``STREAM:provenance`` and for the base ``base:direction``: Symbolic_Association tiers whose
+  ``STREAM:provenance``, ``STREAM:confidence`` (the row's confidence and its reasons, design §5.1) and for
+  the base ``base:direction``: Symbolic_Association tiers whose
   annotations each refer to their row's annotation (a row without a value, e.g. no object, has no child
   annotation there);
 * the ``phases`` tier and one ``reference:LEVEL`` tier per level of the dataset's own annotation.
@@ -67,7 +68,7 @@ BASE_KINDS: tuple[str, ...] = ("navigate", "turn", "idle")
 #: Values of a row's ``event`` (design §4).
 EVENTS: tuple[str, ...] = ("ACQUIRE", "RELEASE", "OTHERS", "STABLE")
 #: The child tiers of every stream tier, in order (``direction`` only under ``base``).
-CHILD_FIELDS: tuple[str, ...] = ("verb", "object", "event", "direction", "provenance")
+CHILD_FIELDS: tuple[str, ...] = ("verb", "object", "event", "direction", "provenance", "confidence")
 
 _XSI = "http://www.w3.org/2001/XMLSchema-instance"
 _SCHEMA = "http://www.mpi.nl/tools/elan/EAFv3.0.xsd"
@@ -131,7 +132,8 @@ def child_values(row: StreamRow) -> dict[str, str]:
     """The child annotations of a row: field name to value, fields without a value left out.
 
     ``verb`` is the row's main verb, ``provenance`` its provenance joined by ``", "``; ``direction``
-    only for base rows.
+    only for base rows; ``confidence`` (design §5.1) the row's confidence with three decimals, then its reasons
+    in parentheses joined by ``"; "`` (``0.667 (samples:verb 2/3; repair:R4)``), when it has one.
     """
     values = {
         "verb": row.verb,
@@ -139,8 +141,16 @@ def child_values(row: StreamRow) -> dict[str, str]:
         "event": row.event,
         "direction": (row.direction or "") if row.stream == "base" else "",
         "provenance": ", ".join(row.provenance),
+        "confidence": _confidence_value(row),
     }
     return {k: v for k, v in values.items() if v}
+
+
+def _confidence_value(row: StreamRow) -> str:
+    if row.confidence is None:
+        return ""
+    reasons = "; ".join(row.confidence_reasons)
+    return f"{row.confidence:.3f}" + (f" ({reasons})" if reasons else "")
 
 
 def phase_value(phase: Phase) -> str:
@@ -212,6 +222,7 @@ _LINGUISTIC_TYPES: dict[str, tuple[bool, str | None, str | None]] = {
     "event": (False, "Symbolic_Association", "event"),
     "direction": (False, "Symbolic_Association", None),
     "provenance": (False, "Symbolic_Association", None),
+    "confidence": (False, "Symbolic_Association", None),
     "phase": (True, None, None),
     "reference": (True, None, None),
 }
