@@ -3,7 +3,10 @@
 One writer for every correction tool (the Label Studio import, the review app): the corrected document is
 the source ``streams.json`` with its rows replaced, validated against the same schema, plus a
 ``correction`` record saying who changed what. Rows a person changed carry ``human:<annotator>`` as their
-last provenance entry; everything else is kept as it was.
+last provenance entry; everything else is kept as it was. Beside ``streams.json`` the folder can hold the
+episode's ELAN file (:func:`write_corrected_eaf`), the tables of every corrected episode
+(:func:`write_corrected_tables`) and a LeRobot copy of the dataset with the corrected rows
+(:func:`write_back_corrected`).
 """
 
 from __future__ import annotations
@@ -14,14 +17,24 @@ from pathlib import Path
 from typing import Any
 
 from phaselabel._shared.atomic import atomic_write_json
-from phaselabel.export.streams import StreamsFile
+from phaselabel.datasets.lerobot import LeRobotDataset
+from phaselabel.episode import ReferenceAnnotation
+from phaselabel.errors import PhaselabelError
+from phaselabel.export.eaf import write_eaf
+from phaselabel.export.lerobot_writeback import Version, write_back
+from phaselabel.export.media import EpisodeVideo
+from phaselabel.export.phases import PhasesFile
+from phaselabel.export.streams import StreamsFile, read_streams, rows_from_file
 from phaselabel.export.tables import table_rows, write_csv, write_jsonl
-from phaselabel.layout import LABELS_CSV, LABELS_JSONL, STREAMS_FILE, episode_dir
+from phaselabel.layout import EAF_FILE, LABELS_CSV, LABELS_JSONL, STREAMS_FILE, episode_dir
+from phaselabel.segment.pipeline import Phase
 
 __all__ = [
     "HUMAN_PREFIX",
     "corrected_document",
     "human_provenance",
+    "write_back_corrected",
+    "write_corrected_eaf",
     "write_corrected_streams",
     "write_corrected_tables",
 ]
@@ -90,3 +103,87 @@ def write_corrected_tables(
     """
     out = Path(out_dir)
     return write_jsonl(out / LABELS_JSONL, documents), write_csv(out / LABELS_CSV, table_rows(documents))
+
+
+def _phases(doc: PhasesFile | None) -> list[Phase]:
+    """The phases of a read ``phases.json`` as the ELAN writer takes them (only span, label and context are used)."""
+    out = []
+    for p in doc.phases if doc is not None else ():
+        arm = p.label if p.label in ("LEFT", "RIGHT", "BOTH") else "STABLE"
+        out.append(
+            Phase(
+                index=p.index,
+                start_frame=p.start_frame,
+                end_frame=p.end_frame,
+                start_s=p.start_s,
+                end_s=p.end_s,
+                label=p.label,
+                arm_state=arm,
+                base_label="NAV" if p.label == "NAV" or "NAV" in p.context else "STABLE",
+                torso_label="TORSO" if p.label == "TORSO" or "TORSO" in p.context else "STABLE",
+                context=tuple(p.context),
+                events=(),
+            )
+        )
+    return out
+
+
+def write_corrected_eaf(
+    out_dir: str | os.PathLike[str],
+    document: Mapping[str, Any],
+    *,
+    phases: PhasesFile | None = None,
+    references: Sequence[ReferenceAnnotation] = (),
+    media: Sequence[EpisodeVideo | str | os.PathLike[str]] = (),
+) -> Path:
+    """``OUT_DIR/episode_XXXXXX/labels.eaf`` of a corrected document (the ELAN file ``label`` writes).
+
+    Args:
+        out_dir: the corrected folder.
+        document: a corrected ``streams.json`` document (:func:`corrected_document`).
+        phases: the episode's ``phases.json`` (the phases tier), if there is one.
+        references: the dataset's own annotation of the episode.
+        media: the episode's videos, the head camera first.
+    """
+    doc = StreamsFile.model_validate(document)
+    target = episode_dir(Path(out_dir), doc.episode_index) / EAF_FILE
+    return write_eaf(target, rows_from_file(doc), phases=_phases(phases), references=references, media=media)
+
+
+def write_back_corrected(
+    source: LeRobotDataset,
+    labels_dir: str | os.PathLike[str],
+    corrected_dir: str | os.PathLike[str],
+    dest: str | os.PathLike[str],
+    *,
+    overwrite: bool = False,
+    version: Version | None = None,
+    link_videos: bool = False,
+) -> Path:
+    """A LeRobot copy of ``source`` with every labelled episode's rows as subtasks, corrected ones where corrected.
+
+    Episodes with a ``streams.json`` in ``corrected_dir`` take those rows, the other labelled episodes of
+    ``labels_dir`` keep theirs (see :func:`phaselabel.export.lerobot_writeback.write_back`).
+
+    Raises:
+        PhaselabelError: a ``streams.json`` cannot be read; the write-back's own errors.
+    """
+    labels, corrected = Path(labels_dir), Path(corrected_dir)
+    streams = {}
+    for path in sorted(labels.glob(f"episode_*/{STREAMS_FILE}")):
+        fixed = corrected / path.parent.name / STREAMS_FILE
+        doc = read_streams(fixed if fixed.is_file() else path)
+        streams[doc.episode_index] = rows_from_file(doc)
+    if not streams:
+        raise PhaselabelError(f"{labels} holds no labelled episode (episode_*/{STREAMS_FILE})")
+    name = getattr(source.mapping, "name", None)
+    profile = name if name in ("galaxea", "behavior1k") else None
+    return write_back(
+        source.root,
+        Path(dest),
+        streams,
+        overwrite=overwrite,
+        profile=profile,
+        version=version,
+        link_videos=link_videos,
+    )
