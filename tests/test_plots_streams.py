@@ -463,7 +463,8 @@ def test_composed_rows_are_outlined_hatched_and_joined() -> None:
     assert r["left arm\naggregated"].outlines == [(4.0, 4.5, "", 1.8), (8.0, 11.0, "//", 0.0)]
     assert r["right arm\naggregated"].outlines == [(4.0, 4.5, "", 1.8), (8.0, 11.0, "//", 0.0)]
     assert all(not rail.outlines for name, rail in r.items() if "aggregated" not in name or name.startswith("base"))
-    # an arrow from the giving row to the receiving one in the middle of their overlap; a bracket across the lift
+    # an arrow from the giving row to the receiving one in the middle of the both-holding span; a bracket across
+    # the lift
     assert connectors(fig) == [
         Connector(("left arm\naggregated", (4.25, 0.06)), ("right arm\naggregated", (4.25, 0.76)), "CurveFilledB"),
         Connector(("left arm\naggregated", (9.5, 0.06)), ("right arm\naggregated", (9.5, 0.76)), "BarAB"),
@@ -573,3 +574,40 @@ def test_write_labels_draws_the_graph(tmp_path: Path, monkeypatch: pytest.Monkey
     files = write_labels(tmp_path, labels, ep, source_name="synthetic", figures=True)
     assert tmp_path / "streams.png" in files
     assert seen == [labels.graph]
+
+
+def test_a_labelled_handover_episode_draws_its_graph() -> None:
+    # the synthetic handover scenario: the left arm hands the object to the right, which later hands it back
+    ep = generate("handover", seed=0, fps=15.0).episode
+    labels = label(ep)
+    answers = [p.answer for p in labels.reasoning.phases]
+    fig = plots.build_streams(labels.segmentation.phases, answers, labels.streams, graph=labels.graph)
+    r = _by_name(fig)
+    assert [name for name in r if name.endswith("held by")] == ["unnamed object\nheld by"]  # offline: no names
+    lane = r["unnamed object\nheld by"]
+    assert lane.spans() == [(round(sp.start_s, 6), round(sp.end_s, 6)) for sp in labels.graph.spans]
+    holders = ["left", "both", "right", "right", "both", "left"]
+    assert lane.bar_colors() == [plots.HOLDER_COLORS[h] for h in holders]
+    # each handover: both rows outlined, the arrow from the giver's rail to the receiver's
+    for stream in ("left", "right"):
+        composed = [row for row in labels.streams[stream] if row.composition == "handover"]
+        assert [(o[0], o[1]) for o in r[f"{stream} arm\naggregated"].outlines] == _spans(composed)
+        assert len(composed) == 2
+    arrows = connectors(fig)
+    assert [(c.start[0], c.end[0], c.style) for c in arrows] == [
+        ("left arm\naggregated", "right arm\naggregated", "CurveFilledB"),
+        ("right arm\naggregated", "left arm\naggregated", "CurveFilledB"),
+    ]
+    both = [sp for sp in labels.graph.spans if sp.holder == "both"]
+    assert [c.start[1][0] for c in arrows] == [round((b.start_s + b.end_s) / 2.0, 6) for b in both]  # mid-overlap
+    assert figure_legend(fig)[-4:] == ["left holds", "right holds", "both hold", "handover"]
+
+
+def test_connectors_without_a_graph_stand_at_the_rows_overlap_or_gap() -> None:
+    streams = _handover_streams()
+    fig = plots.build_streams([], [], streams)  # composed rows, no graph: marks and connectors, no rail
+    assert [r.name for r in rails(fig)] == RAILS
+    assert [c.start[1][0] for c in connectors(fig)] == [4.25, 9.5]
+    streams["right"][1] = replace(streams["right"][1], start_s=4.6, end_s=5.0)  # the receiver starts after a gap
+    assert connectors(plots.build_streams([], [], streams))[0].start[1][0] == 4.55
+    assert figure_legend(fig) == [*CLASS_COLORS, "aggregated row", "handover", "bimanual"]

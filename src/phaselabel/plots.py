@@ -1416,14 +1416,27 @@ def _partner_pairs(streams: Mapping[str, Sequence[StreamRow]]) -> list[tuple[Str
     return [pairs[k] for k in sorted(pairs)]
 
 
+def _connector_x(left: StreamRow, right: StreamRow, both: Sequence[HolderSpan]) -> float:
+    """Where the connector of two partner rows stands, s: the middle of the both-arms span that overlaps the
+    pair most, else of the rows' overlap, else of the gap between them."""
+    lo, hi = min(left.start_s, right.start_s), max(left.end_s, right.end_s)
+    shared = max(both, key=lambda sp: min(hi, sp.end_s) - max(lo, sp.start_s), default=None)
+    if shared is not None and min(hi, shared.end_s) > max(lo, shared.start_s):
+        return (shared.start_s + shared.end_s) / 2.0
+    return (max(left.start_s, right.start_s) + min(left.end_s, right.end_s)) / 2.0
+
+
 def _composition_marks(
-    agg_axes: Mapping[str, Axes], streams: Mapping[str, Sequence[StreamRow]], window: tuple[float, float]
+    agg_axes: Mapping[str, Axes],
+    streams: Mapping[str, Sequence[StreamRow]],
+    window: tuple[float, float],
+    both: Sequence[HolderSpan] = (),
 ) -> None:
     """Mark the composed rows on the arms' aggregated rails within ``window`` (s).
 
     A handover row is outlined and an arrow runs from the giving row to the receiving one; a bimanual row is
-    hatched and a bracket joins it to the other arm's row. Arrow and bracket stand at the middle of the two
-    rows' overlap (of the gap between them when they do not overlap).
+    hatched and a bracket joins it to the other arm's row. Arrow and bracket stand in the middle of the span
+    in which both arms hold (``both``, the possession graph's ``both`` spans; :func:`_connector_x`).
     """
     from matplotlib.patches import ConnectionPatch, Rectangle
 
@@ -1444,8 +1457,7 @@ def _composition_marks(
     if upper is None or lower is None:
         return
     for left, right in _partner_pairs(streams):
-        a, b = max(left.start_s, right.start_s), min(left.end_s, right.end_s)
-        x = (a + b) / 2.0  # the middle of the overlap, or of the gap between the rows
+        x = _connector_x(left, right, both)
         if not lo <= x <= hi:
             continue
         composition = left.composition or right.composition
@@ -1625,7 +1637,7 @@ def _stream_block(
                 zorder=5,
             )
         _rail(ax, f"{name}\naggregated")
-    _composition_marks(agg_axes, streams, window)
+    _composition_marks(agg_axes, streams, window, [sp for _, spans in lanes for sp in spans if sp.holder == "both"])
 
     for level in levels:
         ax = next(rows)
