@@ -23,6 +23,8 @@ def _compose(labels: Path) -> dict[str, Any]:
     path = labels / f"episode_{EPISODE:06d}" / "streams.json"
     doc = json.loads(path.read_text())
     left, right = doc["streams"]["left"], doc["streams"]["right"]
+    for row in left + right:  # only the composition written here, whatever the labels found
+        row.update(composition=None, role=None, partner=None)
     give, take = right[2], left[2]
     assert give["start_s"] < take["start_s"] < give["end_s"] < take["end_s"]  # the two rows overlap
     give.update(object="cup", composition="handover", role="give", partner={"stream": "left", "index": 2})
@@ -194,3 +196,34 @@ def test_no_rail_without_holders(labels_copy: Path, serve_review, page: Any) -> 
     assert page.locator(".lane .seg[data-composition]").count() == 0
     assert page.locator("#now .now-holding").count() == 0
     assert page.locator(".legend-possession").count() == 0
+
+
+def test_a_labelled_handover_episode_shows_its_possession_graph(serve_synthetic, page: Any) -> None:  # type: ignore[no-untyped-def]
+    # labels made by the pipeline (synthetic handover, offline reasoner; no camera video): what the page draws is
+    # what streams.json says, end to end
+    served = serve_synthetic
+    clip = served.review.study.clip(served.review.study.assignments("s1")[0]["clip_id"])
+    _open(page, served.url, "s1", clip.clip_id)
+    ep = page.evaluate("window.review.episode")
+    held = [h for h in ep["holders"] if h["start_s"] < clip.end_s and h["end_s"] > clip.start_s]
+    assert {h["holder"] for h in held} == {"left", "right", "both"}  # a handover: each arm, and both between
+    rail = _rail(page)
+    assert list(rail) == ["unnamed object"]  # the offline reasoner names no object
+    assert rail["unnamed object"]["spans"] == [[h["holder"], pytest.approx(h["start_s"])] for h in held]
+    composed = [
+        (s, i) for s in ("left", "right") for i, r in enumerate(ep["streams"][s])
+        if r["composition"] and r["start_s"] < clip.end_s and r["end_s"] > clip.start_s
+    ]  # fmt: skip
+    marks = page.evaluate(
+        "[...document.querySelectorAll('.lane .seg[data-composition]')]"
+        ".map((s) => [s.dataset.stream, Number(s.dataset.row)])"
+    )
+    assert composed and sorted(map(tuple, marks)) == sorted(composed)
+    names = {"left": "left arm", "right": "right arm", "both": "both arms"}
+    for h in held:
+        t = (max(h["start_s"], clip.start_s) + min(h["end_s"], clip.end_s)) / 2.0
+        page.evaluate(f"window.review.player.seek({t})")
+        page.wait_for_function(
+            f"document.querySelector('.track-possession .holder-now').textContent === '{names[h['holder']]}'"
+        )
+        assert _rail(page)["unnamed object"]["current"] == h["holder"]
