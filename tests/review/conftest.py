@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import os
 import socket
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -12,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import httpx
 import pytest
 
 CHROMIUM = Path("/usr/bin/chromium")
@@ -225,3 +228,45 @@ def browser_pages(chromium: Path) -> Iterator[Callable[[int], list[Any]]]:
         yield make
         browser.close()
     assert errors == []
+
+
+def _start_cli(args: list[str], port: int, env: dict[str, str]) -> subprocess.Popen[bytes]:
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "phaselabel", "review", *args, "--port", str(port)],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        try:
+            if httpx.get(f"http://127.0.0.1:{port}/api/health", timeout=1).status_code == 200:
+                return proc
+        except httpx.TransportError:
+            time.sleep(0.1)
+        if proc.poll() is not None:
+            raise RuntimeError(proc.stderr.read().decode() if proc.stderr else "server exited")
+    proc.kill()
+    raise RuntimeError("server did not come up")
+
+
+def _stop_cli(proc: subprocess.Popen[bytes]) -> None:
+    if proc.poll() is None:
+        proc.kill()
+    proc.wait(10)
+    if proc.stderr:
+        proc.stderr.close()
+
+
+@dataclass(frozen=True)
+class ReviewProcess:
+    """Start ``phaselabel review ARGS --port PORT`` as a subprocess (waits for /api/health) and kill it."""
+
+    start: Callable[[list[str], int, dict[str, str]], subprocess.Popen[bytes]]
+    stop: Callable[[subprocess.Popen[bytes]], None]
+
+
+@pytest.fixture
+def review_process() -> ReviewProcess:
+    """The review command as a real subprocess (for kill-and-restart tests)."""
+    return ReviewProcess(start=_start_cli, stop=_stop_cli)

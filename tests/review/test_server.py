@@ -3,9 +3,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import httpx
@@ -167,38 +164,11 @@ def test_a_non_local_bind_without_a_good_token_is_refused(serve_review) -> None:
     ]
 
 
-def _start(args: list[str], port: int, env: dict[str, str]) -> subprocess.Popen[bytes]:
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "phaselabel", "review", *args, "--port", str(port)],
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-    )
-    deadline = time.monotonic() + 30
-    while time.monotonic() < deadline:
-        try:
-            if httpx.get(f"http://127.0.0.1:{port}/api/health", timeout=1).status_code == 200:
-                return proc
-        except httpx.TransportError:
-            time.sleep(0.1)
-        if proc.poll() is not None:
-            raise RuntimeError(proc.stderr.read().decode() if proc.stderr else "server exited")
-    proc.kill()
-    raise RuntimeError("server did not come up")
-
-
-def _stop(proc: subprocess.Popen[bytes]) -> None:
-    if proc.poll() is None:
-        proc.kill()
-    proc.wait(10)
-    if proc.stderr:
-        proc.stderr.close()
-
-
 @pytest.mark.slow
 def test_a_killed_server_loses_no_acknowledged_answer(
-    labelled, labels_copy: Path, tmp_path: Path, free_port: int
+    labelled, labels_copy: Path, tmp_path: Path, free_port: int, review_process
 ) -> None:  # type: ignore[no-untyped-def]
+    _start, _stop = review_process.start, review_process.stop
     db = tmp_path / "kill.sqlite"
     args = [str(labels_copy), "--dataset", str(labelled.dataset), "--profile", "galaxea", "--db", str(db)]
     args += ["--clip-s", "8", "--min-clip-s", "4", "--max-clip-s", "16", "--reviewer", "k1", "--seed", "3"]
