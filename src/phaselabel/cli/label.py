@@ -23,10 +23,14 @@ from phaselabel.cli.common import (
     segment_config,
 )
 from phaselabel.cli.reason import add_samples_args, with_samples
+from phaselabel.config import FramesConfig, ReasonConfig, SegmentConfig
 from phaselabel.datasets.base import EpisodeSource
 from phaselabel.datasets.lerobot import LeRobotDataset
 from phaselabel.errors import ConfigError
 from phaselabel.export.lerobot_writeback import check_destination, needs_conversion, require_converter
+from phaselabel.reason.backends.base import Backend
+from phaselabel.reason.cache import ResponseCache
+from phaselabel.reason.estimate import RunEstimate, TokenRule, estimate_episodes
 from phaselabel.run import write_back_labels
 
 if TYPE_CHECKING:
@@ -81,7 +85,12 @@ def _add_label_args(p: argparse.ArgumentParser) -> None:
         "--workers", type=int, default=None, help="worker processes for --executor local (default: one per CPU)"
     )
     p.add_argument("--address", default=None, help="Ray cluster for --executor ray: auto (default) or ray://HOST:10001")
-    p.add_argument("--dry-run", action="store_true", help="print the manifest (what would be labelled) and stop")
+    p.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="print the manifest (what would be labelled) and, for a model backend, the calls and tokens each "
+        "episode would spend (--samples counted, cached answers subtracted), then stop: no model is called",
+    )
     p.add_argument("--force", action="store_true", help="redo episodes whose streams.json exists")
     p.add_argument(
         "--allow-fallback",
@@ -214,7 +223,9 @@ def label(args: argparse.Namespace) -> int:
                 print(f"  {p.job.name}: {len(p.todo)} to do, {len(p.done)} done ({len(p.job.indices)} selected)")
 
     if args.dry_run:
-        show_plan(plan_run(jobs, force=args.force, allow_fallback=args.allow_fallback))
+        plans = plan_run(jobs, force=args.force, allow_fallback=args.allow_fallback)
+        show_plan(plans)
+        _print_estimate(args, plans, backend, config, task_config, cache_path, several=several)
         return 0
     checked_backend(spec, config)
     bars = BatchBars(disable=args.quiet)
@@ -297,6 +308,72 @@ def label(args: argparse.Namespace) -> int:
         )
         print(f"labelled copy of the dataset: {dest}")
     return 1 if failures or (n_fell and not args.allow_fallback) else 0
+
+
+def _print_estimate(
+    args: argparse.Namespace,
+    plans: Sequence[DatasetPlan],
+    backend: Backend,
+    config: ReasonConfig,
+    task: BatchTaskConfig,
+    cache_path: str | None,
+    *,
+    several: bool,
+) -> None:
+    """``--dry-run``: the model calls and tokens each episode to do would spend (:mod:`phaselabel.reason.estimate`)."""
+    if not backend.visual:
+        print("no model calls: the offline kinematic reasoner answers from the signals")
+        return
+    rule = TokenRule()
+    # a dry run creates nothing: an existing cache is read, a missing one stays missing
+    cache = ResponseCache(cache_path) if cache_path is not None and Path(cache_path).is_file() else None
+    total = RunEstimate()
+    try:
+        for plan in plans:
+            source = plan.job.source.open()
+            try:
+                for index, est in estimate_episodes(
+                    source,
+                    plan.todo,
+                    backend=backend.name,
+                    model=backend.model,
+                    params=backend.generation_params(),
+                    config=config,
+                    frames=task.frames or FramesConfig(),
+                    segment=task.segment or SegmentConfig(),
+                    cache=cache,
+                    schema_in_prompt=args.structured in ("json_object", "none"),
+                    rule=rule,
+                ):
+                    head = f"{plan.job.name} " if several else ""
+                    print(
+                        f"  {head}episode {index}: {est.phases} phases, {est.calls} calls ({est.cached} cached), "
+                        f"{est.pictures} pictures; tokens in {est.prompt_tokens:,} (text {est.text_tokens:,}, images "
+                        f"{est.image_tokens:,}), out about {est.answer_tokens:,}"
+                    )
+                    total += est
+            finally:
+                close = getattr(source, "close", None)
+                if callable(close):
+                    close()
+    finally:
+        if cache is not None:
+            cache.close()
+    k = config.samples
+    print(
+        f"would spend: {total.calls} model calls for {total.phases} phases of {total.episodes} episode(s) "
+        f"({k} sample(s) per phase, {total.cached} answer(s) already cached), {total.pictures} pictures; tokens in "
+        f"{total.prompt_tokens:,} (text {total.text_tokens:,}, images {total.image_tokens:,}), out about "
+        f"{total.answer_tokens:,}; estimated cost {total.cost(config):.4f} (at {config.price_in_per_mtok:g} in / "
+        f"{config.price_out_per_mtok:g} out per million tokens)"
+    )
+    print(
+        f"tokens are estimates: text at {rule.chars_per_token:g} characters per token; each picture "
+        f"ceil(w/{rule.image_token_px})*ceil(h/{rule.image_token_px}) tokens (one per {rule.image_token_px}x"
+        f"{rule.image_token_px} px, as Qwen2.5-VL counts); answers at the length of an offline answer; retries and "
+        "re-asks not counted; after the first phase that needs a call, an episode's later phases count as calls "
+        "(their prompts carry an answer not known yet)"
+    )
 
 
 def demo(args: argparse.Namespace) -> int:

@@ -38,7 +38,14 @@ if TYPE_CHECKING:
     import openai
     from openai.types.chat import ChatCompletion
 
-__all__ = ["API_KEY_PLACEHOLDER", "AUTO_CHAIN", "SCHEMA_NAME", "OpenAICompatBackend", "StructuredMode"]
+__all__ = [
+    "API_KEY_PLACEHOLDER",
+    "AUTO_CHAIN",
+    "SCHEMA_NAME",
+    "OpenAICompatBackend",
+    "StructuredMode",
+    "schema_instructions",
+]
 
 logger = logging.getLogger(__name__)
 
@@ -123,7 +130,8 @@ def _server_text(status: int, message: str, body: object) -> str:
     return text
 
 
-def _schema_instructions(schema: dict[str, Any]) -> str:
+def schema_instructions(schema: dict[str, Any]) -> str:
+    """The text that asks for the answer schema in the prompt (structured modes other than ``json_schema``)."""
     schema_text = json.dumps(schema, separators=(", ", ": "))
     return f"Answer with one JSON object only (no prose, no code fences) that follows this JSON schema:\n{schema_text}"
 
@@ -345,7 +353,7 @@ class OpenAICompatBackend:
     def _messages(self, request: PhaseRequest, feedback: str | None, mode: str) -> list[dict[str, Any]]:
         content: list[dict[str, Any]] = [{"type": "text", "text": request.prompt}]
         if mode != "json_schema":
-            content.append({"type": "text", "text": _schema_instructions(request.schema)})
+            content.append({"type": "text", "text": schema_instructions(request.schema)})
         times = request.image_times_s
         for number, image in enumerate(request.images, start=1):
             label = f"Picture {number}" + (f" at {times[number - 1]:.2f} s:" if number <= len(times) else ":")
