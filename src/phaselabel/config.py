@@ -466,6 +466,16 @@ class AggregateConfig:
         end_at_own_activity: end an arm's approach/retract/release rows where that arm itself stops moving, and
             start its approach/retract/grasp rows where it starts (the rest of a phase the other arm still moves
             in becomes idle, or hold while something is held).
+        compose_arms: name each held object once across both arms, pair the holds both arms share, mark
+            handover and bimanual rows and run the consistency check (design §4.1,
+            :mod:`phaselabel.aggregate.compose`).
+        bimanual_start_s: two holds of one object whose starts are at most this far apart, seconds, and whose
+            ends are at most ``bimanual_end_s`` apart, are one bimanual act.
+        bimanual_end_s: see ``bimanual_start_s``, seconds.
+        handover_gap_s: a left and a right hold of one object are paired when they overlap or the second
+            starts at most this long after the first ends (a handover without an overlap, flagged), seconds.
+        handover_max_overlap_s: the longest both-holding overlap of a handover, seconds (longer, both arms
+            work on the object side by side).
     """
 
     split_at_events: bool = True
@@ -473,9 +483,15 @@ class AggregateConfig:
     grasp_settle_s: float = 0.6
     min_piece_s: float = 0.4
     end_at_own_activity: bool = True
+    compose_arms: bool = True
+    bimanual_start_s: float = 2.5
+    bimanual_end_s: float = 1.0
+    handover_gap_s: float = 1.0
+    handover_max_overlap_s: float = 3.0
 
     def __post_init__(self) -> None:
-        _check_positive(self, "grasp_settle_s", "min_piece_s")
+        _check_positive(self, "grasp_settle_s", "min_piece_s", "bimanual_start_s", "bimanual_end_s")
+        _check_positive(self, "handover_gap_s", "handover_max_overlap_s")
 
     def to_dict(self) -> dict[str, object]:
         """All fields as a plain dict (for provenance in output files)."""

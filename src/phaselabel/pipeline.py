@@ -145,6 +145,8 @@ def label(
         config=cfg.aggregate,
         possession=seg.possession,
         activity=seg.arm_active,
+        inventory=getattr(reasoning, "inventory", tuple(episode.objects)),
+        inventory_source=getattr(reasoning, "inventory_source", "dataset" if episode.objects else "none"),
     )
     labels = Labels(
         segmentation=seg, reasoning=reasoning, streams=result.streams, report=result.report, graph=result.graph

@@ -43,6 +43,7 @@ from numpy.typing import ArrayLike
 
 from phaselabel._shared.arrays import BoolArray, FloatArray
 from phaselabel.aggregate.activity import end_at_own_activity
+from phaselabel.aggregate.compose import canonical_rows, compose, identify
 from phaselabel.aggregate.graph import PossessionGraph
 from phaselabel.aggregate.lexicon import base_class, canonical_class, normalise_verb
 from phaselabel.aggregate.merge import (
@@ -290,6 +291,8 @@ def aggregate(
     config: AggregateConfig | None = None,
     possession: Mapping[str, PossessionTrack] | None = None,
     activity: Mapping[str, BoolArray] | None = None,
+    inventory: Sequence[str] = (),
+    inventory_source: str = "none",
 ) -> Aggregation:
     """Aggregate one episode's answered phases into base, left and right rows (design §4).
 
@@ -305,10 +308,16 @@ def aggregate(
         activity: per arm, (T,) whether it moves by itself
             (:attr:`~phaselabel.segment.pipeline.Segmentation.arm_active`); its moving rows then end at its
             own activity edges (:mod:`phaselabel.aggregate.activity`).
+        inventory: the object names the model could use (they win a tie for an object's canonical name).
+        inventory_source: where the inventory came from (``dataset``, ``model``, ``task-text``, ``none``).
+
+    Across the streams (``config.compose_arms``, design §4.1, :mod:`phaselabel.aggregate.compose`): each
+    held object gets one name before the arms are aggregated, and afterwards the composed rows are marked,
+    the consistency check runs and every arm row gets its own one-sentence description.
 
     Returns:
-        The rows of each stream (keys ``base``, ``left``, ``right``) and the counts of unknown verbs
-        and of rule applications.
+        The rows of each stream (keys ``base``, ``left``, ``right``), the counts of unknown verbs
+        and of rule applications, and the possession graph.
 
     Raises:
         ValueError: the phases do not cover ``[0, T)`` contiguously.
@@ -319,25 +328,39 @@ def aggregate(
     answers = [a.answer for a in answered]
     provenance = [a.provenance for a in answered]
     _validate(phases, n)
+    cfg = config or AggregateConfig()
     report = AggregationReport()
     streams: dict[str, list[StreamRow]] = {}
+    tracks: dict[str, PossessionTrack] = {}
+    for arm in ("left", "right"):
+        given = (possession or {}).get(arm)
+        tracks[arm] = given if given is not None else track_from_events(arm, events, times[:-1], fps)
+    identity = identify(phases, answers, tracks, fps=fps, inventory=inventory, config=cfg) if cfg.compose_arms else None
     for stream in STREAMS:
         if stream == "base":
             rows = aggregate_base(phases, answers, provenance, times, report.rules)
         else:
-            given = (possession or {}).get(stream)
-            track = given if given is not None else track_from_events(stream, events, times[:-1], fps)
+            track = tracks[stream]
             raw = _raw_arm_rows(stream, phases, answers, provenance, track.events, times, report)
+            if identity is not None:
+                raw = canonical_rows(raw, identity, report.rules)
             active = [p.arm_state in (stream.upper(), "BOTH") for p in phases]
             raw = split_at_events(raw, times, fps, active=active, config=config, counts=report.rules, track=track)
             rows = aggregate_arm(raw, report.rules, track=track)
             own = (activity or {}).get(stream)
-            if own is not None and (config or AggregateConfig()).end_at_own_activity:
-                min_frames = frames((config or AggregateConfig()).min_piece_s, fps)
+            if own is not None and cfg.end_at_own_activity:
+                min_frames = frames(cfg.min_piece_s, fps)
                 rows = end_at_own_activity(
                     rows, own, track.held_mask(), times, min_frames=min_frames, counts=report.rules
                 )
                 rows = merge_compatible(rows, report.rules)
         check_cover(rows, n)
         streams[stream] = rows
-    return Aggregation(streams=streams, report=report)
+    if identity is None:
+        return Aggregation(streams=streams, report=report)
+    streams, graph = compose(
+        streams, identity, tracks, times=times, rules=report.rules, inventory_source=inventory_source
+    )
+    for rows in streams.values():
+        check_cover(rows, n)
+    return Aggregation(streams=streams, report=report, graph=graph)

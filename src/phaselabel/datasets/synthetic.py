@@ -81,7 +81,7 @@ from __future__ import annotations
 import math
 import zlib
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from itertools import pairwise, product
 from typing import Literal
 
@@ -103,6 +103,7 @@ __all__ = [
     "INSPIRE_HAND",
     "POSSESSION_SCENARIOS",
     "SCENARIOS",
+    "CompositionTruth",
     "EventRole",
     "Finger",
     "FingerSignals",
@@ -324,6 +325,27 @@ class PossessionTruth:
 
 
 @dataclass(frozen=True, kw_only=True)
+class CompositionTruth:
+    """One act of both arms on one object (design §4.1): a handover or a bimanual grasp–lift–put-down.
+
+    Attributes:
+        kind: ``handover`` (``giver`` passes ``object`` to ``receiver``) or ``bimanual`` (both arms hold it).
+        object: the object.
+        giver, receiver: the arms of a handover (None for a bimanual act).
+        start_s: handover: when the receiver's grasp starts (its approach is folded in); bimanual: when the
+            first arm's grasp starts, seconds.
+        end_s: handover: when the giver's release starts; bimanual: when the last arm's release starts, seconds.
+    """
+
+    kind: Literal["handover", "bimanual"]
+    object: str
+    giver: Arm | None
+    receiver: Arm | None
+    start_s: float
+    end_s: float
+
+
+@dataclass(frozen=True, kw_only=True)
 class Finger:
     """One joint of a dexterous hand, in the device's own units.
 
@@ -513,6 +535,7 @@ class GroundTruth:
             next without a stop (the speed minimum between them, or the middle of a hesitation): phase
             boundaries of the ground truth beside those of the activity (the
             :data:`CONTINUOUS_SCENARIOS`; empty elsewhere).
+        compositions: every handover and bimanual act, in time order.
     """
 
     scenario: str
@@ -524,6 +547,7 @@ class GroundTruth:
     possession: dict[str, tuple[PossessionTruth, ...]] = field(default_factory=dict)
     hands: dict[str, HandModel] = field(default_factory=dict)
     substeps: dict[str, tuple[float, ...]] = field(default_factory=dict)
+    compositions: tuple[CompositionTruth, ...] = ()
 
     def activity_mask(self, stream: str, timestamps: ArrayLike) -> NDArray[np.bool_]:
         """Per-frame activity of ``stream``.
@@ -658,6 +682,7 @@ class _Script:
         self.busy_until = 0.0
         self.task = ""
         self.objects: tuple[str, ...] = ()
+        self.compositions: list[CompositionTruth] = []
 
     # ------------------------------------------------------------ random helpers
     def u(self, lo: float, hi: float) -> float:
@@ -1084,7 +1109,11 @@ def _handover(s: _Script, giver: Arm, t: float, obj: str, width_mm: float) -> fl
     start = max(t + s.u(0.3, 1.2), s.arms[receiver].busy_until)
     end = s.approach(receiver, start, obj, receiver_at, pre=pre, arrive_after=giver_end + s.u(0.3, 0.8))
     hold = s.close(receiver, end, obj, width_mm)
-    ready = s.open(giver, hold + s.u(0.0, 0.3))
+    let_go = hold + s.u(0.0, 0.3)
+    ready = s.open(giver, let_go)
+    s.compositions.append(
+        CompositionTruth(kind="handover", object=obj, giver=giver, receiver=receiver, start_s=end, end_s=let_go)
+    )
     s.retract(giver, ready, obj)
     return ready + s.u(0.3, 1.0)
 
@@ -1097,11 +1126,16 @@ def _bimanual_grasp_lift(s: _Script, t: float, obj: str) -> tuple[float, FloatAr
     centre = np.array([s.u(0.42, 0.52), s.u(-0.03, 0.03), s.u(-0.30, -0.22)])
     half = s.u(0.13, 0.19)
     ready = []
+    first_grasp = math.inf
     for arm in ARMS:
         grasp = centre + np.array([0.0, _side(arm) * half, 0.0])
         pre = grasp + np.array([-0.02, _side(arm) * s.u(0.08, 0.12), s.u(0.04, 0.08)])
         end = s.approach(arm, max(t + s.u(0.0, 0.4), s.arms[arm].busy_until), obj, grasp, pre=pre)
+        first_grasp = min(first_grasp, end)
         ready.append(s.close(arm, end, obj, s.u(35.0, 50.0)))
+    s.compositions.append(
+        CompositionTruth(kind="bimanual", object=obj, giver=None, receiver=None, start_s=first_grasp, end_s=math.nan)
+    )
     lift = s.up(0.15, 0.25)
     shift = np.array([s.u(-0.04, 0.04), s.u(-0.15, 0.15), 0.0])
     deltas = [lift, shift] if np.linalg.norm(shift) >= _LEG_MIN_M else [lift]
@@ -1117,8 +1151,13 @@ def _bimanual_put_down(s: _Script, t: float, lift: FloatArray) -> float:
     end = max(s.apply(arm, t, down, timing) for arm in ARMS)
     obj = s.arms["left"].holding
     finish = end
+    last_release = end
     for arm in ARMS:
-        finish = max(finish, s.retract(arm, s.open(arm, end + s.u(0.0, 0.3)), obj))
+        let_go = end + s.u(0.0, 0.3)
+        last_release = max(last_release, let_go)
+        finish = max(finish, s.retract(arm, s.open(arm, let_go), obj))
+    act = s.compositions[-1]
+    s.compositions[-1] = replace(act, end_s=last_release)
     return finish
 
 
@@ -1699,6 +1738,7 @@ def generate(
         possession=possession,
         hands={arm: model for arm, model in hands.items()},
         substeps={arm: tuple(sorted(script.arms[arm].substeps)) for arm in ARMS if script.arms[arm].substeps},
+        compositions=tuple(sorted(script.compositions, key=lambda c: c.start_s)),
     )
     reference = [
         ReferenceAnnotation(start_s=row.start_s, end_s=row.end_s, text=f"{row.label} {row.target}", level=stream)
