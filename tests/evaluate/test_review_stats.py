@@ -306,3 +306,137 @@ def test_invariants(data: ReviewData) -> None:
         for x in (p.semantics_rate, p.time_rate):
             assert x is None or 0.0 <= x <= 1.0
     assert sum(p.n for p in stats.profiles if p.profile == "annotation") == len(data.reviewers)
+
+
+# ------------------------------------------------------------------------------------------ corrections
+def _labels(root: Path) -> Path:
+    """One 10 s episode at 10 Hz: left idle/grasp/hold/idle with confidences 0.9/0.2/0.6/none, right idle 0.95,
+    base idle without a confidence."""
+
+    def row(stream: str, start: int, end: int, kind: str, conf: float | None, obj: str | None = None) -> dict:  # type: ignore[type-arg]
+        r = {
+            "stream": stream,
+            "start_frame": start,
+            "end_frame": end,
+            "start_s": start / 10,
+            "end_s": end / 10,
+            "kind": kind,
+            "verb": kind,
+            "object": obj,
+            "event": "OTHERS",
+            "description": "",
+            "phase_ids": [],
+            "gripper_events": [],
+            "provenance": ["kinematic"],
+        }
+        if conf is not None or stream != "base":
+            r["confidence"] = conf
+            r["confidence_reasons"] = ["samples disagree"] if conf is not None and conf < 0.5 else []
+        return r
+
+    doc = {
+        "schema_version": 1,
+        "episode_index": 0,
+        "fps": 10.0,
+        "n_frames": 100,
+        "streams": {
+            "left": [
+                row("left", 0, 20, "idle", 0.9),
+                row("left", 20, 50, "grasp", 0.2, "cup"),
+                row("left", 50, 80, "hold", 0.6, "cup"),
+                row("left", 80, 100, "idle", None),
+            ],
+            "right": [row("right", 0, 100, "idle", 0.95)],
+            "base": [row("base", 0, 100, "idle", None)],
+        },
+    }
+    folder = root / "labels" / "episode_000000"
+    folder.mkdir(parents=True)
+    (folder / "streams.json").write_text(json.dumps(doc))
+    return root / "labels"
+
+
+def test_correction_rates_by_class_and_confidence_band_auc_and_boundary_shifts(tmp_path: Path) -> None:
+    from phaselabel.evaluate.review_stats import CorrectionConfig
+    from phaselabel.review.study import ClipConfig, Study, build_clips, meta_for
+
+    labels = _labels(tmp_path)
+    db = tmp_path / "r.sqlite"
+    with Study(db, labels_dir=labels) as study:
+        clips = build_clips(labels, dataset="d", tasks={}, config=ClipConfig())
+        study.set_up(clips, meta_for(labels_dir=labels, dataset="d", clip_config=ClipConfig()))
+        (clip,) = study.clips
+        for rid in ("ann", "bob", "cat"):
+            study.register(rid)
+            study.save_answers(rid, clip, {"time": "fair"})
+
+        def do(rid: str, stream: str, row: int, action: str, **payload: object) -> None:
+            study.append_correction(
+                rid, clip, stream=stream, row_index=row, action=action, payload=payload, client_id=f"{rid}{row}{action}"
+            )
+
+        do("ann", "left", 2, "move_start", frame=53)  # grasp and hold changed, their boundary +0.3 s
+        do("ann", "left", 3, "mark", flag="wrong")  # the last idle judged wrong
+        do("cat", "left", 1, "split", frame=30)  # the grasp split: a boundary added
+        do("cat", "right", 0, "set", kind="hold")
+    stats = review_stats(load_review(db), bootstrap=NO_CI)
+    c = stats.corrections
+    assert c is not None
+    got = {(r.by, r.group): (r.reviewed, r.corrected) for r in c.rates}
+    assert got == {
+        ("class", "grasp"): (3, 2),
+        ("class", "hold"): (3, 1),
+        ("class", "idle"): (12, 2),
+        ("confidence", "[0.00, 0.25)"): (3, 2),
+        ("confidence", "[0.50, 0.75)"): (3, 1),
+        ("confidence", "[0.75, 1.00]"): (6, 1),
+        ("confidence", "unknown"): (6, 1),
+        ("all", "all"): (18, 5),
+    }
+    assert [r.group for r in c.rates if r.by == "class"] == ["grasp", "hold", "idle"]
+    assert c.rate("class", "grasp").rate == pytest.approx(2 / 3)
+    assert c.auc == pytest.approx(22 / 32)  # corrected rows are the less confident ones, mostly
+    assert (c.shifts_s, c.unchanged, c.removed, c.added) == ((0.3,), 8, 0, 1)
+    assert [n for lo, _, n in c.histogram if lo == 0.25] == [1] and sum(n for *_, n in c.histogram) == 1
+    assert c.shift_summary() == {"moved": 1, "mean_s": 0.3, "median_s": 0.3, "median_abs_s": 0.3, "p90_abs_s": 0.3}
+
+    text = stats.format()
+    assert "correction rate of the reviewed rows" in text and "AUC of low confidence for corrected rows: 0.688" in text
+    assert "boundary shifts (corrected - original)" in text and "+0.30 s" in text
+    doc = stats.to_dict()["corrections"]
+    assert doc["auc"] == pytest.approx(0.6875) and doc["boundaries"]["added"] == 1
+    assert {r["group"]: r["corrected"] for r in doc["rates"] if r["by"] == "confidence"}["unknown"] == 1
+    out = tmp_path / "stats"
+    written = {p.name for p in write_review_stats(stats, out)}
+    assert {"review_correction_rates.csv", "review_boundary_shifts.csv", "review_corrections.png"} <= written
+    table = list(csv.DictReader(io.StringIO((out / "review_correction_rates.csv").read_text())))
+    assert next((r["by"], r["group"], r["reviewed"], r["corrected"]) for r in table) == ("class", "grasp", "3", "2")
+    # the bands are a config value; bootstrapped intervals hold the rate
+    stats = review_stats(
+        load_review(db), bootstrap=BootstrapConfig(n_boot=200), corrections=CorrectionConfig(band_edges=(0.5,))
+    )
+    assert stats.corrections is not None
+    assert [r.group for r in stats.corrections.rates if r.by == "confidence"] == [
+        "[0.00, 0.50)",
+        "[0.50, 1.00]",
+        "unknown",
+    ]
+    grasp = stats.corrections.rate("class", "grasp")
+    assert grasp.ci is not None and grasp.ci[0] <= grasp.rate <= grasp.ci[1]
+
+
+def test_a_study_without_corrections_has_no_correction_tables(tmp_path: Path) -> None:
+    from phaselabel.evaluate.review_stats import CorrectionConfig
+
+    db = tmp_path / "plain.sqlite"
+    con = connect(db)
+    _add_reviewer(con, "r", None, None, None)
+    _add_clip(con, "c", "d", "t", 0, (0, 0, 0))
+    _answer(con, "r", "c", "time", "fair")
+    con.close()
+    stats = review_stats(load_review(db), bootstrap=NO_CI)
+    assert stats.corrections is None and stats.to_dict()["corrections"] is None
+    assert "correction rate" not in stats.format()
+    with pytest.raises(ConfigError, match="band_edges must be increasing fractions"):
+        CorrectionConfig(band_edges=(0.6, 0.3))
+    assert CorrectionConfig().band(1.0) == "[0.75, 1.00]" and CorrectionConfig().band(0.25) == "[0.25, 0.50)"

@@ -55,7 +55,8 @@ def register(sub: Subparsers) -> None:
         help="fair rates, consensus, profile and task tables from a review database",
         description="Judgeable fair rate F/(F+N) with raw counts and the cannot-judge rate per episode group "
         "and question, reviewer consensus, equal-reviewer profile means and equal-episode task means, with "
-        "bootstrap intervals (paper Tables II and III). Prints the tables and writes JSON, CSV and bar charts.",
+        "bootstrap intervals (paper Tables II and III); with corrections, the correction rate per class and per "
+        "confidence band and the boundary shifts. Prints the tables and writes JSON, CSV and bar charts.",
     )
     rev.add_argument("--db", required=True, help="the review database (SQLite) the review app wrote")
     rev.add_argument("--out", default=None, help="output folder (default: review_stats/ beside the database)")
@@ -63,6 +64,12 @@ def register(sub: Subparsers) -> None:
     rev.add_argument("--confidence", type=float, default=0.95, help="interval coverage (default 0.95)")
     rev.add_argument("--seed", type=int, default=0, help="bootstrap seed (default 0)")
     rev.add_argument("--no-figures", action="store_true", help="write no bar charts")
+    rev.add_argument(
+        "--labels",
+        default=None,
+        metavar="LABELS_DIR",
+        help="the labels the study reviewed, for the correction tables (default: the folder the study records)",
+    )
     rev.set_defaults(func=review_stats_command)
 
     cmp = sub.add_parser(
@@ -141,7 +148,7 @@ def stability(args: argparse.Namespace) -> int:
 def review_stats_command(args: argparse.Namespace) -> int:
     """Print and write the review database's tables."""
     boot = BootstrapConfig(n_boot=args.n_boot, confidence=args.confidence, seed=args.seed)
-    stats = review_stats(load_review(args.db), bootstrap=boot)
+    stats = review_stats(load_review(args.db, labels_dir=args.labels), bootstrap=boot)
     print(stats.format())
     out = Path(args.out) if args.out else Path(args.db).resolve().parent / "review_stats"
     written = write_review_stats(stats, out, figures=not args.no_figures)

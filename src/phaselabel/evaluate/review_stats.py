@@ -21,12 +21,32 @@ Definitions (one place, used by every table):
   averaged over the task's units.
 * Confidence intervals: percentile bootstrap over clips (the items reviewers saw), resampled with
   replacement inside the group the rate is computed on, with a seeded numpy generator.
+
+Corrections (where the database has a corrections log and the labels folder can be read):
+
+* A *reviewed row* is one (reviewer, original row) pair: an original row of the labels overlapping a clip
+  the reviewer saw (answered, or corrected something in). It is *corrected* when the reviewer's corrected
+  rows (the log replayed, :mod:`phaselabel.review.corrections`) have no row with its frames, kind, verb and
+  object, or that row is marked ``wrong``.
+* The correction rate of a group is corrected / reviewed rows; groups are the row's class (its original
+  ``kind``) and its confidence band (:attr:`CorrectionConfig.band_edges`; rows without a confidence are
+  ``unknown``). Intervals: percentile bootstrap over the reviewed rows of the group.
+* Whether confidence predicts corrections: the AUC of ``1 - confidence`` as a score for "corrected" over
+  the reviewed rows with a confidence (0.5: no better than chance; 1: every corrected row is less
+  confident than every uncorrected one), ties counted half.
+* Boundary shifts: per reviewer, episode and stream, the original row boundaries (row starts but the
+  first) inside the clips the reviewer saw against the corrected ones there: equal frames are unchanged;
+  the rest are paired nearest first within :attr:`CorrectionConfig.max_shift_s` (a moved boundary, its
+  signed shift ``corrected - original`` in seconds); unpaired original ones were removed (merges),
+  unpaired corrected ones added (splits).
 """
 
 from __future__ import annotations
 
 import csv
 import io
+import itertools
+import math
 import os
 import sqlite3
 from collections.abc import Mapping, Sequence
@@ -41,7 +61,9 @@ from phaselabel._shared.atomic import atomic_write_json, atomic_write_text
 from phaselabel.errors import ConfigError, PhaselabelError
 from phaselabel.export.tables import format_table
 from phaselabel.plots import blank_figure, save_figure
+from phaselabel.review.corrections import CorrectionEntry, is_changed, replay
 from phaselabel.review.schema import QUESTIONS, connect
+from phaselabel.review.study import read_episode_rows, row_confidence
 
 __all__ = [
     "CONSENSUS_COMPONENTS",
@@ -49,16 +71,24 @@ __all__ = [
     "QUESTION_SETS",
     "BootstrapConfig",
     "ConsensusRow",
+    "CorrectionConfig",
+    "CorrectionData",
+    "CorrectionRateRow",
+    "CorrectionStats",
     "ProfileRow",
     "QuestionRow",
     "ReviewClip",
     "ReviewData",
     "ReviewStats",
+    "ReviewedRow",
     "Reviewer",
     "TaskRow",
+    "correction_stats",
     "is_excluded",
+    "load_corrections",
     "load_review",
     "review_stats",
+    "write_correction_figure",
     "write_review_figures",
     "write_review_stats",
 ]
@@ -87,6 +117,8 @@ _RETAINED = ("fair", "not_fair", "cannot_judge")
 #: Kinds counted per answer, in the order of the first axis of :attr:`_Counts.table`.
 _KINDS = (*_RETAINED, "excluded")
 _YES_LEVELS = ("some", "regular")
+_ARM_ORDER = ("approach", "grasp", "hold", "release", "retract", "contact", "tool-use", "idle")
+_BASE_ORDER = ("navigate", "turn")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -111,7 +143,81 @@ class BootstrapConfig:
             raise ConfigError(f"confidence must lie in (0, 1), got {self.confidence!r}")
 
 
+@dataclass(frozen=True, kw_only=True)
+class CorrectionConfig:
+    """How corrections are grouped and boundary shifts paired (definitions: module docstring).
+
+    Attributes:
+        band_edges: inner edges of the confidence bands, increasing fractions in (0, 1): ``(0.25, 0.5,
+            0.75)`` gives ``[0, 0.25)``, ``[0.25, 0.5)``, ``[0.5, 0.75)``, ``[0.75, 1]``.
+        max_shift_s: a corrected boundary at most this far from an original one is that boundary moved,
+            seconds (farther: one removed and one added).
+        shift_bin_s: width of the boundary-shift histogram bins, seconds.
+    """
+
+    band_edges: tuple[float, ...] = (0.25, 0.5, 0.75)
+    max_shift_s: float = 2.0
+    shift_bin_s: float = 0.25
+
+    def __post_init__(self) -> None:
+        edges = tuple(self.band_edges)
+        if any(not 0.0 < e < 1.0 for e in edges) or list(edges) != sorted(set(edges)):
+            raise ConfigError(f"CorrectionConfig.band_edges must be increasing fractions in (0, 1), got {edges!r}")
+        for name in ("max_shift_s", "shift_bin_s"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ConfigError(f"CorrectionConfig.{name} must be a positive number of seconds, got {value!r}")
+
+    def band(self, confidence: float | None) -> str:
+        """The band label of a confidence (``unknown`` for None), e.g. ``[0.25, 0.50)``."""
+        if confidence is None:
+            return "unknown"
+        bounds = (0.0, *self.band_edges, 1.0)
+        for lo, hi in itertools.pairwise(bounds):
+            if confidence < hi or hi == 1.0:
+                return f"[{lo:.2f}, {hi:.2f}{']' if hi == 1.0 else ')'}"
+        raise AssertionError("unreachable")
+
+    def bands(self) -> list[str]:
+        """Every band label, low to high, then ``unknown``."""
+        bounds = (0.0, *self.band_edges, 1.0)
+        return [self.band(lo) for lo in bounds[:-1]] + ["unknown"]
+
+
 # ---------------------------------------------------------------------------------------------- data
+@dataclass(frozen=True, kw_only=True)
+class ReviewedRow:
+    """One original row as one reviewer saw it (module docstring)."""
+
+    reviewer_id: str
+    episode_index: int
+    stream: str
+    kind: str
+    confidence: float | None
+    corrected: bool
+
+
+@dataclass(frozen=True, kw_only=True)
+class CorrectionData:
+    """What the correction statistics read: the reviewed rows and the boundary comparison.
+
+    Attributes:
+        rows: every reviewed row.
+        shifts_s: signed shifts of the moved boundaries, seconds.
+        unchanged: boundaries left where they were.
+        removed: original boundaries with no corrected one near (merged away).
+        added: corrected boundaries with no original one near (splits).
+        skipped: log entries that did not apply to the labels read (the labels changed under the log).
+    """
+
+    rows: tuple[ReviewedRow, ...]
+    shifts_s: tuple[float, ...] = ()
+    unchanged: int = 0
+    removed: int = 0
+    added: int = 0
+    skipped: int = 0
+
+
 @dataclass(frozen=True, kw_only=True)
 class ReviewClip:
     """One review clip: its episode unit and which streams are wholly idle in it."""
@@ -144,12 +250,14 @@ class ReviewData:
         reviewers: reviewers in ``reviewer_id`` order.
         answers: ``(reviewer_id, clip_id, question, answer)`` rows.
         source: where it was read from (for messages).
+        corrections: the reviewed rows and boundary shifts (None: no corrections log, or no labels to read).
     """
 
     clips: tuple[ReviewClip, ...]
     reviewers: tuple[Reviewer, ...]
     answers: tuple[tuple[str, str, str, str], ...]
     source: str = ""
+    corrections: CorrectionData | None = None
 
 
 def is_excluded(clip: ReviewClip, question: str) -> bool:
@@ -161,14 +269,23 @@ def is_excluded(clip: ReviewClip, question: str) -> bool:
     raise ValueError(f"unknown question {question!r}; expected one of {QUESTIONS}")
 
 
-def load_review(path: str | os.PathLike[str]) -> ReviewData:
-    """Read clips, reviewers and answers from a review database.
+def load_review(
+    path: str | os.PathLike[str],
+    *,
+    labels_dir: str | os.PathLike[str] | None = None,
+    corrections: CorrectionConfig | None = None,
+) -> ReviewData:
+    """Read clips, reviewers and answers from a review database, and the corrections with the labels they apply to.
 
     Args:
         path: the SQLite file written by the review app.
+        labels_dir: the labels folder the study reviewed (default: the one it records); the corrections are
+            read only where it exists.
+        corrections: how boundary shifts are paired (:class:`CorrectionConfig`).
 
     Raises:
-        PhaselabelError: the file is missing or not a review database, or an answer names an unknown clip.
+        PhaselabelError: the file is missing or not a review database, or an answer names an unknown clip;
+            ``labels_dir`` was given and holds no labels.
     """
     p = Path(path)
     try:
@@ -210,7 +327,132 @@ def load_review(path: str | os.PathLike[str]) -> ReviewData:
         con.close()
     data = ReviewData(clips=clips, reviewers=reviewers, answers=answers, source=str(p))
     _check(data)
-    return data
+    fixes = load_corrections(p, labels_dir=labels_dir, config=corrections)
+    return ReviewData(clips=clips, reviewers=reviewers, answers=answers, source=str(p), corrections=fixes)
+
+
+def _boundaries(rows: Sequence[Mapping[str, Any]], windows: Sequence[tuple[float, float]]) -> list[tuple[int, float]]:
+    """``(frame, seconds)`` of the row starts (but the first) inside any of the windows."""
+    return [
+        (int(r["start_frame"]), float(r["start_s"]))
+        for r in rows[1:]
+        if any(lo <= r["start_s"] < hi for lo, hi in windows)
+    ]
+
+
+def _pair_shifts(
+    original: Sequence[tuple[int, float]], corrected: Sequence[tuple[int, float]], max_shift_s: float
+) -> tuple[list[float], int, int, int]:
+    """Moved boundaries' shifts (s), unchanged, removed and added counts (nearest pairs first)."""
+    same = {f for f, _ in original} & {f for f, _ in corrected}
+    left = [t for f, t in original if f not in same]
+    right = [t for f, t in corrected if f not in same]
+    pairs = sorted(
+        (abs(c - o), i, j) for i, o in enumerate(left) for j, c in enumerate(right) if abs(c - o) <= max_shift_s
+    )
+    used_o: set[int] = set()
+    used_c: set[int] = set()
+    shifts = []
+    for _, i, j in pairs:
+        if i in used_o or j in used_c:
+            continue
+        used_o.add(i)
+        used_c.add(j)
+        shifts.append(round(right[j] - left[i], 6))
+    return shifts, len(same), len(left) - len(used_o), len(right) - len(used_c)
+
+
+def load_corrections(
+    path: str | os.PathLike[str],
+    *,
+    labels_dir: str | os.PathLike[str] | None = None,
+    config: CorrectionConfig | None = None,
+) -> CorrectionData | None:
+    """The reviewed rows and boundary shifts of a review database (definitions: module docstring).
+
+    Returns:
+        None when the database has no corrections log, or (``labels_dir`` not given) the labels folder it
+        records is gone.
+
+    Raises:
+        PhaselabelError: the database cannot be read, or ``labels_dir`` was given and an episode's
+            ``streams.json`` in it cannot be read.
+    """
+    cfg = config or CorrectionConfig()
+    p = Path(path)
+    try:
+        con = connect(p, create=False)
+    except (FileNotFoundError, sqlite3.DatabaseError) as exc:
+        raise PhaselabelError(f"{p}: cannot open the review database: {exc}") from exc
+    try:
+        meta = dict(con.execute("SELECT key, value FROM meta").fetchall())
+        cur = con.execute("SELECT * FROM corrections ORDER BY seq")
+        names = [d[0] for d in cur.description]
+        entries = [CorrectionEntry.from_row(dict(zip(names, r, strict=True))) for r in cur.fetchall()]
+        clip_windows = {
+            str(r[0]): (int(r[1]), float(r[2]), float(r[3]))
+            for r in con.execute("SELECT clip_id, episode_index, start_s, end_s FROM clips")
+        }
+        seen: dict[tuple[str, int], list[tuple[float, float]]] = {}
+        for rid, cid in con.execute(
+            "SELECT reviewer_id, clip_id FROM answers UNION SELECT reviewer_id, clip_id FROM corrections "
+            "WHERE clip_id IS NOT NULL"
+        ):
+            ep, lo, hi = clip_windows[str(cid)]
+            seen.setdefault((str(rid), ep), []).append((lo, hi))
+    except sqlite3.DatabaseError as exc:
+        raise PhaselabelError(f"{p}: cannot read the review database: {exc}") from exc
+    finally:
+        con.close()
+    if not entries:
+        return None  # no corrections log: nothing to say about corrections
+    if labels_dir is None:
+        known = meta.get("labels_dir")
+        if not known or not Path(known).is_dir():
+            return None
+        labels = Path(known)
+    else:
+        labels = Path(labels_dir)
+        if not labels.is_dir():
+            raise PhaselabelError(f"labels folder {labels} does not exist")
+    logs: dict[tuple[str, int], list[CorrectionEntry]] = {}
+    for e in entries:
+        logs.setdefault((e.reviewer_id, e.episode_index), []).append(e)
+    rows: list[ReviewedRow] = []
+    shifts: list[float] = []
+    unchanged = removed = added = skipped = 0
+    originals: dict[int, Any] = {}
+    for (rid, ep), windows in sorted(seen.items()):
+        if ep not in originals:
+            originals[ep] = read_episode_rows(labels, ep)
+        orig = originals[ep]
+        state = replay(orig.streams, logs.get((rid, ep), []), fps=orig.fps, reviewer_id=rid)
+        skipped += len(state.skipped)
+        for stream, original_rows in orig.streams.items():
+            fixed = state.streams[stream]
+            wrong = {(r["start_frame"], r["end_frame"]) for r in fixed if r.get("review_flag") == "wrong"}
+            for r in original_rows:
+                if not any(r["start_s"] < hi and r["end_s"] > lo for lo, hi in windows):
+                    continue
+                gone = is_changed(r, fixed) or (r["start_frame"], r["end_frame"]) in wrong
+                rows.append(
+                    ReviewedRow(
+                        reviewer_id=rid,
+                        episode_index=ep,
+                        stream=stream,
+                        kind=str(r["kind"]),
+                        confidence=row_confidence(r),
+                        corrected=gone,
+                    )
+                )
+            moved, same, lost, new = _pair_shifts(
+                _boundaries(original_rows, windows), _boundaries(fixed, windows), cfg.max_shift_s
+            )
+            shifts += moved
+            unchanged, removed, added = unchanged + same, removed + lost, added + new
+    return CorrectionData(
+        rows=tuple(rows), shifts_s=tuple(shifts), unchanged=unchanged, removed=removed, added=added, skipped=skipped
+    )
 
 
 def _check(data: ReviewData) -> None:
@@ -324,6 +566,121 @@ class TaskRow:
     semantic_ci: tuple[float, float] | None = None
 
 
+@dataclass(frozen=True, kw_only=True)
+class CorrectionRateRow:
+    """The correction rate of one group of reviewed rows.
+
+    Attributes:
+        by: ``class`` or ``confidence``.
+        group: the class (a row kind) or the confidence band label.
+        reviewed: reviewed rows in the group.
+        corrected: those corrected.
+        rate: corrected / reviewed, fraction (None without a reviewed row).
+        ci: bootstrap interval of ``rate`` ``(low, high)``, fractions, or None.
+    """
+
+    by: str
+    group: str
+    reviewed: int
+    corrected: int
+    rate: float | None
+    ci: tuple[float, float] | None = None
+
+
+@dataclass(frozen=True, kw_only=True)
+class CorrectionStats:
+    """The correction tables (definitions: module docstring).
+
+    Attributes:
+        rates: per class (kinds in order of first appearance among the arm then base kinds), then per
+            confidence band (low to high, then ``unknown``), then ``all``.
+        auc: AUC of ``1 - confidence`` for "corrected" (None without both corrected and uncorrected rows
+            with a confidence).
+        shifts_s: the signed shifts of moved boundaries, seconds, ascending.
+        unchanged, removed, added: boundary counts.
+        histogram: ``(low_s, high_s, count)`` bins of the shifts, :attr:`CorrectionConfig.shift_bin_s` wide.
+        skipped: log entries that did not apply to the labels read.
+    """
+
+    rates: tuple[CorrectionRateRow, ...]
+    auc: float | None
+    shifts_s: tuple[float, ...]
+    unchanged: int
+    removed: int
+    added: int
+    histogram: tuple[tuple[float, float, int], ...]
+    skipped: int = 0
+
+    def rate(self, by: str, group: str) -> CorrectionRateRow:
+        """The row of one class / band (``by`` = ``class``, ``confidence`` or ``all``)."""
+        for row in self.rates:
+            if row.by == by and row.group == group:
+                return row
+        raise KeyError(f"no correction rate for {by} {group!r}")
+
+    def shift_summary(self) -> dict[str, float | int | None]:
+        """Count, mean and median signed shift, median and 90th percentile of the absolute shift, seconds."""
+        x = np.asarray(self.shifts_s, dtype=np.float64)
+        if x.size == 0:
+            return {"moved": 0, "mean_s": None, "median_s": None, "median_abs_s": None, "p90_abs_s": None}
+        return {
+            "moved": int(x.size),
+            "mean_s": round(float(x.mean()), 6),
+            "median_s": round(float(np.median(x)), 6),
+            "median_abs_s": round(float(np.median(np.abs(x))), 6),
+            "p90_abs_s": round(float(np.quantile(np.abs(x), 0.9)), 6),
+        }
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready document (rates are fractions, shifts seconds)."""
+        return {
+            "rates": [_listed(vars(r)) for r in self.rates],
+            "auc": self.auc,
+            "boundaries": {
+                "unchanged": self.unchanged,
+                "removed": self.removed,
+                "added": self.added,
+                **self.shift_summary(),
+            },
+            "shifts_s": list(self.shifts_s),
+            "histogram": [{"low_s": lo, "high_s": hi, "count": n} for lo, hi, n in self.histogram],
+            "skipped": self.skipped,
+        }
+
+    def format(self) -> str:
+        """The printed tables: correction rates by class and by confidence band, boundary shifts."""
+        rows = [[r.by, r.group, str(r.reviewed), str(r.corrected), _rate_ci(r.rate, r.ci)] for r in self.rates]
+        auc = "-" if self.auc is None else f"{self.auc:.3f}"
+        out = [
+            "correction rate of the reviewed rows (by class, by confidence band; AUC of low confidence for "
+            f"corrected rows: {auc})\n" + format_table(["by", "group", "reviewed", "corrected", "rate"], rows)
+        ]
+        summary = self.shift_summary()
+        out.append(
+            "boundary shifts (corrected - original)\n"
+            + format_table(
+                ["moved", "unchanged", "removed", "added", "mean", "median", "median |shift|", "p90 |shift|"],
+                [
+                    [
+                        str(summary["moved"]),
+                        str(self.unchanged),
+                        str(self.removed),
+                        str(self.added),
+                        _sec(summary["mean_s"]),
+                        _sec(summary["median_s"]),
+                        _sec(summary["median_abs_s"]),
+                        _sec(summary["p90_abs_s"]),
+                    ]
+                ],
+            )
+        )
+        return "\n\n".join(out)
+
+
+def _sec(v: float | int | None) -> str:
+    return "-" if v is None else f"{v:+.2f} s"
+
+
 def _pct(x: float | None) -> str:
     return "-" if x is None else f"{100.0 * x:.1f}%"
 
@@ -357,6 +714,7 @@ class ReviewStats:
     n_clips: int
     n_reviewers: int
     bootstrap: BootstrapConfig = field(default_factory=BootstrapConfig)
+    corrections: CorrectionStats | None = None
 
     def question(self, group: str | int, question: str) -> QuestionRow:
         """The row of one episode group (an index or ``"all"``) and question set."""
@@ -410,6 +768,7 @@ class ReviewStats:
             ],
             "profiles": [_listed(vars(r)) for r in self.profiles],
             "tasks": [_listed(vars(r)) for r in self.tasks],
+            "corrections": None if self.corrections is None else self.corrections.to_dict(),
         }
 
     def csv_tables(self) -> dict[str, str]:
@@ -425,6 +784,17 @@ class ReviewStats:
                 writer.writeheader()
                 writer.writerows(flat)
             out[name] = buf.getvalue()
+        if self.corrections is not None:
+            for name, flat_rows in (
+                ("correction_rates", [_flat(r) for r in doc["corrections"]["rates"]]),
+                ("boundary_shifts", doc["corrections"]["histogram"]),
+            ):
+                buf = io.StringIO()
+                if flat_rows:
+                    writer = csv.DictWriter(buf, fieldnames=list(flat_rows[0]), lineterminator="\n")
+                    writer.writeheader()
+                    writer.writerows(flat_rows)
+                out[name] = buf.getvalue()
         return out
 
     def format(self) -> str:
@@ -485,6 +855,8 @@ class ReviewStats:
         blocks.append(
             "tasks (equal-episode means)\n" + format_table(["task", "episodes", "temporal", "semantic"], rows)
         )
+        if self.corrections is not None:
+            blocks.append(self.corrections.format())
         return "\n\n".join(blocks)
 
 
@@ -689,12 +1061,85 @@ def _task_rows(data: ReviewData, counts: _Counts, config: BootstrapConfig, rng: 
     return rows
 
 
-def review_stats(data: ReviewData, *, bootstrap: BootstrapConfig | None = None) -> ReviewStats:
+def _rate_row(
+    by: str, group: str, flags: NDArray[np.bool_], config: BootstrapConfig, rng: np.random.Generator
+) -> CorrectionRateRow:
+    n = int(flags.size)
+    k = int(flags.sum())
+    ci = None
+    if config.n_boot and n:
+        means = flags[rng.integers(0, n, size=(config.n_boot, n))].mean(axis=1)
+        alpha = (1.0 - config.confidence) / 2.0
+        low, high = np.quantile(means, [alpha, 1.0 - alpha])
+        ci = (float(low), float(high))
+    return CorrectionRateRow(by=by, group=group, reviewed=n, corrected=k, rate=k / n if n else None, ci=ci)
+
+
+def _auc(confidence: NDArray[np.float64], corrected: NDArray[np.bool_]) -> float | None:
+    """P(a corrected row is less confident than an uncorrected one), ties half (Mann-Whitney)."""
+    pos, neg = confidence[corrected], confidence[~corrected]
+    if pos.size == 0 or neg.size == 0:
+        return None
+    less = (pos[:, None] < neg[None, :]).sum() + 0.5 * (pos[:, None] == neg[None, :]).sum()
+    return float(less / (pos.size * neg.size))
+
+
+def correction_stats(
+    data: CorrectionData,
+    *,
+    config: CorrectionConfig | None = None,
+    bootstrap: BootstrapConfig | None = None,
+    rng: np.random.Generator | None = None,
+) -> CorrectionStats:
+    """Correction rates per class and confidence band, the AUC and the boundary shifts (module docstring)."""
+    cfg = config or CorrectionConfig()
+    boot = bootstrap or BootstrapConfig()
+    gen = rng if rng is not None else np.random.default_rng(boot.seed)
+    corrected = np.array([r.corrected for r in data.rows], dtype=bool)
+    kinds = [r.kind for r in data.rows]
+    order = [k for k in (*_ARM_ORDER, *_BASE_ORDER) if k in kinds] + sorted(set(kinds) - {*_ARM_ORDER, *_BASE_ORDER})
+    rates = [_rate_row("class", k, corrected[np.array([x == k for x in kinds], dtype=bool)], boot, gen) for k in order]
+    bands = [cfg.band(r.confidence) for r in data.rows]
+    for band in cfg.bands():
+        mask = np.array([b == band for b in bands], dtype=bool)
+        if mask.any():
+            rates.append(_rate_row("confidence", band, corrected[mask], boot, gen))
+    rates.append(_rate_row("all", "all", corrected, boot, gen))
+    known = np.array([r.confidence is not None for r in data.rows], dtype=bool)
+    conf = np.array([r.confidence if r.confidence is not None else np.nan for r in data.rows], dtype=np.float64)
+    auc = _auc(conf[known], corrected[known]) if known.any() else None
+    shifts = tuple(sorted(data.shifts_s))
+    width = cfg.shift_bin_s
+    n_bins = math.ceil(cfg.max_shift_s / width - 1e-9)
+    edges = [round(k * width, 6) for k in range(-n_bins, n_bins + 1)]
+    hist = []
+    for lo, hi in itertools.pairwise(edges):
+        last = hi == edges[-1]
+        hist.append((lo, hi, sum(1 for x in shifts if lo <= x < hi or (last and x == hi))))
+    return CorrectionStats(
+        rates=tuple(rates),
+        auc=auc,
+        shifts_s=shifts,
+        unchanged=data.unchanged,
+        removed=data.removed,
+        added=data.added,
+        histogram=tuple(hist),
+        skipped=data.skipped,
+    )
+
+
+def review_stats(
+    data: ReviewData,
+    *,
+    bootstrap: BootstrapConfig | None = None,
+    corrections: CorrectionConfig | None = None,
+) -> ReviewStats:
     """Every table of the review: fair rates, consensus, profile groups and tasks (definitions: module docstring).
 
     Args:
         data: what :func:`load_review` read.
         bootstrap: interval settings (default :class:`BootstrapConfig`).
+        corrections: bands and shift bins of the correction tables (default :class:`CorrectionConfig`).
 
     Returns:
         The tables; the same data and seed give the same numbers.
@@ -710,6 +1155,9 @@ def review_stats(data: ReviewData, *, bootstrap: BootstrapConfig | None = None) 
         n_clips=len(data.clips),
         n_reviewers=len(data.reviewers),
         bootstrap=cfg,
+        corrections=None
+        if data.corrections is None
+        else correction_stats(data.corrections, config=corrections, bootstrap=cfg, rng=rng),
     )
 
 
@@ -815,6 +1263,8 @@ def write_review_figures(stats: ReviewStats, out_dir: str | os.PathLike[str]) ->
                 ],
             )
         )
+    if stats.corrections is not None:
+        written.append(write_correction_figure(stats.corrections, out / "review_corrections.png"))
     if stats.tasks:
         written.append(
             _bar_chart(
@@ -828,3 +1278,51 @@ def write_review_figures(stats: ReviewStats, out_dir: str | os.PathLike[str]) ->
             )
         )
     return written
+
+
+def write_correction_figure(stats: CorrectionStats, path: str | os.PathLike[str]) -> Path:
+    """Three panels: correction rate per class, per confidence band (with intervals), boundary-shift histogram.
+
+    Raises:
+        MissingExtraError: matplotlib is not installed.
+    """
+    fig = blank_figure(13.0, 3.8)
+    panels = [
+        ("correction rate per class", [r for r in stats.rates if r.by == "class"]),
+        (
+            "per confidence band" + ("" if stats.auc is None else f" (AUC {stats.auc:.2f})"),
+            [r for r in stats.rates if r.by == "confidence"],
+        ),
+    ]
+    for k, (title, rows) in enumerate(panels):
+        ax = fig.add_subplot(1, 3, k + 1)
+        x = np.arange(len(rows), dtype=np.float64)
+        heights = [0.0 if r.rate is None else 100.0 * r.rate for r in rows]
+        errs = np.array([_err(r.rate, r.ci) for r in rows]).T.reshape(2, len(rows))
+        ax.bar(x, heights, 0.7, color="#d62728" if k == 0 else "#9467bd")
+        ax.errorbar(x, heights, yerr=errs, fmt="none", ecolor="#333333", capsize=2, lw=0.8)
+        for xi, r in zip(x, rows, strict=True):
+            ax.text(xi, 2, f"n={r.reviewed}", ha="center", va="bottom", fontsize=6, rotation=90, color="#ffffff")
+        ax.set_xticks(x)
+        ax.set_xticklabels([r.group for r in rows], fontsize=7, rotation=30, ha="right")
+        ax.set_ylim(0, 105)
+        ax.set_ylabel("corrected (%)", fontsize=8)
+        ax.set_title(title, fontsize=10)
+        ax.grid(axis="y", color="#e6e6e6", linewidth=0.6)
+        ax.set_axisbelow(True)
+    ax = fig.add_subplot(1, 3, 3)
+    lows = [lo for lo, _, _ in stats.histogram]
+    width = stats.histogram[0][1] - stats.histogram[0][0] if stats.histogram else 0.25
+    ax.bar(lows, [n for _, _, n in stats.histogram], width, align="edge", color="#1f77b4", edgecolor="#ffffff")
+    ax.axvline(0.0, color="#333333", lw=0.8)
+    ax.set_xlabel("boundary shift, corrected - original (s)", fontsize=8)
+    ax.set_ylabel("moved boundaries", fontsize=8)
+    ax.yaxis.get_major_locator().set_params(integer=True)
+    ax.set_title(
+        f"boundary shifts ({len(stats.shifts_s)} moved, {stats.unchanged} kept, {stats.removed} removed, "
+        f"{stats.added} added)",
+        fontsize=9,
+    )
+    ax.grid(axis="y", color="#e6e6e6", linewidth=0.6)
+    ax.set_axisbelow(True)
+    return save_figure(fig, Path(path))
