@@ -1317,7 +1317,9 @@ def write_correction_figure(stats: CorrectionStats, path: str | os.PathLike[str]
     ax.axvline(0.0, color="#333333", lw=0.8)
     ax.set_xlabel("boundary shift, corrected - original (s)", fontsize=8)
     ax.set_ylabel("moved boundaries", fontsize=8)
-    ax.yaxis.get_major_locator().set_params(integer=True)
+    from matplotlib.ticker import MaxNLocator  # matplotlib is loaded by blank_figure above
+
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_title(
         f"boundary shifts ({len(stats.shifts_s)} moved, {stats.unchanged} kept, {stats.removed} removed, "
         f"{stats.added} added)",
