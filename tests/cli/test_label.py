@@ -45,6 +45,7 @@ def test_a_dry_run_prints_the_manifest_and_writes_nothing(tmp_path: Path, capsys
     assert main([*base, "--dry-run"]) == 0
     assert capsys.readouterr().out == (
         f"manifest: 1 dataset(s), 1 episode(s) to label, 0 already done\n  {DATASET}: 1 to do, 0 done (1 selected)\n"
+        "no model calls: the offline kinematic reasoner answers from the signals\n"
     )
     assert not out.exists()
     assert main(base) == 0

@@ -321,6 +321,8 @@ def _print_estimate(
     several: bool,
 ) -> None:
     """``--dry-run``: the model calls and tokens each episode to do would spend (:mod:`phaselabel.reason.estimate`)."""
+    if not any(plan.todo for plan in plans):
+        return
     if not backend.visual:
         print("no model calls: the offline kinematic reasoner answers from the signals")
         return
