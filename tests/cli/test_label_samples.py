@@ -94,3 +94,18 @@ def test_bad_samples_are_refused_before_any_work(tmp_path: Path, capsys: pytest.
     assert main(["label", SPEC, "--out", str(tmp_path / "o"), "--samples", "0"]) == 2
     assert "ReasonConfig.samples must be an integer >= 1, got 0" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+def test_reason_samples_each_phase_k_times(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setenv("OPENAI_API_KEY", "test-key")
+    out = tmp_path / "r"
+    with OpenAITestServer() as server:
+        args = ["reason", SPEC, "--out", str(out), "--model", "test-vl", "--base-url", server.url, "-q"]
+        assert main([*args, "--samples", "2", "--sample-temperature", "0.4"]) == 0
+    reasoning = json.loads((out / "episode_000000" / "reasoning.json").read_text())
+    n = len(reasoning["phases"])
+    assert len(server.requests) == 2 * n and {r.body["temperature"] for r in server.requests} == {0.4}
+    assert all(len(p["samples"]) == 2 and p["attempts"] == 2 for p in reasoning["phases"])
+    assert "2 samples per phase at temperature 0.4, majority-voted" in capsys.readouterr().out

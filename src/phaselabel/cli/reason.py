@@ -95,6 +95,8 @@ def reason(args: argparse.Namespace) -> int:
     vl_calls = totals.requests if backend.visual else 0
     fallbacks = ", ".join(f"{n} {why}" for why, n in sorted(totals.fallbacks.items())) or "none"
     who = f"{backend.name} ({backend.model})" + ("" if backend.visual else ", kinematic evidence only, not visual")
+    if backend.visual and config.samples > 1:
+        who += f", {config.samples} samples per phase at temperature {config.sample_temperature:g}, majority-voted"
     print(f"reasoned {d['episodes_done']} episode(s), {d['phases']} phases with {who}; {d['episodes_failed']} failed")
     print(
         f"  VL calls {vl_calls}, cached hits {totals.cached_hits}, fallbacks {fallbacks}; "
