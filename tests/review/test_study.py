@@ -132,6 +132,35 @@ def test_reviewers_balance_episodes_and_record_a_reproducible_shuffle(tmp_path: 
         assert eps == expected
 
 
+def test_the_confidence_order_serves_the_least_confident_clips_first_and_unknown_last(tmp_path: Path, labelled) -> None:  # type: ignore[no-untyped-def]
+    from dataclasses import replace
+
+    clips = build_clips(
+        labelled.labels, dataset="ds", tasks={}, config=ClipConfig(clip_s=8.0, min_clip_s=4.0, max_clip_s=16.0)
+    )
+    rng = random.Random(3)
+    values = [None if k % 4 == 0 else round(rng.choice([0.1, 0.4, 0.4, 0.8]), 2) for k in range(len(clips))]
+    clips = [replace(c, confidence=v) for c, v in zip(clips, values, strict=True)]
+    with Study(tmp_path / "c.sqlite", config=StudyConfig(seed=4, order="confidence")) as study:
+        study.set_up(clips, {"dataset": "ds"})
+        study.register("doubt")
+        order = [c["clip_id"] for c in study.assignments("doubt")]
+    with Study(tmp_path / "s.sqlite", config=StudyConfig(seed=4)) as plain:
+        plain.set_up(clips, {"dataset": "ds"})
+        plain.register("doubt")  # same seed and id: the same shuffle
+        shuffled = [c["clip_id"] for c in plain.assignments("doubt")]
+        assert plain.reviewer("doubt")["clip_order"] == "shuffled"
+    conf = {c.clip_id: c.confidence for c in clips}
+    expected = sorted(shuffled, key=lambda cid: (conf[cid] is None, conf[cid] or 0.0, shuffled.index(cid)))
+    assert order == expected and order != shuffled
+    assert [conf[cid] for cid in order][: values.count(0.1)] == [0.1] * values.count(0.1)
+    assert all(conf[cid] is None for cid in order[len(order) - values.count(None) :])
+    with pytest.raises(ConfigError, match=r"StudyConfig\.order must be one of shuffled, confidence"):
+        StudyConfig(order="random")
+    with pytest.raises(ConfigError, match="conflict_tolerance_s must be seconds >= 0"):
+        StudyConfig(conflict_tolerance_s=-1.0)
+
+
 def test_answers_upsert_record_hidden_questions_and_reject_bad_writes(tmp_path: Path, labelled) -> None:  # type: ignore[no-untyped-def]
     with _study(tmp_path, labelled) as study:
         study.register("r1")

@@ -356,7 +356,6 @@
       axis.appendChild(tick);
     }
     state.current = { left: -1, right: -1, base: -1 };
-    if (window.phaselabelPossession) window.phaselabelPossession.render(state);  // possession.js
     renderSelection();
   }
 
@@ -538,7 +537,6 @@
       $("overlay-time").textContent = `${fmt(t)} s`;
       $("play-label").textContent = p.paused ? "Play" : "Pause";
       renderNow(t);
-      if (window.phaselabelPossession) window.phaselabelPossession.update(state, t);
     }
     requestAnimationFrame(tick);
   }
@@ -1056,6 +1054,13 @@
     ev.appendChild(el("span", "swatch event-close"));
     ev.appendChild(document.createTextNode("gripper closes (dashed: opens)"));
     box.appendChild(ev);
+    for (const [cls, text] of [["corrected", "corrected"], ["low-conf", "low confidence (?)"],
+      ["flag-wrong", "marked wrong"], ["flag-unsure", "marked unsure"]]) {
+      const item = el("span", "legend-item");
+      item.appendChild(el("span", `swatch seg-swatch ${cls}`));
+      item.appendChild(document.createTextNode(text));
+      box.appendChild(item);
+    }
     box.appendChild(el("span", "legend-hint", "press ? for keyboard shortcuts"));
   }
 
