@@ -380,7 +380,9 @@ def test_a_missed_grasp_merges_with_no_other_grasp_row() -> None:
         track_events,
         config=WHOLE_STILL,
     )
+    # the grasp row ends grasp_settle_s (6 frames) after its close at 50; the held rest is a hold
     assert [(k, a, b, ev, obj) for k, a, b, ev, obj, _ in rows] == [
         ("grasp", 0, 40, "OTHERS", None),
-        ("grasp", 40, 60, "ACQUIRE", "cup"),
+        ("grasp", 40, 56, "ACQUIRE", "cup"),
+        ("hold", 56, 60, "OTHERS", "cup"),
     ]

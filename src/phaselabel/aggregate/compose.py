@@ -8,7 +8,8 @@ built from its gripper or hand), the model decides *what* (its object names and 
    names the answers give what is held in it (``holding.<arm>`` of the phases that end inside it, and the
    arm's ``object`` where its class is grasp or hold). Names used in one hold name one object; so do the
    names of two holds that are one object passed or shared (below). Each group of names gets one canonical
-   name — the most used, an inventory name first — and the others become its synonyms. Every arm row then
+   name — an inventory name first, then the name the object was given first (a later name is the change) —
+   and the others become its synonyms. Every arm row then
    carries the canonical name (rule ``consistency:name-change`` when the name changed inside a hold,
    ``consistency:two-names`` when the two arms named one object differently, ``consistency:synonym``
    otherwise), so merging no longer stops at a synonym.
@@ -208,17 +209,21 @@ class _Groups:
 def _hold_names(
     arm: Literal["left", "right"], hold: Hold, phases: Sequence[Phase], answers: Sequence[PhaseAnswer]
 ) -> HoldNames:
+    """The names of what ``hold`` holds: ``holding.<arm>`` of the phases ending inside it, the arm's object where
+    its class is grasp, hold or release, and its object in the approach that leads into the grasp."""
     out = HoldNames(arm=arm, hold=hold)
     for phase, answer in zip(phases, answers, strict=True):
         overlap = min(phase.end_frame, hold.end_frame) - max(phase.start_frame, hold.start_frame)
-        if overlap <= 0:
+        leads_in = phase.start_frame < hold.start_frame <= phase.end_frame
+        if overlap <= 0 and not leads_in:
             continue
         held = answer.holding.left if arm == "left" else answer.holding.right
         if _named(held) and hold.start_frame < phase.end_frame <= hold.end_frame:
             out.names[_key(held)] += phase.end_frame - phase.start_frame  # type: ignore[arg-type]
         mine = answer.left if arm == "left" else answer.right
-        if _named(mine.object) and canonical_class(mine.verb, mine.event, contact=mine.contact)[0] in ("grasp", "hold"):
-            out.names[_key(mine.object)] += overlap  # type: ignore[arg-type]
+        kind = canonical_class(mine.verb, mine.event, contact=mine.contact)[0]
+        if _named(mine.object) and (kind in _HELD_KINDS or (leads_in and kind == "approach")):
+            out.names[_key(mine.object)] += max(overlap, 1)  # type: ignore[arg-type]
     return out
 
 
@@ -327,7 +332,7 @@ def identify(
     for key in sorted(groups.parent, key=lambda k: first_seen.get(k, len(first_seen))):
         members.setdefault(groups.find(key), []).append(key)
     for keys in members.values():
-        best = max(keys, key=lambda k: (k in inventory_rank, weight[k], -first_seen.get(k, 0)))
+        best = min(keys, key=lambda k: (k not in inventory_rank, first_seen.get(k, len(first_seen)), -weight[k]))
         name = ident.canonical.get(best, best)
         for k in keys:
             if k != best:

@@ -47,10 +47,12 @@ from phaselabel.episode import Arm
 from phaselabel.segment.gripper import GripperEvent
 from phaselabel.segment.possession import PossessionTrack, track_from_events
 
-__all__ = ["SPLIT_RULE", "split_at_events"]
+__all__ = ["SETTLE_RULE", "SPLIT_RULE", "end_grasp_at_settle", "split_at_events"]
 
 #: Provenance entry (and rule count key) of a row made by cutting at gripper events.
 SPLIT_RULE = "split:gripper-event"
+#: Provenance entry (and rule count key) of the hold cut off a grasp row that outlasts its settle time.
+SETTLE_RULE = "split:grasp-settle"
 
 _PLAIN_VERB = {"approach": "reach", "grasp": "grasp", "hold": "hold", "release": "release", "retract": "retract"}
 _EVENT = {"grasp": "ACQUIRE", "release": "RELEASE", "approach": "OTHERS", "hold": "OTHERS", "retract": "OTHERS"}
@@ -160,4 +162,52 @@ def split_at_events(
             out.append(piece)
         if counts is not None:
             counts[SPLIT_RULE] += 1
+    return out
+
+
+def end_grasp_at_settle(
+    rows: Sequence[StreamRow],
+    times: NDArray[np.float64],
+    fps: float,
+    *,
+    track: PossessionTrack,
+    config: AggregateConfig | None = None,
+    counts: Counter[str] | None = None,
+) -> list[StreamRow]:
+    """End every grasp row ``grasp_settle_s`` after its grasp close; the rest, while held, is a hold.
+
+    The cut inside one phase (:func:`split_at_events`) cannot see a grasp whose close falls at the end of a
+    phase: the next phase's answer still says grasp and the merged row runs on into the hold. Rows are cut
+    only where the piece after is at least ``min_piece_s`` long and the track holds throughout it.
+    """
+    cfg = config or AggregateConfig()
+    if not cfg.split_at_events:
+        return list(rows)
+    settle = frames(cfg.grasp_settle_s, fps)
+    min_len = frames(cfg.min_piece_s, fps)
+    held = track.held_mask()
+    out: list[StreamRow] = []
+    for row in rows:
+        closes = [e.frame for e in row.gripper_events if e.kind == "close" and e.role == "grasp"]
+        cut = closes[-1] + settle if closes and row.kind == "grasp" and not row.missed_grasp else row.end_frame
+        if row.end_frame - cut < min_len or not held[cut : row.end_frame].all():
+            out.append(row)
+            continue
+        out.append(replace(row, end_frame=cut, end_s=float(times[cut])))
+        out.append(
+            replace(
+                row,
+                start_frame=cut,
+                start_s=float(times[cut]),
+                kind="hold",
+                verbs=("hold",),
+                event="OTHERS",
+                gripper_events=tuple(e for e in row.gripper_events if e.frame >= cut),
+                provenance=(*row.provenance, SETTLE_RULE),
+                extra={**row.extra, "lemmas": ("hold",)},
+            )
+        )
+        out[-2] = replace(out[-2], gripper_events=tuple(e for e in row.gripper_events if e.frame < cut))
+        if counts is not None:
+            counts[SETTLE_RULE] += 1
     return out

@@ -13,8 +13,9 @@ Each stream is aggregated independently. Arm streams (``left``, ``right``):
 3. ``merge:compatible``; repairs R4 (hold–release–hold) then R3 (release–hold–release); ``merge:compatible``.
    R4 goes first because it checks a release against the gripper: a release the gripper never made
    (a hallucination inside a long hold) must become hold, not be joined by R3 to the real release after it;
-4. ``approach+acquire->grasp`` (and ``approach+missed->grasp``), then ``release+retract``, then a last
-   ``merge:compatible``; grasp, hold and release rows name the evidence of the hold they overlap
+4. ``approach+acquire->grasp`` (and ``approach+missed->grasp``), then ``release+retract``; a grasp row that
+   outlasts its close by more than the settle time ends there, the rest a hold (``split:grasp-settle``);
+   then a last ``merge:compatible``; grasp, hold and release rows name the evidence of the hold they overlap
    (``possession:blocked``, …).
 
 One possession track per arm decides what is held: the segmentation's (design §2.3), passed as
@@ -55,7 +56,7 @@ from phaselabel.aggregate.merge import (
 from phaselabel.aggregate.possession import repair_possession, tag_evidence
 from phaselabel.aggregate.repair import repair_r1, repair_r2, repair_r3, repair_r4
 from phaselabel.aggregate.rows import STREAMS, Stream, StreamRow
-from phaselabel.aggregate.split import split_at_events
+from phaselabel.aggregate.split import end_grasp_at_settle, split_at_events
 from phaselabel.config import AggregateConfig, frames
 from phaselabel.reason.schema import PhaseAnswer
 from phaselabel.segment.gripper import GripperEvent
@@ -179,12 +180,17 @@ def _raw_arm_rows(
 
 
 def aggregate_arm(
-    rows: Sequence[StreamRow], counts: Counter[str] | None = None, *, track: PossessionTrack | None = None
+    rows: Sequence[StreamRow],
+    counts: Counter[str] | None = None,
+    *,
+    track: PossessionTrack | None = None,
+    settle: tuple[FloatArray, float, AggregateConfig] | None = None,
 ) -> list[StreamRow]:
     """Merge and repair the raw rows of one arm (the steps are in the module docstring).
 
     ``track`` is the arm's possession track; without one (or with one that is not classified) nothing is
-    repaired against it.
+    repaired against it. ``settle`` — the frame times (with the end appended), fps and settings — ends each
+    grasp row ``grasp_settle_s`` after its close (:func:`~phaselabel.aggregate.split.end_grasp_at_settle`).
     """
     out = list(rows) if track is None else repair_possession(rows, track, counts)
     out = repair_r2(repair_r1(out, counts), counts)
@@ -192,6 +198,8 @@ def aggregate_arm(
     out = repair_r3(repair_r4(out, counts), counts)
     out = merge_compatible(out, counts)
     out = release_absorbs_retract(approach_acquire_to_grasp(out, counts), counts)
+    if track is not None and settle is not None:
+        out = end_grasp_at_settle(out, settle[0], settle[1], track=track, config=settle[2], counts=counts)
     out = merge_compatible(out, counts)
     return out if track is None else tag_evidence(out, track)
 
@@ -346,7 +354,7 @@ def aggregate(
                 raw = canonical_rows(raw, identity, report.rules)
             active = [p.arm_state in (stream.upper(), "BOTH") for p in phases]
             raw = split_at_events(raw, times, fps, active=active, config=config, counts=report.rules, track=track)
-            rows = aggregate_arm(raw, report.rules, track=track)
+            rows = aggregate_arm(raw, report.rules, track=track, settle=(times, fps, cfg))
             own = (activity or {}).get(stream)
             if own is not None and cfg.end_at_own_activity:
                 min_frames = frames(cfg.min_piece_s, fps)

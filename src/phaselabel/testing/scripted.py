@@ -30,7 +30,7 @@ from typing import Any
 from phaselabel.datasets.synthetic import GroundTruth, LabelInterval
 from phaselabel.reason.backends.base import BackendReply, PhaseRequest
 
-__all__ = ["PHRASES", "ScriptedAnswers", "ScriptedBackend", "Slips"]
+__all__ = ["PHRASES", "SYNONYMS", "ScriptedAnswers", "ScriptedBackend", "Slips", "slips_for", "with_synonyms"]
 
 #: Free-form phrasings per primitive, used in turn (adjacent phases disagree in wording).
 PHRASES: dict[str, tuple[str, ...]] = {
@@ -42,6 +42,8 @@ PHRASES: dict[str, tuple[str, ...]] = {
     "idle": ("stay still", "wait", "remain still", "no action"),
 }
 _EVENT = {"grasp": "ACQUIRE", "release": "RELEASE", "idle": "STABLE"}
+#: The other names the scripted model gives the synthetic objects.
+SYNONYMS: dict[str, tuple[str, ...]] = {"cup": ("mug",), "box": ("container",), "tray": ("platter",)}
 _ARMS = ("left", "right")
 
 
@@ -101,7 +103,7 @@ class ScriptedAnswers:
                 return others[0]
         if not others:
             return obj
-        names = [obj, *others]
+        names = [obj, obj, *others]  # the model's own name twice as often as each synonym
         key = f"name:{obj}"
         name = names[self._turn[key] % len(names)]
         self._turn[key] += 1
@@ -186,3 +188,38 @@ class ScriptedBackend:
         phase = request.evidence.phase
         answer = self.answers.answer(phase.start_s, phase.end_s, request.inventory)
         return BackendReply(text=json.dumps(answer), model=self.model, structured="json_schema")
+
+
+def slips_for(truth: GroundTruth) -> Slips:
+    """Every kind of slip once where the episode allows it (deterministic in the truth).
+
+    Synonyms for the objects of :data:`SYNONYMS`; a name change in the middle of the first right-arm hold; a
+    wrong ``same_object`` in the middle of the first time both arms hold something (else of the first hold);
+    a spurious left release in the middle of the first idle left row after the first second.
+    """
+    holds = [p for arm in _ARMS for p in truth.possession.get(arm, ())]
+    right = list(truth.possession.get("right", ()))
+    change = (0.5 * (right[0].start_s + right[0].end_s),) if right else ()
+    both = [
+        (max(a.start_s, b.start_s), min(a.end_s, b.end_s))
+        for a in truth.possession.get("left", ())
+        for b in truth.possession.get("right", ())
+        if min(a.end_s, b.end_s) > max(a.start_s, b.start_s)
+    ]
+    if both:
+        wrong: tuple[float, ...] = (0.5 * (both[0][0] + both[0][1]),)
+    elif holds:
+        wrong = (0.5 * (holds[0].start_s + holds[0].end_s),)
+    else:
+        wrong = ()
+    idle = [
+        iv for iv in truth.labels["left"] if iv.label == "idle" and iv.start_s >= 1.0 and iv.end_s - iv.start_s > 1.0
+    ]
+    spurious = (0.5 * (idle[0].start_s + idle[0].end_s),) if idle else ()
+    return Slips(synonyms=SYNONYMS, name_change_s=change, wrong_same_object_s=wrong, spurious_release_s=spurious)
+
+
+def with_synonyms(objects: Sequence[str]) -> tuple[str, ...]:
+    """``objects`` followed by the :data:`SYNONYMS` of each (an object list that names things twice)."""
+    extra = [syn for obj in objects for syn in SYNONYMS.get(obj, ())]
+    return tuple(dict.fromkeys((*objects, *extra)))
