@@ -356,6 +356,7 @@
       axis.appendChild(tick);
     }
     state.current = { left: -1, right: -1, base: -1 };
+    if (window.phaselabelPossession) window.phaselabelPossession.render(state);  // possession.js
     renderSelection();
   }
 
@@ -537,6 +538,7 @@
       $("overlay-time").textContent = `${fmt(t)} s`;
       $("play-label").textContent = p.paused ? "Play" : "Pause";
       renderNow(t);
+      if (window.phaselabelPossession) window.phaselabelPossession.update(state, t);
     }
     requestAnimationFrame(tick);
   }
