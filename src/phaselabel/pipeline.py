@@ -17,6 +17,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Literal
 
+from phaselabel.aggregate.confidence import score_labels
 from phaselabel.aggregate.graph import PossessionGraph
 from phaselabel.aggregate.rows import StreamRow
 from phaselabel.aggregate.streams import AggregationReport, AnsweredPhase, aggregate
@@ -148,9 +149,9 @@ def label(
         inventory=getattr(reasoning, "inventory", tuple(episode.objects)),
         inventory_source=getattr(reasoning, "inventory_source", "dataset" if episode.objects else "none"),
     )
-    labels = Labels(
-        segmentation=seg, reasoning=reasoning, streams=result.streams, report=result.report, graph=result.graph
-    )
+    # after every rule and the consistency check's flags: how sure each row is (design §5.1)
+    streams = score_labels(result.streams, seg, reasoning, cfg.confidence)
+    labels = Labels(segmentation=seg, reasoning=reasoning, streams=streams, report=result.report, graph=result.graph)
     if on_stage is not None:
         on_stage("aggregate", sum(labels.rows.values()))
     return labels
