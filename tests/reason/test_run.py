@@ -342,7 +342,8 @@ def test_real_video_triptychs(tmp_path: Path) -> None:
         requests = list(srv.requests)
     assert summary.failed == [] and summary.reasoning is not None
     assert summary.reasoning["requests"] == len(requests) > 0
-    with Image.open(io.BytesIO(requests[0].images[0])) as img:
+    first_phase = next(r for r in requests if r.kind == "phase")  # after the episode's inventory call
+    with Image.open(io.BytesIO(first_phase.images[0])) as img:
         width, height = img.size
         pixels = np.asarray(img.convert("RGB"))
     assert height == FramesConfig().head_height_px and width > 2 * height  # [left wrist | head | right wrist]

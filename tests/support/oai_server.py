@@ -27,8 +27,11 @@ consume no fault.
 Checks (``check=True``), written to :attr:`RecordedRequest.problems`: a model name; at least one image part;
 every image a ``data:image/jpeg;base64,`` URL that decodes to a JPEG wider than tall (a triptych); the answer
 schema in ``response_format`` (``json_schema``), in ``guided_json``, or — for ``json_object`` and ``none`` —
-written into the prompt; and, for every prompt that does not contain ``"first phase"``, the previous answer
-(a JSON object with a string ``"summary"``) in the prompt text.
+written into the prompt; and, for every phase prompt that does not contain ``"first phase"``, the previous
+answer (a JSON object with a string ``"summary"``) in the prompt text.
+
+An episode's inventory call (its schema asks for ``objects``, not ``summary``) is recorded with
+``kind="inventory"``; its default answer is :data:`DEFAULT_OBJECTS`.
 """
 
 from __future__ import annotations
@@ -45,7 +48,15 @@ from dataclasses import dataclass, field
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any, Literal
 
-__all__ = ["Fault", "OpenAITestServer", "RecordedRequest", "answer_dict", "default_answer", "schema_inventory"]
+__all__ = [
+    "DEFAULT_OBJECTS",
+    "Fault",
+    "OpenAITestServer",
+    "RecordedRequest",
+    "answer_dict",
+    "default_answer",
+    "schema_inventory",
+]
 
 Fault = Literal["ok", "429", "500", "hang", "malformed", "schema_break", "bad_object"] | tuple[Any, ...]
 
@@ -64,6 +75,8 @@ SCHEMA_BREAK = {
     "right": {"verb": "idle", "object": None, "contact": False, "event": "STABLE"},
 }
 BAD_OBJECT = "unicorn"
+#: What the default answer to an inventory call lists.
+DEFAULT_OBJECTS = ("cup", "box", "table")
 
 
 @dataclass
@@ -80,6 +93,7 @@ class RecordedRequest:
             ``guided_json`` or ``none``.
         schema: the answer schema found in the request (body or prompt), or None.
         fault: the fault applied to it (``"ok"``, ``"429"``, …; ``"rejected"`` for ``reject_structured``).
+        kind: ``phase`` for a phase request, ``inventory`` for an episode's inventory call.
     """
 
     body: dict[str, Any]
@@ -90,6 +104,7 @@ class RecordedRequest:
     structured: str = "none"
     schema: dict[str, Any] | None = None
     fault: str = "ok"
+    kind: Literal["phase", "inventory"] = "phase"
 
 
 # ---------------------------------------------------------------------------------------------- answers
@@ -106,8 +121,10 @@ def default_answer(request: RecordedRequest) -> dict[str, Any]:
     """A valid PhaseAnswer, a pure function of the prompt text and the schema's inventory.
 
     Verbs come from :data:`VERBS` by a SHA-256 of the prompt, objects from the inventory (null without one),
-    so identical requests get identical answers.
+    so identical requests get identical answers. An inventory call gets ``{"objects": DEFAULT_OBJECTS}``.
     """
+    if request.kind == "inventory":
+        return {"objects": list(DEFAULT_OBJECTS)}
     digest = hashlib.sha256(request.prompt_text.encode("utf-8")).digest()
     inventory = schema_inventory(request)
 
@@ -178,6 +195,10 @@ def _is_answer_schema(value: Any) -> bool:
     return isinstance(value, dict) and isinstance(value.get("properties"), dict) and "summary" in value["properties"]
 
 
+def _is_inventory_schema(value: Any) -> bool:
+    return isinstance(value, dict) and isinstance(value.get("properties"), dict) and "objects" in value["properties"]
+
+
 def _structured_mode(body: dict[str, Any]) -> str:
     fmt = body.get("response_format")
     if isinstance(fmt, dict) and fmt.get("type") in ("json_schema", "json_object"):
@@ -217,7 +238,11 @@ def _inspect(body: dict[str, Any], headers: dict[str, str]) -> RecordedRequest:
     if image_parts == 0:
         problems.append("no image part in the user message")
 
-    in_prompt = [obj for obj in _top_level_json_objects(record.prompt_text) if _is_answer_schema(obj)]
+    in_prompt = [
+        obj
+        for obj in _top_level_json_objects(record.prompt_text)
+        if _is_answer_schema(obj) or _is_inventory_schema(obj)
+    ]
     mode = record.structured
     if mode == "json_schema":
         spec = body["response_format"].get("json_schema")
@@ -233,14 +258,17 @@ def _inspect(body: dict[str, Any], headers: dict[str, str]) -> RecordedRequest:
                 schema = None
     else:
         schema = in_prompt[0] if in_prompt else None
-    if _is_answer_schema(schema):
+    if _is_answer_schema(schema) or _is_inventory_schema(schema):
         record.schema = schema
+        record.kind = "phase" if _is_answer_schema(schema) else "inventory"
     else:
         where = "in the prompt" if mode in ("json_object", "none") else f"in the {mode} field"
         problems.append(f"structured mode {mode}: no answer schema {where}")
 
-    if "first phase" not in record.prompt_text.lower() and not any(
-        _has_answer(obj) for obj in _top_level_json_objects(record.prompt_text)
+    if (
+        record.kind == "phase"
+        and "first phase" not in record.prompt_text.lower()
+        and not any(_has_answer(obj) for obj in _top_level_json_objects(record.prompt_text))
     ):
         problems.append("not the first phase, but the previous answer (JSON with 'summary') is not in the prompt")
     return record
