@@ -200,9 +200,32 @@ def test_every_correction_by_key_is_stored_once_and_the_page_equals_the_servers_
     assert study.check() == []
 
 
-def test_help_lists_a_key_for_every_correction(serve_review, page: Any) -> None:  # type: ignore[no-untyped-def]
+def test_help_lists_a_key_for_every_correction_and_the_page_answers_a_key_within_100_ms(
+    serve_review, page: Any
+) -> None:  # type: ignore[no-untyped-def]
     served = serve_review(reviewers=())
     _open(page, served.url, "h1")
+    study = served.review.study
+    _, k = _clip_with_inner_row(page, study, "h1")
+    r = study.original(study.clip(page.evaluate("window.review.clip.clip_id")).episode_index).streams["left"][k]
+    _seek_frame(page, r["start_frame"] + 5)
+    page.keyboard.press("s")
+    # the time from a key to the timeline redrawn with the change (the page's own work, in the page)
+    times = page.evaluate(
+        """() => {
+            const out = [];
+            for (let i = 0; i < 40; i++) {
+                const t0 = performance.now();
+                document.dispatchEvent(new KeyboardEvent('keydown', {key: i % 2 ? ',' : '.', bubbles: true}));
+                out.push(performance.now() - t0);
+            }
+            return out;
+        }"""
+    )
+    times.sort()
+    assert times[int(0.95 * len(times))] < 100.0, times
+    _saved(page)
+    assert len(study.corrections("h1")) == 40
     page.keyboard.press("?")
     text = page.locator("#help").inner_text()
     for words in (
