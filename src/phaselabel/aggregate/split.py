@@ -47,12 +47,14 @@ from phaselabel.episode import Arm
 from phaselabel.segment.gripper import GripperEvent
 from phaselabel.segment.possession import PossessionTrack, track_from_events
 
-__all__ = ["SETTLE_RULE", "SPLIT_RULE", "end_grasp_at_settle", "split_at_events"]
+__all__ = ["RELEASE_AT_OPEN_RULE", "SETTLE_RULE", "SPLIT_RULE", "end_grasp_at_settle", "split_at_events"]
 
 #: Provenance entry (and rule count key) of a row made by cutting at gripper events.
 SPLIT_RULE = "split:gripper-event"
 #: Provenance entry (and rule count key) of the hold cut off a grasp row that outlasts its settle time.
 SETTLE_RULE = "split:grasp-settle"
+#: Provenance entry (and rule count key) of the hold cut off a release row that starts before its open.
+RELEASE_AT_OPEN_RULE = "split:release-at-open"
 
 _PLAIN_VERB = {"approach": "reach", "grasp": "grasp", "hold": "hold", "release": "release", "retract": "retract"}
 _EVENT = {"grasp": "ACQUIRE", "release": "RELEASE", "approach": "OTHERS", "hold": "OTHERS", "retract": "OTHERS"}
@@ -174,11 +176,14 @@ def end_grasp_at_settle(
     config: AggregateConfig | None = None,
     counts: Counter[str] | None = None,
 ) -> list[StreamRow]:
-    """End every grasp row ``grasp_settle_s`` after its grasp close; the rest, while held, is a hold.
+    """Start every release row at its release open and end every grasp row ``grasp_settle_s`` after its grasp
+    close; the cut-off pieces, while held, are holds.
 
     The cut inside one phase (:func:`split_at_events`) cannot see a grasp whose close falls at the end of a
-    phase: the next phase's answer still says grasp and the merged row runs on into the hold. Rows are cut
-    only where the piece after is at least ``min_piece_s`` long and the track holds throughout it.
+    phase: the next phase's answer still says grasp and the merged row runs on into the hold; nor a release
+    whose open comes early in a phase after one the model already called a release (the lowering before
+    it). Rows are cut only where the cut-off piece is at least ``min_piece_s`` long and the track holds
+    throughout it.
     """
     cfg = config or AggregateConfig()
     if not cfg.split_at_events:
@@ -187,7 +192,7 @@ def end_grasp_at_settle(
     min_len = frames(cfg.min_piece_s, fps)
     held = track.held_mask()
     out: list[StreamRow] = []
-    for row in rows:
+    for row in _release_at_open(rows, times, held, min_len, counts):
         closes = [e.frame for e in row.gripper_events if e.kind == "close" and e.role == "grasp"]
         cut = closes[-1] + settle if closes and row.kind == "grasp" and not row.missed_grasp else row.end_frame
         if row.end_frame - cut < min_len or not held[cut : row.end_frame].all():
@@ -210,4 +215,44 @@ def end_grasp_at_settle(
         out[-2] = replace(out[-2], gripper_events=tuple(e for e in row.gripper_events if e.frame < cut))
         if counts is not None:
             counts[SETTLE_RULE] += 1
+    return out
+
+
+def _release_at_open(
+    rows: Sequence[StreamRow],
+    times: NDArray[np.float64],
+    held: NDArray[np.bool_],
+    min_len: int,
+    counts: Counter[str] | None,
+) -> list[StreamRow]:
+    out: list[StreamRow] = []
+    for row in rows:
+        opens = [e.frame for e in row.gripper_events if e.kind == "open" and e.role == "release"]
+        cut = opens[0] if opens and row.kind == "release" else row.start_frame
+        if cut - row.start_frame < min_len or not held[row.start_frame : cut].all():
+            out.append(row)
+            continue
+        out.append(
+            replace(
+                row,
+                end_frame=cut,
+                end_s=float(times[cut]),
+                kind="hold",
+                verbs=("hold",),
+                event="OTHERS",
+                gripper_events=tuple(e for e in row.gripper_events if e.frame < cut),
+                provenance=(*row.provenance, RELEASE_AT_OPEN_RULE),
+                extra={**row.extra, "lemmas": ("hold",)},
+            )
+        )
+        out.append(
+            replace(
+                row,
+                start_frame=cut,
+                start_s=float(times[cut]),
+                gripper_events=tuple(e for e in row.gripper_events if e.frame >= cut),
+            )
+        )
+        if counts is not None:
+            counts[RELEASE_AT_OPEN_RULE] += 1
     return out

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -36,6 +36,7 @@ from phaselabel.evaluate.boundaries import BoundaryScore, activity_iou, boundary
 from phaselabel.evaluate.compare import class_accuracy
 from phaselabel.evaluate.truth import truth_boundaries_s, truth_masks, truth_stream_labels
 from phaselabel.pipeline import label
+from phaselabel.reason.backends.base import Backend
 from phaselabel.reason.schema import PhaseAnswer
 from phaselabel.segment.pipeline import Phase, segment_episode
 
@@ -319,6 +320,7 @@ def score_labels(
     aggregations: Mapping[str, AggregateConfig] | None = None,
     config: LabelConfig | None = None,
     suite: SuiteConfig | None = None,
+    backend: Callable[[SyntheticEpisode], Backend] | None = None,
 ) -> LabelScores:
     """Label every episode with the offline kinematic reasoner and score its rows against the ground truth.
 
@@ -331,6 +333,8 @@ def score_labels(
         aggregations: name → aggregation settings (default: ``{"aggregated": config.aggregate}``).
         config: every other setting (default :class:`~phaselabel.config.LabelConfig`).
         suite: the row-boundary margin.
+        backend: makes the answering backend of each run of an episode (e.g. a scripted model); None: the
+            offline kinematic reasoner.
 
     Returns:
         Per ``(mode, stream)`` and per ``(scenario, mode, stream)``, the summed scores; the modes are
@@ -346,10 +350,16 @@ def score_labels(
     by_scenario: dict[tuple[str, str, str], RowScore] = {}
     for item in items:
         ep = item.episode
-        first = label(ep, config=cfg)
+
+        def ask(item: SyntheticEpisode = item) -> Backend | None:
+            return None if backend is None else backend(item)
+
+        first = label(ep, ask(), config=cfg)
         answers = [p.answer for p in first.reasoning.phases]
         streams = {
-            name: first.streams if agg == cfg.aggregate else label(ep, config=replace(cfg, aggregate=agg)).streams
+            name: first.streams
+            if agg == cfg.aggregate
+            else label(ep, ask(), config=replace(cfg, aggregate=agg)).streams
             for name, agg in aggs.items()
         }
         truth_rows = truth_stream_labels(item.truth)
