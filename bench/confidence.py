@@ -21,6 +21,7 @@ right and of wrong rows; ``--base`` also counts the base rows.
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import time
 from collections import Counter
@@ -33,6 +34,11 @@ from phaselabel.export.tables import format_table
 from support.confidence_study import ScoredRow, label_with_noise, mean, scored_rows, wrong_share_in_doubt
 
 CUTS = (0.1, 0.2, 0.3)
+
+
+def _kind(reason: str) -> str:
+    """A reason without its numbers (``samples:verb 2/3`` -> ``samples:verb``, ``short:0.3 s`` -> ``short``)."""
+    return re.sub(r"( \d+/\d+|:\d+(\.\d+)? s)$", "", reason)
 
 
 def _ints(text: str) -> tuple[int, ...]:
@@ -100,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
             )
         )
         reasons[k] = Counter(
-            (reason.split(" ")[0], r.wrong) for r in rows for reason in r.row.confidence_reasons or ("(none)",)
+            (_kind(reason), r.wrong) for r in rows for reason in r.row.confidence_reasons or ("(none)",)
         )
     streams = "arm and base rows" if args.base else "arm rows"
     print(

@@ -22,7 +22,7 @@ of doubt, each a factor in (0, 1] of one product (:class:`~phaselabel.config.Con
   (``kinematics:base still``) and an idle row with it (``kinematics:base moves``).
 * **repairs and flags**: ``repair_factor`` per distinct rule of ``repair_rules`` in the row's provenance
   (``repair:R4``, ``repair:possession:hold-of-nothing``), ``fallback_factor`` when a phase's answer fell
-  back to the kinematic one (``repair:vl_failed``), ``flag_factor`` per review flag (``flag:name-change``).
+  back to the kinematic one (``repair:vl_failed``), ``flag_factor`` per review flag (``flag:handover-without-overlap``).
 * **shortness**: a row shorter than ``short_row_s`` gets ``short_floor + (1 - short_floor) * d /
   short_row_s``; reason ``short:0.3 s``.
 
