@@ -46,6 +46,7 @@ from __future__ import annotations
 import csv
 import io
 import itertools
+import logging
 import math
 import os
 import sqlite3
@@ -92,6 +93,8 @@ __all__ = [
     "write_review_figures",
     "write_review_stats",
 ]
+
+log = logging.getLogger(__name__)
 
 #: Question sets reported: each question alone, the two arms pooled, and every semantic question pooled.
 QUESTION_SETS: dict[str, tuple[str, ...]] = {
@@ -409,6 +412,12 @@ def load_corrections(
     if labels_dir is None:
         known = meta.get("labels_dir")
         if not known or not Path(known).is_dir():
+            log.warning(
+                "%s: %d corrections, but the labels folder %r is gone: no correction tables (give the labels)",
+                p,
+                len(entries),
+                known,
+            )
             return None
         labels = Path(known)
     else:

@@ -790,7 +790,8 @@
   function openEditor(field) {
     const sel = state.selected;
     if (!sel) { toast("Select a row first: S (the row under the playhead) or click a row", "error"); return; }
-    const r = state.episode.streams[sel.stream][sel.row];
+    const ep = state.episode;
+    const r = ep.streams[sel.stream][sel.row];
     const fill = (id, values) => {
       const list = $(id);
       list.textContent = "";
@@ -802,7 +803,9 @@
       }
     };
     fill("list-kinds", state.study.kinds[sel.stream]);
-    fill("list-verbs", state.study.verbs);
+    // the episode's own verbs of this stream first, then (arms) the lexicon's phrases
+    const own = [...new Set((ep.original || ep.streams)[sel.stream].map((x) => x.verb).filter(Boolean))];
+    fill("list-verbs", [...own, ...(sel.stream === "base" ? [] : state.study.verbs.filter((v) => !own.includes(v)))]);
     fill("list-objects", state.episode.objects || []);
     $("editor-title").textContent = `${STREAM_TITLE[sel.stream]} · row ${sel.row + 1} · ${fmt(r.start_s)}–${fmt(r.end_s)} s`;
     $("edit-kind").value = r.kind;
