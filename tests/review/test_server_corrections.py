@@ -154,12 +154,16 @@ def test_a_killed_server_loses_no_acknowledged_correction(
     db = tmp_path / "kill.sqlite"
     args = [str(labels_copy), "--dataset", str(labelled.dataset), "--profile", "galaxea", "--db", str(db)]
     args += ["--clip-s", "8", "--min-clip-s", "4", "--max-clip-s", "16", "--reviewer", "k1", "--seed", "3"]
+    args += ["--order", "confidence", "--low-confidence", "0.3", "--conflict-tolerance-s", "0.25"]
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     url = f"http://127.0.0.1:{free_port}"
     proc = _start(args, free_port, env)
     acked: list[str] = []
     try:
         with httpx.Client(base_url=url, timeout=5) as client:
+            info = client.get("/api/study").json()
+            assert (info["order"], info["low_confidence"], info["conflict_tolerance_s"]) == ("confidence", 0.3, 0.25)
+            assert client.get("/api/reviewers/k1").json()["clip_order"] == "confidence"
             clip = client.get("/api/reviewers/k1").json()["clips"][0]
             ep = clip["episode_index"]
             n_base = len(client.get(f"/api/episodes/{ep}").json()["streams"]["base"])
