@@ -185,6 +185,7 @@ def test_every_correction_by_key_is_stored_once_and_the_page_equals_the_servers_
     assert server["entries"][7]["payload"] == {"kind": "retract", "object": "red cup", "verb": "pull back"}
     assert page.locator("#lane-left .seg.corrected").count() >= 2
     assert page.locator("#lane-left .seg.flag-unsure").count() == 1
+    page.evaluate("document.getElementById('toast').hidden = true")
     page.screenshot(path=str(artifacts / "review_corrections.png"))
 
     # reload: the corrections come back from the server, marked as corrected
