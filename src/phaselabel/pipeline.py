@@ -148,6 +148,7 @@ def label(
         activity=seg.arm_active,
         inventory=getattr(reasoning, "inventory", tuple(episode.objects)),
         inventory_source=getattr(reasoning, "inventory_source", "dataset" if episode.objects else "none"),
+        base=seg.base,
     )
     # after every rule and the consistency check's flags: how sure each row is (design §5.1)
     streams = score_labels(result.streams, seg, reasoning, cfg.confidence)

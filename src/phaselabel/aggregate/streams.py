@@ -44,6 +44,7 @@ from numpy.typing import ArrayLike
 
 from phaselabel._shared.arrays import BoolArray, FloatArray
 from phaselabel.aggregate.activity import end_at_own_activity
+from phaselabel.aggregate.base_motion import split_base_at_motion
 from phaselabel.aggregate.compose import canonical_rows, compose, identify
 from phaselabel.aggregate.graph import PossessionGraph
 from phaselabel.aggregate.lexicon import base_class, canonical_class, normalise_verb
@@ -62,6 +63,7 @@ from phaselabel.reason.schema import PhaseAnswer
 from phaselabel.segment.gripper import GripperEvent
 from phaselabel.segment.pipeline import Phase
 from phaselabel.segment.possession import PossessionTrack, track_from_events
+from phaselabel.segment.signed import SignalSegmentation
 
 __all__ = [
     "Aggregation",
@@ -301,6 +303,7 @@ def aggregate(
     activity: Mapping[str, BoolArray] | None = None,
     inventory: Sequence[str] = (),
     inventory_source: str = "none",
+    base: SignalSegmentation | None = None,
 ) -> Aggregation:
     """Aggregate one episode's answered phases into base, left and right rows (design §4).
 
@@ -318,6 +321,9 @@ def aggregate(
             own activity edges (:mod:`phaselabel.aggregate.activity`).
         inventory: the object names the model could use (they win a tie for an object's canonical name).
         inventory_source: where the inventory came from (``dataset``, ``model``, ``task-text``, ``none``).
+        base: the base's signed segmentation (:attr:`~phaselabel.segment.pipeline.Segmentation.base`); its
+            navigate/turn rows are then cut where the base's own runs change direction
+            (:mod:`phaselabel.aggregate.base_motion`).
 
     Across the streams (``config.compose_arms``, design §4.1, :mod:`phaselabel.aggregate.compose`): each
     held object gets one name before the arms are aggregated, and afterwards the composed rows are marked,
@@ -347,6 +353,17 @@ def aggregate(
     for stream in STREAMS:
         if stream == "base":
             rows = aggregate_base(phases, answers, provenance, times, report.rules)
+            if base is not None and cfg.end_at_own_activity:
+                rows = split_base_at_motion(
+                    rows,
+                    base.mask,
+                    base.velocity,
+                    base.thresholds,
+                    times,
+                    min_frames=frames(cfg.min_piece_s, fps),
+                    counts=report.rules,
+                )
+                rows = merge_base(rows, report.rules)
         else:
             track = tracks[stream]
             raw = _raw_arm_rows(stream, phases, answers, provenance, track.events, times, report)
