@@ -230,3 +230,25 @@ def test_review_refuses_a_folder_without_labels(tmp_path: Path, capsys: pytest.C
     assert "holds no labelled episode (episode_XXXXXX/streams.json); run phaselabel label" in capsys.readouterr().err
     assert main([*args, "--clip-s", "50"]) == 2
     assert "min_clip_s <= clip_s <= max_clip_s" in capsys.readouterr().err
+
+
+def test_the_object_inventory_is_the_rows_names_then_the_files_objects_list(labels_copy: Path) -> None:
+    from phaselabel.review.study import read_episode_rows
+
+    path = labels_copy / "episode_000000" / "streams.json"
+    doc = json.loads(path.read_text())
+    used = list(dict.fromkeys(r["object"] for rs in doc["streams"].values() for r in rs if r["object"]))
+    doc["objects"] = [
+        {"name": "red cup", "synonyms": ["mug", "cup"]},
+        {"name": used[0], "synonyms": ["thing"]},
+        {"name": "tray", "synonyms": []},
+    ]
+    path.write_text(json.dumps(doc))
+    rows = read_episode_rows(labels_copy, 0)
+    assert rows.objects == (
+        *((n, ("thing",) if n == used[0] else ()) for n in used),
+        ("red cup", ("mug", "cup")),
+        ("tray", ()),
+    )
+    assert rows.fps == doc["fps"] and rows.n_frames == doc["n_frames"]
+    assert rows.streams["left"] == doc["streams"]["left"]

@@ -357,14 +357,13 @@ def read_episode_rows(labels_dir: str | Path, index: int) -> EpisodeRows:
     """
     doc = read_streams(episode_dir(Path(labels_dir), index) / STREAMS_FILE)
     dump = doc.model_dump(mode="json", exclude_unset=True)
-    extra = doc.model_extra or {}
     streams = {name: list(dump["streams"][name]) for name in _STREAMS}
     names: dict[str, tuple[str, ...]] = {}
     for rows in streams.values():
         for r in rows:
             if isinstance(r.get("object"), str) and r["object"]:
                 names.setdefault(r["object"], ())
-    listed = extra.get("objects")
+    listed = dump.get("objects")  # version 2: a typed field; earlier files may carry it as an extra
     for item in listed if isinstance(listed, list) else ():
         name = item.get("name") if isinstance(item, Mapping) else item if isinstance(item, str) else None
         if not isinstance(name, str) or not name:
@@ -372,13 +371,13 @@ def read_episode_rows(labels_dir: str | Path, index: int) -> EpisodeRows:
         syn = item.get("synonyms") if isinstance(item, Mapping) else None
         synonyms = tuple(x for x in syn if isinstance(x, str)) if isinstance(syn, list) else ()
         names[name] = tuple(dict.fromkeys((*names.get(name, ()), *synonyms)))
-    fps = float(extra.get("fps") or 0.0)
+    fps = float(dump.get("fps") or 0.0)
     if fps <= 0:
         raise PhaselabelError(f"episode {index}: streams.json has no fps; corrections need the frame rate")
     return EpisodeRows(
         episode_index=index,
         fps=fps,
-        n_frames=int(extra.get("n_frames") or max((r["end_frame"] for rs in streams.values() for r in rs), default=0)),
+        n_frames=int(dump.get("n_frames") or max((r["end_frame"] for rs in streams.values() for r in rs), default=0)),
         streams=streams,
         objects=tuple(names.items()),
     )
