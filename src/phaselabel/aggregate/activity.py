@@ -11,7 +11,9 @@ still piece becomes ``hold`` while the arm holds something, else ``idle`` (prove
 ``activity:own-edge``), and the rows are merged again.
 
 Measured by ``bench/labels.py`` on the synthetic suite with the offline reasoner (rows "no own-edge cut" vs
-"aggregated"): right arm row F1 0.947 → 0.963 and class accuracy 0.968 → 0.975, left accuracy 0.975 → 0.977.
+"aggregated", both with the still-phase event cut): left arm row F1 / class accuracy 0.997 / 0.983 → 1.000 /
+0.989, right 0.976 / 0.975 → 0.997 / 0.986. The base's own runs cut its rows the same way
+(:mod:`phaselabel.aggregate.base_motion`).
 """
 
 from __future__ import annotations
