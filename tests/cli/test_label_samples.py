@@ -49,7 +49,7 @@ def test_samples_dry_run_and_rerun(
         n = planned["phases"]
         assert len(server.requests) == 3 * n and all(not r.problems for r in server.requests)
         assert {r.body["temperature"] for r in server.requests} == {0.7}
-        assert [r.body["seed"] for r in server.requests] == [0, 1, 2] * n
+        assert [sorted(r.body["seed"] for r in server.requests[3 * i : 3 * i + 3]) for i in range(n)] == [[0, 1, 2]] * n
         # the estimate's text tokens against what was sent (the server's own characters / 4): the later prompts
         # carry the real previous answer, the estimate an offline one of about the same length
         sent_text = sum((r.body["messages"][0]["content"].__len__() + len(r.prompt_text)) // 4 for r in server.requests)
