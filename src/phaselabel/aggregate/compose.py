@@ -533,8 +533,9 @@ _ASIDES = {"relax": "the hand relaxes (closes on nothing)", "regrasp": "it regra
 def describe_arm_row(row: StreamRow) -> str:
     """One sentence about one arm row from that arm's own verbs and object (design §4.1, item 6).
 
-    ``"Left arm: reach toward, then pick up the cup."``; a handover adds whom the object goes to or comes
-    from, a bimanual row that the other arm acts with it; a missed grasp keeps its own description.
+    ``"Left arm: reach toward, then pick up the cup."``, the object after the verb that names the row's class
+    (``"release the cup, then retract"``); a handover adds whom the object goes to or comes from, a bimanual row
+    that the other arm acts with it; a missed grasp keeps its own description.
     """
     if row.missed_grasp:
         return row.description
@@ -542,10 +543,16 @@ def describe_arm_row(row: StreamRow) -> str:
     aside = f"; {', '.join(dict.fromkeys(asides))}" if asides else ""
     if row.kind == "idle":
         return f"{_ARM_NAME.get(row.stream, row.stream)}: idle{aside}."
-    verbs = list(dict.fromkeys(v.strip() for v in row.verbs if v.strip())) or [row.kind]
-    text = ", then ".join(verbs[:_MAX_VERBS])
-    if row.object is not None and row.kind != "idle":
-        text += f" the {row.object}" if row.object != UNNAMED_OBJECT else " an unnamed object"
+    by_class: dict[str, str] = {}
+    for verb in (v.strip() for v in row.verbs if v.strip()):
+        kind, known = canonical_class(verb, "OTHERS")
+        by_class.setdefault(kind if known else verb, verb)  # one verb per class: "pick up", not "pick up, grab"
+    verbs = (list(by_class.values()) or [row.kind])[:_MAX_VERBS]
+    if row.object is not None:
+        # the object follows the verb that names the row's class ("release the cup, then retract")
+        main = next((i for i, v in enumerate(verbs) if canonical_class(v, "OTHERS")[0] == row.kind), len(verbs) - 1)
+        verbs[main] += f" the {row.object}" if row.object != UNNAMED_OBJECT else " an unnamed object"
+    text = ", then ".join(verbs)
     other = "right arm" if row.stream == "left" else "left arm"
     if row.composition == "handover" and row.role == "give":
         text += f", handing it to the {other}"
