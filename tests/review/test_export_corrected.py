@@ -148,6 +148,8 @@ def test_corrected_labels_have_exact_rows_provenance_and_the_winning_reviewer(
     assert sorted(
         (d["episode_index"], d["stream"], d["object"]) for d in lines if d["provenance"][-1].startswith("human:")
     ) == sorted([(0, "left", "red cup"), (0, "left", want[k0 + 1]["object"]), (1, "left", "plate")])
+    marked = [(d["episode_index"], d["stream"], d["start_frame"]) for d in lines if d.get("review_flag") == "wrong"]
+    assert marked == [(1, "right", 0)]
     with (out_dir / "labels.csv").open(newline="") as f:
         table = list(csv.DictReader(f))
     assert len(table) == n_rows
