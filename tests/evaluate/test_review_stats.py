@@ -356,7 +356,9 @@ def _labels(root: Path) -> Path:
     return root / "labels"
 
 
-def test_correction_rates_by_class_and_confidence_band_auc_and_boundary_shifts(tmp_path: Path) -> None:
+def test_correction_rates_by_class_and_confidence_band_auc_and_boundary_shifts(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     from phaselabel.evaluate.review_stats import CorrectionConfig
     from phaselabel.review.study import ClipConfig, Study, build_clips, meta_for
 
@@ -423,6 +425,19 @@ def test_correction_rates_by_class_and_confidence_band_auc_and_boundary_shifts(t
     ]
     grasp = stats.corrections.rate("class", "grasp")
     assert grasp.ci is not None and grasp.ci[0] <= grasp.rate <= grasp.ci[1]
+
+    # the command, with the labels named (here the folder the study records, moved away)
+    from phaselabel.cli import main
+
+    moved = labels.rename(tmp_path / "moved")
+    assert review_stats(load_review(db), bootstrap=NO_CI).corrections is None  # no labels, no correction tables
+    assert (
+        main(["review-stats", "--db", str(db), "--labels", str(moved), "--out", str(tmp_path / "cli"), "--no-figures"])
+        == 0
+    )
+    printed = capsys.readouterr().out
+    assert "AUC of low confidence for corrected rows: 0.688" in printed
+    assert json.loads((tmp_path / "cli" / "review_stats.json").read_text())["corrections"]["boundaries"]["moved"] == 1
 
 
 def test_a_study_without_corrections_has_no_correction_tables(tmp_path: Path) -> None:
