@@ -1,41 +1,34 @@
-"""A scripted "model" for the OpenAI test server that answers like a real vision-language model would.
+"""The scripted "model" of :mod:`phaselabel.testing.scripted`, served by the OpenAI test server.
 
-It knows the synthetic episode's ground truth (as if it saw the pictures) and reads the phase's time
-range from the prompt. Like real models it
+:class:`ScriptedModel` answers every phase request with
+:class:`~phaselabel.testing.scripted.ScriptedAnswers` (the in-process backend's answers, so the test server
+and :class:`~phaselabel.testing.scripted.ScriptedBackend` say the same), reading the phase's time range from
+the prompt and the inventory from the request's schema. It knows the synthetic episode's ground truth (as if
+it saw the pictures) and words it like a real model: the most salient action of each phase, a different
+free-form phrasing in adjacent phases, what each hand holds at the phase end, and (where asked) the slips
+of :class:`~phaselabel.testing.scripted.Slips`: synonyms, a name change during a hold, a wrong
+``same_object``, a hallucinated release.
 
-- describes each phase by its most salient action: a grasp when the arm closes on an object in it,
-  a release when it lets go, else the action that fills most of the phase;
-- never uses the canonical class names consistently: each class has several free-form phrasings
-  ("pick up", "grab", "move toward", "carry", "set down", "pull back", "rest", …), and adjacent phases
-  get different ones;
-- names objects from the inventory;
-- and can be told to hallucinate a release (``spurious_release_s``: the phase containing that time
-  is described as "let go of" with a RELEASE event although the gripper never opens).
+:func:`salient` and :meth:`ScriptedModel.say` are the pieces other scripted test models
+(:mod:`support.noisy_model`) build their own answers from.
 """
 
 from __future__ import annotations
 
 import re
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from phaselabel.datasets.synthetic import GroundTruth, LabelInterval
-from support.oai_server import RecordedRequest, answer_dict
+from phaselabel.testing.scripted import PHRASES, ScriptedAnswers, Slips
+from support.oai_server import RecordedRequest, schema_inventory
 
-__all__ = ["PHRASES", "ScriptedModel", "phase_range", "salient"]
+__all__ = ["ScriptedModel", "phase_range", "salient"]
 
-#: Free-form phrasings per primitive, used in turn (adjacent phases disagree in wording).
-PHRASES: dict[str, tuple[str, ...]] = {
-    "approach": ("reach toward", "move to", "extend toward", "approaching"),
-    "grasp": ("pick up", "grab", "grasps", "take hold of"),
-    "hold": ("carry", "lift", "holding", "transport"),
-    "release": ("set down", "let go of", "put down", "drop"),
-    "retract": ("pull back", "withdraw", "back off", "retracting"),
-    "idle": ("stay still", "wait", "remain still", "no action"),
-}
-_EVENT = {"grasp": "ACQUIRE", "release": "RELEASE", "idle": "STABLE"}
 _RANGE_RE = re.compile(r"This phase lasts from ([0-9.]+) s to ([0-9.]+) s")
+#: The event a phrasing of each primitive comes with (the others are ``OTHERS``), as the scripted answers say.
+_EVENT = {"grasp": "ACQUIRE", "release": "RELEASE", "idle": "STABLE"}
 
 
 def _overlap(iv: LabelInterval, lo: float, hi: float) -> float:
@@ -69,26 +62,37 @@ class ScriptedModel:
     """Answer function for :class:`~support.oai_server.OpenAITestServer` (``answer=ScriptedModel(truth)``).
 
     Attributes:
-        truth: the episode's ground truth (its primitive labels per arm).
-        spurious_release_s: time (s) whose phase gets a hallucinated left-arm release, or None.
-        verbs: every (arm, verb) the model said, in order.
+        truth: the episode's ground truth.
+        spurious_release_s: a time (s) whose phase gets a hallucinated left-arm release, or None (added to
+            the ``spurious_release_s`` of ``slips``).
+        slips: the mistakes to make (:func:`~phaselabel.testing.scripted.slips_for` makes every kind once);
+            none by default.
+        answers: the scripted answers every phase request is answered with.
     """
 
     truth: GroundTruth
     spurious_release_s: float | None = None
-    verbs: list[tuple[str, str]] = field(default_factory=list)
-    _turn: Counter[str] = field(default_factory=Counter)
+    slips: Slips = field(default_factory=Slips)
+    answers: ScriptedAnswers = field(init=False)
+    _turn: Counter[str] = field(default_factory=Counter, init=False)
 
-    def _arm(self, arm: str, lo: float, hi: float, hallucinate: bool) -> tuple[dict[str, Any], str | None]:
-        if hallucinate:
-            rows = [iv for iv in self.truth.labels[arm] if _overlap(iv, lo, hi) > 0]
-            primitive, target = "release", next((iv.target for iv in rows if iv.target), None)
-        else:
-            primitive, target = salient(self.truth, arm, lo, hi)
-        return self.say(arm, primitive, target, holding=primitive in ("grasp", "hold"))
+    def __post_init__(self) -> None:
+        slips = self.slips
+        if self.spurious_release_s is not None:
+            slips = replace(slips, spurious_release_s=(*slips.spurious_release_s, self.spurious_release_s))
+        self.answers = ScriptedAnswers(self.truth, slips)
+
+    @property
+    def verbs(self) -> list[tuple[str, str]]:
+        """Every (arm, verb) the model said, in order."""
+        return self.answers.verbs
 
     def say(self, arm: str, primitive: str, target: str | None, *, holding: bool) -> tuple[dict[str, Any], str | None]:
-        """The arm answer for ``primitive`` on ``target`` in the next phrasing of it, and what the hand holds."""
+        """The arm answer for ``primitive`` on ``target`` in the next phrasing of it, and what the hand holds.
+
+        For answer functions that choose the primitive themselves (:mod:`support.noisy_model`); the words are
+        the scripted answers' (:data:`~phaselabel.testing.scripted.PHRASES`), used in turn.
+        """
         phrases = PHRASES[primitive]
         verb = phrases[self._turn[primitive] % len(phrases)]
         self._turn[primitive] += 1
@@ -106,8 +110,4 @@ class ScriptedModel:
 
     def __call__(self, request: RecordedRequest) -> dict[str, Any]:
         lo, hi = phase_range(request)
-        hallucinate = self.spurious_release_s is not None and lo <= self.spurious_release_s < hi
-        left, held_left = self._arm("left", lo, hi, hallucinate)
-        right, held_right = self._arm("right", lo, hi, False)
-        summary = f"The left arm does '{left['verb']}'; the right arm does '{right['verb']}'."
-        return answer_dict(summary, left, right, held_left, held_right)
+        return self.answers.answer(lo, hi, schema_inventory(request))
