@@ -13,10 +13,13 @@ from dataclasses import dataclass, field, fields
 from phaselabel.errors import ConfigError
 
 __all__ = [
+    "REPAIR_RULES",
     "AggregateConfig",
+    "ConfidenceConfig",
     "EpisodeConfig",
     "EvidenceConfig",
     "FramesConfig",
+    "InventoryConfig",
     "KinematicReasonerConfig",
     "LabelConfig",
     "PossessionConfig",
@@ -366,6 +369,27 @@ class KinematicReasonerConfig:
 
 
 @dataclass(frozen=True, kw_only=True)
+class InventoryConfig:
+    """The one inventory call per episode without an object list (design §3, :mod:`phaselabel.reason.inventory`).
+
+    Attributes:
+        head_points: head-camera pictures sent with the call, evenly spaced from the episode's first to its
+            last frame and sized like a phase's head view (:class:`FramesConfig`), integer >= 1.
+        max_objects: most object names the answer may list (the schema's ``maxItems``; a longer list is asked
+            again, and the task-text fallback keeps its first this many nouns), integer >= 1.
+    """
+
+    head_points: int = 4
+    max_objects: int = 12
+
+    def __post_init__(self) -> None:
+        for name in ("head_points", "max_objects"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ConfigError(f"InventoryConfig.{name} must be an integer >= 1, got {value!r}")
+
+
+@dataclass(frozen=True, kw_only=True)
 class ReasonConfig:
     """Phase-localised reasoning (design §3): generation, reliability, concurrency and cost.
 
@@ -384,6 +408,7 @@ class ReasonConfig:
         price_out_per_mtok: price of a million output tokens.
         evidence: how the kinematic evidence of each phase is read from the signals.
         kinematic: thresholds of the offline kinematic reasoner (also the fallback answer).
+        inventory: the inventory call of an episode without an object list (pictures, most names).
         samples: answers asked per phase (K >= 1). With K > 1 each phase is asked K times at
             ``sample_temperature`` (sample k sends seed ``seed + k`` and has its own cache entry) and the
             answers are majority-voted per field (:mod:`phaselabel.reason.vote`); the shares feed the row
@@ -406,6 +431,7 @@ class ReasonConfig:
     price_out_per_mtok: float = 0.0
     evidence: EvidenceConfig = field(default_factory=EvidenceConfig)
     kinematic: KinematicReasonerConfig = field(default_factory=KinematicReasonerConfig)
+    inventory: InventoryConfig = field(default_factory=InventoryConfig)
     samples: int = 1
     sample_temperature: float = 0.7
 
@@ -433,7 +459,11 @@ class ReasonConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or value < 0:
                 raise ConfigError(f"ReasonConfig.{name} must be an integer >= 0, got {value!r}")
-        for name, kind in (("evidence", EvidenceConfig), ("kinematic", KinematicReasonerConfig)):
+        for name, kind in (
+            ("evidence", EvidenceConfig),
+            ("kinematic", KinematicReasonerConfig),
+            ("inventory", InventoryConfig),
+        ):
             value = getattr(self, name)
             if not isinstance(value, kind):
                 raise ConfigError(f"ReasonConfig.{name} must be a {kind.__name__}, got {type(value).__name__}")
@@ -498,6 +528,94 @@ class AggregateConfig:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
+#: Provenance entries (or their prefixes before ``:``) that mark a rule overriding the model's answer.
+REPAIR_RULES: tuple[str, ...] = (
+    "R1",
+    "R2",
+    "R3",
+    "R4",
+    "possession:missed-grasp",
+    "possession:relax",
+    "possession:grasp-of-nothing",
+    "possession:release-of-nothing",
+    "possession:hold-of-nothing",
+    "lexicon:unknown",
+    "consistency:name-change",
+    "consistency:two-names",
+    "consistency:synonym",
+    "consistency:grasp-while-holding",
+)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ConfidenceConfig:
+    """Per-row confidence (design §5.1): one product of factors in (0, 1], each for one kind of doubt.
+
+    ``confidence = a ** sample_exponent * kinematics_factor ** n_kinematics * repair_factor ** n_repairs
+    * fallback_factor ** [a phase fell back] * flag_factor ** n_flags * s``, where ``a`` is the lowest
+    share of samples agreeing with the voted value over the row's phases and its stream's fields (1 without
+    samples), ``n_*`` count the distinct contradictions with the kinematic evidence, repair rules and review
+    flags of the row, and ``s = short_floor + (1 - short_floor) * min(1, duration / short_row_s)``.
+
+    Attributes:
+        sample_exponent: exponent on the sample agreement ``a``, unitless, >= 0 (1: a 2/3 agreement gives 0.667;
+            0: samples do not count).
+        kinematics_factor: multiplied once per contradiction between the row and the kinematic evidence (a grasp
+            without a close, a hold of nothing, an approach of a still arm, …), in (0, 1].
+        repair_factor: multiplied once per rule of ``repair_rules`` that changed the row, in (0, 1].
+        fallback_factor: multiplied once when a phase of the row fell back to the kinematic answer
+            (``vl_failed``), in (0, 1].
+        flag_factor: multiplied once per review flag of the consistency check, in (0, 1].
+        short_row_s: rows shorter than this are doubted, the more the shorter, seconds (> 0).
+        short_floor: the factor of a row of zero length, growing linearly to 1 at ``short_row_s``, in (0, 1].
+        held_fraction: a hold row contradicts the possession track when the track holds something in less than
+            this fraction of its frames; an idle row when it holds something in at least this fraction, in (0, 1].
+        moving_fraction: an approach or retract row (a navigate or turn row of the base) contradicts the
+            activity when the arm (base) moves in less than this fraction of its frames, in (0, 1].
+        idle_moving_fraction: an idle row contradicts the activity when the arm (base) moves in more than this
+            fraction of its frames, in (0, 1].
+        repair_rules: provenance entries (an entry also matches as the prefix before a ``:``, ``R4`` matches
+            ``R4:hold``) that count as repairs.
+    """
+
+    sample_exponent: float = 1.0
+    kinematics_factor: float = 0.5
+    repair_factor: float = 0.8
+    fallback_factor: float = 0.5
+    flag_factor: float = 0.6
+    short_row_s: float = 1.0
+    short_floor: float = 0.5
+    held_fraction: float = 0.5
+    moving_fraction: float = 0.2
+    idle_moving_fraction: float = 0.5
+    repair_rules: tuple[str, ...] = REPAIR_RULES
+
+    def __post_init__(self) -> None:
+        _check_positive(self, "sample_exponent", allow_zero=True)
+        _check_positive(self, "short_row_s")
+        for name in (
+            "kinematics_factor",
+            "repair_factor",
+            "fallback_factor",
+            "flag_factor",
+            "short_floor",
+            "held_fraction",
+            "moving_fraction",
+            "idle_moving_fraction",
+        ):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value <= 1:
+                raise ConfigError(f"ConfidenceConfig.{name} must be in (0, 1], got {value!r}")
+        if not isinstance(self.repair_rules, tuple) or not all(isinstance(r, str) and r for r in self.repair_rules):
+            raise ConfigError(
+                f"ConfidenceConfig.repair_rules must be a tuple of non-empty strings, got {self.repair_rules!r}"
+            )
+
+    def to_dict(self) -> dict[str, object]:
+        """All fields as a plain dict (for provenance in output files)."""
+        return {f.name: list(v) if isinstance(v := getattr(self, f.name), tuple) else v for f in fields(self)}
+
+
 @dataclass(frozen=True, kw_only=True)
 class LabelConfig:
     """Every setting of one ``label`` job (segment → reason → aggregate), grouped by stage.
@@ -508,6 +626,7 @@ class LabelConfig:
         frames: time points and image size of the pictures each phase is reasoned on.
         reason: generation, reliability, request limits and prices of the model calls.
         aggregate: within-stream aggregation.
+        confidence: the per-row confidence's weights and thresholds (design §5.1).
     """
 
     episode: EpisodeConfig = field(default_factory=EpisodeConfig)
@@ -515,6 +634,7 @@ class LabelConfig:
     frames: FramesConfig = field(default_factory=FramesConfig)
     reason: ReasonConfig = field(default_factory=ReasonConfig)
     aggregate: AggregateConfig = field(default_factory=AggregateConfig)
+    confidence: ConfidenceConfig = field(default_factory=ConfidenceConfig)
 
     def __post_init__(self) -> None:
         for name, kind in (
@@ -523,6 +643,7 @@ class LabelConfig:
             ("frames", FramesConfig),
             ("reason", ReasonConfig),
             ("aggregate", AggregateConfig),
+            ("confidence", ConfidenceConfig),
         ):
             value = getattr(self, name)
             if not isinstance(value, kind):
