@@ -20,6 +20,7 @@ from hypothesis import strategies as st
 from phaselabel.aggregate.compose import (
     FLAG_HANDOVER_WITHOUT_OVERLAP,
     GRASP_WHILE_HOLDING_RULE,
+    IDLE_WHILE_HOLDING_RULE,
     NAME_CHANGE_RULE,
     SAME_OBJECT_RULE,
     TWO_NAMES_RULE,
@@ -143,7 +144,10 @@ def _spans(graph: PossessionGraph) -> list[tuple[str | None, str, int, int]]:
 def _assert_partners_symmetric(streams: dict[str, list[StreamRow]]) -> None:
     for stream in ("left", "right"):
         for i, row in enumerate(streams[stream]):
-            assert (row.composition is None) == (row.partner is None), (stream, i)
+            # every partnered row is composed; a handover row always has its partner, a bimanual row only when
+            # the other arm has a row left to match it one to one
+            assert row.partner is None or row.composition is not None, (stream, i)
+            assert row.composition != "handover" or row.partner is not None, (stream, i)
             if row.partner is None:
                 continue
             other, j = row.partner
@@ -415,20 +419,16 @@ def test_a_grasp_inside_a_hold_without_a_close_of_its_own_is_a_hold() -> None:
     assert rows[-1] == ("release", 80, 100, "cup", None, None, None, (), (SPLIT_RULE, BLOCKED))
     # between them nothing but hold: the phase the model called a grasp is repaired
     assert [r[0] for r in rows[1:-1]] == ["hold"] * (len(rows) - 2)
+    # the repaired phase merges into the hold around it
     (repaired,) = [r for r in agg.streams["left"] if GRASP_WHILE_HOLDING_RULE in r.provenance]
-    assert (repaired.kind, repaired.event, repaired.start_frame, repaired.end_frame) == ("hold", "OTHERS", 40, 60)
-    assert repaired.provenance == ("vl", BLOCKED, GRASP_WHILE_HOLDING_RULE)
+    assert (repaired.kind, repaired.event, repaired.start_frame, repaired.end_frame) == ("hold", "OTHERS", 20, 80)
+    assert GRASP_WHILE_HOLDING_RULE in repaired.provenance and MERGE in repaired.provenance
     assert agg.graph.consistency == {GRASP_WHILE_HOLDING_RULE: 1}
     assert _spans(agg.graph) == [("cup", "left", 15, 80)]
     # a real grasp (with its close) is left alone
     assert not any(GRASP_WHILE_HOLDING_RULE in r.provenance for r in agg.streams["left"][:1])
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="compose() repairs grasp-while-holding after aggregate_arm's last merge:compatible, so the repaired "
-    "hold stays a row of its own between two hold rows of the same cup (three holds for one hold)",
-)
 def test_the_repaired_grasp_merges_into_the_hold_around_it() -> None:
     agg = _label(GRASP_WHILE_SPANS, GRASP_WHILE_ANSWERS, GRASP_WHILE_EVENTS)
     assert [(r.kind, r.start_frame, r.end_frame) for r in agg.streams["left"]] == [
@@ -530,7 +530,8 @@ def test_relax_and_regrasp_are_asides_once_each() -> None:
     idle = _row(kind="idle", verbs=("idle",), object=None, gripper_events=(relax, relax))
     assert describe_arm_row(idle) == "Left arm: idle; the hand relaxes (closes on nothing) at 2.50 s."
     hold = _row(kind="hold", verbs=("carry",), gripper_events=(loosen, again))
-    assert describe_arm_row(hold) == "Left arm: carry the cup; it regrasps at 4.20 s, it regrasps at 4.40 s."
+    # a regrasp's open and close are one regrasp: mentioned once, at its first event
+    assert describe_arm_row(hold) == "Left arm: carry the cup; it regrasps at 4.20 s."
 
 
 def test_a_missed_grasp_keeps_its_own_description() -> None:
@@ -652,11 +653,6 @@ def test_composition_keeps_the_streams_whole_and_one_name_per_hold(
             assert row.object not in synonyms, row
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="bimanual partners are chosen per row (same kind, most overlap, else any held row of the other arm), not "
-    "matched one to one: see test_a_bimanual_row_without_a_counterpart_of_its_kind_is_not_partnered_one_way",
-)
 @settings(
     max_examples=150,
     deadline=None,
@@ -672,12 +668,6 @@ def test_composed_rows_are_partnered_both_ways(
     _assert_partners_symmetric(_label(spans, answers, events).streams)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="_compose_pairs partners each bimanual row with the other arm's row of its kind with the most overlap, "
-    "falling back to any held row: the right hold (no left hold exists) and the right grasp both name the left grasp, "
-    "which names only the right grasp back",
-)
 def test_a_bimanual_row_without_a_counterpart_of_its_kind_is_not_partnered_one_way() -> None:
     # both close on the cup (right at 1, left at 4) and hold it to the end; the model calls the left arm idle after 8
     events = [_grasp("right", 1), _grasp("left", 4)]
@@ -686,20 +676,20 @@ def test_a_bimanual_row_without_a_counterpart_of_its_kind_is_not_partnered_one_w
         _answer(IDLE, _arm("pick up", "cup", "ACQUIRE"), "cup", "cup"),
     ]
     agg = _label([(0, 8, "LEFT"), (8, 100, "LEFT")], answers, events)
+    # the gripper holds the cup throughout, so the model's idle is a hold (consistency:idle-while-holding); the
+    # partners are matched one to one, by kind
     assert [(r.kind, r.start_frame, r.end_frame, r.partner) for r in agg.streams["left"]] == [
         ("grasp", 0, 8, ("right", 0)),
-        ("idle", 8, 100, None),
+        ("hold", 8, 100, ("right", 1)),
     ]
-    assert [(r.kind, r.start_frame, r.end_frame) for r in agg.streams["right"]] == [("grasp", 0, 7), ("hold", 7, 100)]
-    _assert_partners_symmetric(agg.streams)  # the right hold names ("left", 0), which names ("right", 0)
+    assert IDLE_WHILE_HOLDING_RULE in agg.streams["left"][1].provenance
+    assert [(r.kind, r.start_frame, r.end_frame, r.partner) for r in agg.streams["right"]] == [
+        ("grasp", 0, 7, ("left", 0)),
+        ("hold", 7, 100, ("left", 1)),
+    ]
+    _assert_partners_symmetric(agg.streams)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="a hold's names come only from holding.<arm>, grasp/hold/release answers and the approach leading in; an "
-    "approach answer inside the hold gives the piece the event cut makes a hold row with another name, which is "
-    "neither renamed (consistency:name-change) nor flagged, so the rows name the hold twice and the graph once",
-)
 def test_a_second_name_inside_a_hold_from_any_answer_is_repaired_or_flagged() -> None:
     # held from 25 to 70; the last phase's answer says "reach toward the bottle" (it missed the hold going on)
     events = [_grasp("left", 25), _release("left", 70)]
@@ -711,5 +701,5 @@ def test_a_second_name_inside_a_hold_from_any_answer_is_repaired_or_flagged() ->
     agg = _label([(0, 20, "LEFT"), (20, 60, "LEFT"), (60, 100, "LEFT")], answers, events)
     assert _spans(agg.graph) == [("cup", "left", 25, 70)]
     held = [r for r in agg.streams["left"] if r.kind in ("grasp", "hold", "release")]
-    # today: grasp [0, 31) cup, hold [31, 60) cup, hold [60, 70) bottle, release [70, 100) bottle, no rule, no flag
+    # the event cut's hold and release pieces from the "bottle" answer are renamed to the hold's one name
     assert all(r.object == "cup" or r.flags for r in held), [(r.kind, r.object, r.flags) for r in held]

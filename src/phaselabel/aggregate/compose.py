@@ -50,7 +50,7 @@ import numpy as np
 from phaselabel._shared.arrays import FloatArray
 from phaselabel.aggregate.graph import Holder, HolderSpan, ObjectName, PossessionGraph
 from phaselabel.aggregate.lexicon import canonical_class
-from phaselabel.aggregate.merge import with_rule
+from phaselabel.aggregate.merge import merge_compatible, with_rule
 from phaselabel.aggregate.rows import StreamRow
 from phaselabel.config import AggregateConfig, frames
 from phaselabel.reason.schema import UNNAMED_OBJECT, PhaseAnswer
@@ -61,6 +61,7 @@ __all__ = [
     "CONSISTENCY_RULES",
     "FLAG_HANDOVER_WITHOUT_OVERLAP",
     "GRASP_WHILE_HOLDING_RULE",
+    "IDLE_WHILE_HOLDING_RULE",
     "NAME_CHANGE_RULE",
     "SAME_OBJECT_RULE",
     "SYNONYM_RULE",
@@ -80,6 +81,7 @@ TWO_NAMES_RULE = "consistency:two-names"
 SYNONYM_RULE = "consistency:synonym"
 SAME_OBJECT_RULE = "consistency:same-object"
 GRASP_WHILE_HOLDING_RULE = "consistency:grasp-while-holding"
+IDLE_WHILE_HOLDING_RULE = "consistency:idle-while-holding"
 #: Flag of a handover whose giver lets go before the receiver holds (no both-holding overlap).
 FLAG_HANDOVER_WITHOUT_OVERLAP = "handover-without-overlap"
 #: The possession repairs (design §2.3) that settle a contradiction between a row and the gripper.
@@ -95,6 +97,7 @@ CONSISTENCY_RULES = (
     SYNONYM_RULE,
     SAME_OBJECT_RULE,
     GRASP_WHILE_HOLDING_RULE,
+    IDLE_WHILE_HOLDING_RULE,
     *_POSSESSION_CONTRADICTIONS,
 )
 _ARMS: tuple[Literal["left"], Literal["right"]] = ("left", "right")
@@ -406,6 +409,59 @@ def _grasp_while_holding(
     return out
 
 
+def _hold_of(row: StreamRow, identity: Identity, arm: str) -> HoldNames | None:
+    """The hold of ``arm`` a row acts on: the one a grasp row starts or a release row ends, else the one that
+    covers more than half of the row."""
+    for hold in identity.holds:
+        h = hold.hold
+        if hold.arm != arm:
+            continue
+        if row.kind == "grasp" and row.start_frame <= h.start_frame < row.end_frame:
+            return hold
+        if row.kind == "release" and row.start_frame <= h.end_frame <= row.end_frame and h.end_frame > h.start_frame:
+            return hold
+        if _overlap(row, h.start_frame, h.end_frame) * 2 > row.end_frame - row.start_frame:
+            return hold
+    return None
+
+
+def _idle_while_holding(
+    rows: list[StreamRow], track: PossessionTrack | None, identity: Identity, arm: str, counts: Counter[str] | None
+) -> list[StreamRow]:
+    """An idle row throughout which the gripper holds something is a hold (the kinematics decide whether)."""
+    if track is None or not track.classified:
+        return rows
+    held = track.held_mask()
+    out = []
+    for row in rows:
+        if row.kind == "idle" and held[row.start_frame : row.end_frame].all():
+            hold = _hold_of(row, identity, arm)
+            obj = identity.hold_object(hold) if hold is not None else None
+            row = with_rule(
+                row, IDLE_WHILE_HOLDING_RULE, counts, kind="hold", event="OTHERS", verbs=("hold",), object=obj
+            )
+        out.append(row)
+    return out
+
+
+def _rows_name_their_hold(
+    rows: list[StreamRow], identity: Identity, arm: str, counts: Counter[str] | None
+) -> list[StreamRow]:
+    """Grasp, hold and release rows inside a hold carry the hold's one name (a row the event cut made from an
+    answer about another object inside the hold is renamed, ``consistency:name-change``)."""
+    out = []
+    for row in rows:
+        hold = _hold_of(row, identity, arm) if row.kind in _HELD_KINDS and not row.missed_grasp else None
+        name = identity.hold_object(hold) if hold is not None else None
+        if name is not None and row.object != name:
+            if _named(row.object):
+                row = with_rule(row, NAME_CHANGE_RULE, counts, object=name)
+            else:
+                row = replace(row, object=name)
+        out.append(row)
+    return out
+
+
 def _mark(
     streams: dict[str, list[StreamRow]],
     arm: str,
@@ -429,6 +485,30 @@ def _mark(
     )
 
 
+def _match(
+    rows_a: Sequence[StreamRow], mine_a: Sequence[int], rows_b: Sequence[StreamRow], mine_b: Sequence[int]
+) -> list[tuple[int | None, int | None]]:
+    """One-to-one partners between two arms' rows of a bimanual act: rows of the same kind that overlap most
+    first, then any overlapping rows; a row left over gets no partner (``(i, None)`` or ``(None, j)``)."""
+    scored = sorted(
+        (
+            (rows_a[i].kind == rows_b[j].kind, _overlap(rows_a[i], rows_b[j].start_frame, rows_b[j].end_frame), i, j)
+            for i in mine_a
+            for j in mine_b
+        ),
+        reverse=True,
+    )
+    pairs: list[tuple[int | None, int | None]] = []
+    free_a, free_b = set(mine_a), set(mine_b)
+    for same, overlap, i, j in scored:
+        if i in free_a and j in free_b and (same or overlap > 0):
+            pairs.append((i, j))
+            free_a.discard(i)
+            free_b.discard(j)
+    pairs += [(i, None) for i in sorted(free_a)] + [(None, j) for j in sorted(free_b)]
+    return pairs
+
+
 def _compose_pairs(
     streams: dict[str, list[StreamRow]], identity: Identity, flags: Counter[str]
 ) -> list[tuple[str, str | None, int, int]]:
@@ -444,6 +524,8 @@ def _compose_pairs(
             take = _row_at(streams[b.arm], b.hold.start_frame, ("grasp",))
             if give is None or take is None:
                 continue
+            if streams[a.arm][give].composition is not None or streams[b.arm][take].composition is not None:
+                continue  # a row acts in one composition only (the first in time)
             extra: tuple[str, ...] = ()
             if not pair.overlap:
                 extra = (FLAG_HANDOVER_WITHOUT_OVERLAP,)
@@ -476,18 +558,20 @@ def _compose_pairs(
             h.arm: [
                 i
                 for i, r in enumerate(streams[h.arm])
-                if r.kind in _HELD_KINDS and _overlap(r, h.hold.start_frame, h.hold.end_frame + 1) > 0
+                if r.kind in _HELD_KINDS
+                and r.composition is None
+                and _overlap(r, h.hold.start_frame, h.hold.end_frame + 1) > 0
             ]
             for h in (a, b)
         }
-        for h, other in ((a, b), (b, a)):
-            for i in mine[h.arm]:
-                row = streams[h.arm][i]
-                candidates = [j for j in mine[other.arm] if streams[other.arm][j].kind == row.kind] or mine[other.arm]
-                if not candidates:
-                    continue
-                j = max(candidates, key=lambda j: _overlap(streams[other.arm][j], row.start_frame, row.end_frame))
-                _mark(streams, h.arm, i, composition="bimanual", role=None, partner=(other.arm, j), obj=obj)
+        for i, j in _match(streams[a.arm], mine[a.arm], streams[b.arm], mine[b.arm]):
+            if i is not None and j is not None:
+                _mark(streams, a.arm, i, composition="bimanual", role=None, partner=(b.arm, j), obj=obj)
+                _mark(streams, b.arm, j, composition="bimanual", role=None, partner=(a.arm, i), obj=obj)
+            elif i is not None:
+                _mark(streams, a.arm, i, composition="bimanual", role=None, partner=None, obj=obj)
+            elif j is not None:
+                _mark(streams, b.arm, j, composition="bimanual", role=None, partner=None, obj=obj)
         acts.append(("bimanual", obj, lo, hi))
     return acts
 
@@ -539,8 +623,11 @@ def describe_arm_row(row: StreamRow) -> str:
     """
     if row.missed_grasp:
         return row.description
-    asides = [f"{_ASIDES[e.role]} at {e.t_s:.2f} s" for e in row.gripper_events if e.role in _ASIDES]
-    aside = f"; {', '.join(dict.fromkeys(asides))}" if asides else ""
+    first: dict[str, float] = {}
+    for e in row.gripper_events:
+        if e.role in _ASIDES:
+            first.setdefault(e.role, e.t_s)  # a regrasp's open and close: one mention
+    aside = "; " + ", ".join(f"{_ASIDES[role]} at {t:.2f} s" for role, t in first.items()) if first else ""
     if row.kind == "idle":
         return f"{_ARM_NAME.get(row.stream, row.stream)}: idle{aside}."
     by_class: dict[str, str] = {}
@@ -615,7 +702,10 @@ def compose(
     out = {name: list(rows) for name, rows in streams.items()}
     for arm in _ARMS:
         if arm in out:
-            out[arm] = _grasp_while_holding(out[arm], tracks.get(arm), rules)
+            repaired = _grasp_while_holding(out[arm], tracks.get(arm), rules)
+            repaired = _idle_while_holding(repaired, tracks.get(arm), identity, arm, rules)
+            repaired = _rows_name_their_hold(repaired, identity, arm, rules)
+            out[arm] = merge_compatible(repaired, rules) if repaired != out[arm] else repaired
     flags: Counter[str] = Counter()
     acts = _compose_pairs(out, identity, flags) if all(arm in out for arm in _ARMS) else []
     for arm in _ARMS:
