@@ -53,7 +53,13 @@ def _holds(holders: list[dict[str, Any]], arm: str) -> list[tuple[float, float]]
 EXPECTED = {
     "handover": (
         ["right", "both", "left"],
-        {"consistency:name-change": 5, "possession:grasp-of-nothing": 2, "possession:release-of-nothing": 1},
+        # the wrong same_object falls in the first hold, while only the right hand holds
+        {
+            "consistency:name-change": 5,
+            "consistency:same-object": 1,
+            "possession:grasp-of-nothing": 2,
+            "possession:release-of-nothing": 1,
+        },
     ),
     "bimanual_lift": (
         ["right", "both", "right", "right", "both", "left"],

@@ -19,7 +19,8 @@ built from its gripper or hand), the model decides *what* (its object names and 
    no names at all — when they form a handover. Kinematics then say how: both holds start within
    ``bimanual_start_s`` and end within ``bimanual_end_s`` of each other — ``bimanual``; one starts and ends
    first, overlapping the other by at most ``handover_max_overlap_s`` — ``handover`` (give, receive). A
-   ``same_object`` answer the pairing contradicts is counted as ``consistency:same-object`` (ignored).
+   ``same_object`` answer the pairing contradicts, or one given while the grippers say not both hands hold
+   something, is counted as ``consistency:same-object`` (and ignored).
 3. **Composition** (:func:`compose`, after aggregation): a handover marks the giver's release row (role
    ``give``) and the receiver's grasp row (``receive``), each naming the other as ``partner``; a handover
    without a both-holding overlap is flagged ``handover-without-overlap`` for review. A bimanual act marks
@@ -330,6 +331,12 @@ def identify(
                 continue
             overlap = min(a.hold.end_frame, b.hold.end_frame) > max(a.hold.start_frame, b.hold.start_frame)
             ident.pairs.append(Pair(kind=kind, first=first, second=second, overlap=overlap))  # type: ignore[arg-type]
+    for phase, answer in zip(phases, answers, strict=True):
+        # "both hold one object" while the grippers say one hand (or none) holds anything
+        end = phase.end_frame - 1
+        both_hold = all(tracks[arm].holding_at(end) for arm in _ARMS if arm in tracks) and len(tracks) == 2
+        if answer.holding.same_object and not both_hold:
+            ident.same_object_contradictions += 1
     inventory_rank = {_key(n): i for i, n in enumerate(inventory)}
     members: dict[str, list[str]] = {}
     for key in sorted(groups.parent, key=lambda k: first_seen.get(k, len(first_seen))):
