@@ -544,6 +544,7 @@ REPAIR_RULES: tuple[str, ...] = (
     "consistency:two-names",
     "consistency:synonym",
     "consistency:grasp-while-holding",
+    "consistency:idle-while-holding",
 )
 
 
