@@ -385,21 +385,24 @@ def build_request(
     images: Sequence[bytes],
     image_times_s: Sequence[float],
     repeat: int = 0,
+    inventory: Sequence[str] | None = None,
 ) -> PhaseRequest:
     """The request for one phase: system prompt, user prompt, images, schema and evidence.
 
     Both prompts describe the robot as ``episode`` records it (:meth:`Robot.of`).
 
     Args:
-        episode: the episode (task text, object inventory, ids, arms, effectors, base, torso, cameras).
+        episode: the episode (task text, ids, arms, effectors, base, torso, cameras).
         evidence: the phase's evidence with ``previous`` filled in (None for the first phase).
         images: JPEG pictures of the episode's views in the order [left wrist | head | right wrist]
             (:func:`~phaselabel.reason.images.phase_triptychs`), one per time point, in time order.
         image_times_s: the time of each image, seconds from the episode start.
         repeat: repeat index (0 normally; stability runs use 1, 2, …).
+        inventory: the object names answers may use: the episode's inventory
+            (:func:`~phaselabel.reason.inventory.episode_inventory`); None: ``episode.objects``.
 
     Returns:
-        The request; its schema limits object names to ``episode.objects``.
+        The request; the prompt's object list and the schema's object enum are ``inventory``.
 
     Raises:
         PromptError: ``images`` and ``image_times_s`` differ in length, or ``repeat`` is negative.
@@ -411,7 +414,7 @@ def build_request(
         )
     if repeat < 0:
         raise PromptError(f"episode {episode.episode_id!r}: repeat must be >= 0, got {repeat!r}")
-    inventory = tuple(episode.objects)
+    inventory = tuple(episode.objects if inventory is None else inventory)
     times = tuple(float(t) for t in image_times_s)
     robot = Robot.of(episode)
     return PhaseRequest(
