@@ -337,9 +337,7 @@ def _print_estimate(
                 for index, est in estimate_episodes(
                     source,
                     plan.todo,
-                    backend=backend.name,
-                    model=backend.model,
-                    params=backend.generation_params(),
+                    backend=backend,
                     config=config,
                     frames=task.frames or FramesConfig(),
                     segment=task.segment or SegmentConfig(),
@@ -349,9 +347,10 @@ def _print_estimate(
                 ):
                     head = f"{plan.job.name} " if several else ""
                     print(
-                        f"  {head}episode {index}: {est.phases} phases, {est.calls} calls ({est.cached} cached), "
-                        f"{est.pictures} pictures; tokens in {est.prompt_tokens:,} (text {est.text_tokens:,}, images "
-                        f"{est.image_tokens:,}), out about {est.answer_tokens:,}"
+                        f"  {head}episode {index}: {est.phases} phases, {est.calls} calls ({est.cached} cached"
+                        + (", 1 for the object inventory" if est.inventory_calls else "")
+                        + f"), {est.pictures} pictures; tokens in {est.prompt_tokens:,} (text {est.text_tokens:,}, "
+                        f"images {est.image_tokens:,}), out about {est.answer_tokens:,}"
                     )
                     total += est
             finally:
@@ -364,7 +363,9 @@ def _print_estimate(
     k = config.samples
     print(
         f"would spend: {total.calls} model calls for {total.phases} phases of {total.episodes} episode(s) "
-        f"({k} sample(s) per phase, {total.cached} answer(s) already cached), {total.pictures} pictures; tokens in "
+        f"({k} sample(s) per phase, {total.cached} answer(s) already cached"
+        + (f", {total.inventory_calls} object inventory call(s)" if total.inventory_calls else "")
+        + f"), {total.pictures} pictures; tokens in "
         f"{total.prompt_tokens:,} (text {total.text_tokens:,}, images {total.image_tokens:,}), out about "
         f"{total.answer_tokens:,}; estimated cost {total.cost(config):.4f} (at {config.price_in_per_mtok:g} in / "
         f"{config.price_out_per_mtok:g} out per million tokens)"

@@ -15,7 +15,11 @@ would, builds each phase's request and counts, per phase, the K = ``ReasonConfig
 * **answers**: the characters of a compact JSON answer (the offline answer of the phase stands in) divided by
   ``chars_per_token``.
 
-A phase's prompt carries the previous phase's answer. While every sample of every phase so far is cached the
+An episode without an object list first needs one inventory call (:mod:`phaselabel.reason.inventory`)
+unless the cache holds its answer; it is counted with its own prompt and head pictures (its answer at 12
+characters per allowed name), and since every phase prompt lists the names it returns, the phases of such an
+episode count as calls (the task text's nouns stand in for the names). A phase's prompt carries the previous
+phase's answer. While every sample of every phase so far is cached the
 walk knows that answer (the cached replies, voted as a run would) and so the exact request, images included, and
 asks the cache; from the first phase that needs a call on, later prompts carry an answer nobody knows yet, so
 those phases count as calls with the offline answer standing in for the previous one (it has about the same
@@ -34,12 +38,13 @@ from phaselabel.config import FramesConfig, ReasonConfig, SegmentConfig
 from phaselabel.datasets.base import EpisodeSource
 from phaselabel.episode import Episode
 from phaselabel.errors import VideoError
-from phaselabel.reason.backends.base import PhaseRequest
+from phaselabel.reason.backends.base import Backend, PhaseRequest
 from phaselabel.reason.backends.kinematic import kinematic_answer
 from phaselabel.reason.backends.openai_compat import schema_instructions
 from phaselabel.reason.cache import ResponseCache
 from phaselabel.reason.evidence import build_evidence
 from phaselabel.reason.images import phase_time_points, phase_triptychs
+from phaselabel.reason.inventory import inventory_request, known_inventory, task_nouns
 from phaselabel.reason.prompt import build_request
 from phaselabel.reason.schema import AnswerError, PhaseAnswer, parse_answer
 from phaselabel.reason.vote import vote
@@ -83,7 +88,8 @@ class RunEstimate:
     Attributes:
         episodes: episodes counted.
         phases: phases counted.
-        calls: model calls still to make (K per phase, less the cached samples).
+        calls: model calls still to make (K per phase, less the cached samples; inventory calls included).
+        inventory_calls: of those, inventory calls (one per episode without an object list, unless cached).
         cached: sample answers the cache already holds (no call).
         pictures: pictures sent by those calls.
         text_tokens: prompt text tokens of those calls.
@@ -94,6 +100,7 @@ class RunEstimate:
     episodes: int = 0
     phases: int = 0
     calls: int = 0
+    inventory_calls: int = 0
     cached: int = 0
     pictures: int = 0
     text_tokens: int = 0
@@ -110,6 +117,7 @@ class RunEstimate:
             episodes=self.episodes + other.episodes,
             phases=self.phases + other.phases,
             calls=self.calls + other.calls,
+            inventory_calls=self.inventory_calls + other.inventory_calls,
             cached=self.cached + other.cached,
             pictures=self.pictures + other.pictures,
             text_tokens=self.text_tokens + other.text_tokens,
@@ -142,13 +150,14 @@ def _text_chars(request: PhaseRequest, schema_in_prompt: bool) -> int:
     return len(request.system) + len(request.prompt) + labels + schema
 
 
-def _cached_answers(
-    cache: ResponseCache, request: PhaseRequest, backend: str, model: str, params: dict[str, object], k: int
-) -> list[PhaseAnswer]:
+def _cached_answers(cache: ResponseCache, request: PhaseRequest, backend: Backend, k: int) -> list[PhaseAnswer]:
     """The valid cached answers of samples 0 … k-1 of ``request`` (a sample whose reply is missing or invalid: none)."""
     out = []
+    params = dict(backend.generation_params())
     for sample in range(k):
-        key = (request if sample == 0 else replace(request, sample=sample)).cache_key(backend, model, dict(params))
+        key = (request if sample == 0 else replace(request, sample=sample)).cache_key(
+            backend.name, backend.model, params
+        )
         if key not in cache:
             continue
         hit = cache.get(key)
@@ -161,13 +170,33 @@ def _cached_answers(
     return out
 
 
+def _inventory_call(episode: Episode, config: ReasonConfig, frames: FramesConfig, rule: TokenRule) -> RunEstimate:
+    """The estimate of one inventory call (its own prompt and head pictures); zero when its pictures fail."""
+    from PIL import Image
+
+    try:
+        request = inventory_request(episode, config=config.inventory, frames=frames)
+    except VideoError:
+        return RunEstimate()
+    image_tokens = 0
+    for jpeg in request.images:
+        with Image.open(io.BytesIO(jpeg)) as img:
+            image_tokens += rule.picture(*img.size)
+    return RunEstimate(
+        calls=1,
+        inventory_calls=1,
+        pictures=len(request.images),
+        text_tokens=rule.text(_text_chars(request, schema_in_prompt=False)),
+        image_tokens=image_tokens,
+        answer_tokens=rule.text(12 * config.inventory.max_objects),
+    )
+
+
 def estimate_episode(
     episode: Episode,
     seg: Segmentation,
     *,
-    backend: str,
-    model: str,
-    params: dict[str, object],
+    backend: Backend,
     config: ReasonConfig,
     frames: FramesConfig,
     cache: ResponseCache | None = None,
@@ -179,10 +208,9 @@ def estimate_episode(
     Args:
         episode: the episode.
         seg: its segmentation.
-        backend: the backend's name (part of the cache key).
-        model: the model name (part of the cache key).
-        params: the backend's generation parameters (part of the cache key).
-        config: ``samples`` (K calls per phase) and the evidence settings.
+        backend: the visual backend a run would use (its name, model and generation parameters make the cache
+            keys; it is not called).
+        config: ``samples`` (K calls per phase), the evidence and inventory settings.
         frames: time points and picture size.
         cache: the response cache a run would use, or None.
         schema_in_prompt: the answer schema travels in the prompt (``--structured json_object`` or ``none``).
@@ -195,10 +223,17 @@ def estimate_episode(
     picture = _picture_tokens(episode, seg, frames, tokens)
     k = config.samples
     known = cache is not None and len(cache) > 0
-    previous: PhaseAnswer | None = None
     total = RunEstimate(episodes=1)
+    inventory = known_inventory(episode, backend, config=config, frames=frames, cache=cache)
+    if inventory is None:  # one call, whose names every phase prompt will list: unknown until it is made
+        total += _inventory_call(episode, config, frames, tokens)
+        names = task_nouns(episode.task)[: config.inventory.max_objects]
+        known = False
+    else:
+        names = inventory.names
+    previous: PhaseAnswer | None = None
     for evidence in build_evidence(episode, seg, config=config.evidence):
-        ev = replace(evidence, previous=previous)
+        ev = replace(evidence, previous=previous, inventory=names)
         phase = ev.phase
         times = phase_time_points(phase.start_s, phase.end_s, fps=episode.fps, config=frames)
         answers: list[PhaseAnswer] = []
@@ -208,11 +243,11 @@ def estimate_episode(
             except VideoError:
                 shots = [(t, b"") for t in times]
             request = build_request(
-                episode, ev, images=[b for _, b in shots], image_times_s=[t for t, _ in shots], repeat=0
+                episode, ev, images=[b for _, b in shots], image_times_s=[t for t, _ in shots], inventory=names
             )
-            answers = _cached_answers(cache, request, backend, model, params, k)
+            answers = _cached_answers(cache, request, backend, k)
         else:
-            request = build_request(episode, ev, images=[b""] * len(times), image_times_s=times)
+            request = build_request(episode, ev, images=[b""] * len(times), image_times_s=times, inventory=names)
         calls = k - len(answers)
         stand_in = kinematic_answer(ev, config=config.kinematic)
         if calls == 0:
@@ -237,9 +272,7 @@ def estimate_episodes(
     source: EpisodeSource,
     indices: Sequence[int],
     *,
-    backend: str,
-    model: str,
-    params: dict[str, object],
+    backend: Backend,
     config: ReasonConfig,
     frames: FramesConfig,
     segment: SegmentConfig,
@@ -258,8 +291,6 @@ def estimate_episodes(
                     episode,
                     seg,
                     backend=backend,
-                    model=model,
-                    params=params,
                     config=config,
                     frames=frames,
                     cache=cache,
