@@ -4,8 +4,9 @@ The synthetic benchmark suite (:func:`phaselabel.datasets.synthetic.benchmark_su
 is labelled by :func:`phaselabel.label` through the OpenAI-compatible test server
 (``tests/support/oai_server.py``, a real HTTP server on 127.0.0.1) answering as a weak model
 (``tests/support/noisy_model.py``): right on most phases, but on ``--unsure`` of them one arm has a wrong
-reading (a wrong object or a confused class) that each sample gives with probability ``--p-wrong``, and on
-``--steady`` of them every sample gives it. Each episode has its own model seed (its position in the suite).
+reading (a wrong object, with probability ``--object-share``, or a confused class) that each sample gives with
+probability ``--p-wrong``, and on ``--steady`` of them every sample gives it. Each episode has its own model
+seed (its position in the suite).
 
 Every arm row is scored against the ground truth (``tests/support/confidence_study.py``): wrong when its kind,
 or its object where the truth is not idle, disagrees with the truth over more than half of its frames. Rows
@@ -15,7 +16,7 @@ the wrong rows held by the least confident 10 / 20 / 30 % of the rows (by count)
 right and of wrong rows; ``--base`` also counts the base rows.
 
     python bench/confidence.py [--seeds 0,1,2] [--samples 1,3,5] [--unsure 0.2] [--p-wrong 0.5] [--steady 0.0]
-                               [--base] [--reasons]
+                               [--object-share 0.5] [--base] [--reasons]
 """
 
 from __future__ import annotations
@@ -46,7 +47,14 @@ def _ints(text: str) -> tuple[int, ...]:
 
 
 def study(
-    samples: int, *, seeds: tuple[int, ...], unsure: float, p_wrong: float, steady: float, base: bool
+    samples: int,
+    *,
+    seeds: tuple[int, ...],
+    unsure: float,
+    p_wrong: float,
+    steady: float,
+    object_share: float,
+    base: bool,
 ) -> tuple[list[ScoredRow], int, int, float]:
     """Label the suite once with K = ``samples``; the scored rows, phases, requests and wall time."""
     started = time.perf_counter()
@@ -55,7 +63,13 @@ def study(
     streams = ("left", "right", "base") if base else ("left", "right")
     for i, (scenario, seed, fps) in enumerate(benchmark_suite(seeds=seeds, fps_values=(15.0,))):
         item = generate(scenario, seed=seed, fps=fps)
-        model = {"seed": i, "unsure_fraction": unsure, "p_wrong": p_wrong, "steady_wrong_fraction": steady}
+        model = {
+            "seed": i,
+            "unsure_fraction": unsure,
+            "p_wrong": p_wrong,
+            "steady_wrong_fraction": steady,
+            "object_share": object_share,
+        }
         labels, _, n = label_with_noise(item, samples=samples, model=model)
         rows += scored_rows(f"{scenario}:{seed}", item, labels, streams=streams)
         phases += len(labels.reasoning.phases)
@@ -70,6 +84,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--unsure", type=float, default=0.2, help="share of phases the samples disagree on")
     parser.add_argument("--p-wrong", type=float, default=0.5, help="chance a sample of an unsure phase is wrong")
     parser.add_argument("--steady", type=float, default=0.0, help="share of phases every sample gets wrong")
+    parser.add_argument(
+        "--object-share", type=float, default=0.5, help="chance a wrong reading is a wrong object, not a class"
+    )
     parser.add_argument("--base", action="store_true", help="count the base rows too")
     parser.add_argument("--reasons", action="store_true", help="also print the reasons of right and wrong rows")
     args = parser.parse_args(argv)
@@ -90,7 +107,13 @@ def main(argv: list[str] | None = None) -> int:
     reasons: dict[int, Counter[tuple[str, bool]]] = {}
     for k in args.samples:
         rows, phases, requests, wall = study(
-            k, seeds=args.seeds, unsure=args.unsure, p_wrong=args.p_wrong, steady=args.steady, base=args.base
+            k,
+            seeds=args.seeds,
+            unsure=args.unsure,
+            p_wrong=args.p_wrong,
+            steady=args.steady,
+            object_share=args.object_share,
+            base=args.base,
         )
         wrong = [r for r in rows if r.wrong]
         table.append(
@@ -112,7 +135,8 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"scripted-noise study: {len(benchmark_suite(seeds=args.seeds, fps_values=(15.0,)))} suite episodes "
         f"(seeds {','.join(map(str, args.seeds))}, 15 Hz), {streams}; unsure phases {args.unsure:.0%} "
-        f"(each sample wrong with p {args.p_wrong:g}), steadily wrong phases {args.steady:.0%}"
+        f"(each sample wrong with p {args.p_wrong:g}), steadily wrong phases {args.steady:.0%}, wrong readings "
+        f"naming a wrong object {args.object_share:.0%}"
     )
     print("'in N %': share of the wrong rows among the least confident N % of the rows (by count)\n")
     print(format_table(header, table))

@@ -559,8 +559,12 @@ class ConfidenceConfig:
     flags of the row, and ``s = short_floor + (1 - short_floor) * min(1, duration / short_row_s)``.
 
     Attributes:
-        sample_exponent: exponent on the sample agreement ``a``, unitless, >= 0 (1: a 2/3 agreement gives 0.667;
-            0: samples do not count).
+        sample_exponent: exponent on the sample agreement ``a``, unitless, >= 0. The square root (0.5) makes one
+            dissenting sample of three (0.816) about as doubtful as one repair (0.8) and a lone answer of three
+            (0.577) about as doubtful as one kinematic contradiction (0.5); in the scripted-noise study
+            (``bench/confidence.py``) 1.0 ranked right rows with a 2/3 vote below repaired wrong ones (wrong
+            objects only: 58 % of the wrong rows in the least confident 20 %, against 69 % at 0.5). 0: samples do
+            not count.
         kinematics_factor: multiplied once per contradiction between the row and the kinematic evidence (a grasp
             without a close, a hold of nothing, an approach of a still arm, …), in (0, 1].
         repair_factor: multiplied once per rule of ``repair_rules`` that changed the row, in (0, 1].
@@ -579,7 +583,7 @@ class ConfidenceConfig:
             ``R4:hold``) that count as repairs.
     """
 
-    sample_exponent: float = 1.0
+    sample_exponent: float = 0.5
     kinematics_factor: float = 0.5
     repair_factor: float = 0.8
     fallback_factor: float = 0.5

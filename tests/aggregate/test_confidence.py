@@ -85,9 +85,11 @@ def test_the_lowest_sample_share_over_phases_and_fields_sets_the_sample_factor()
     row = _row("approach", phase_ids=(0, 1))
     assert sample_doubt(row, shares) == (pytest.approx(1 / 3), "samples:verb 1/3")  # right.verb is not this row's
     value, reasons = row_confidence(row, _evidence(shares=shares), CFG)
-    assert value == pytest.approx(1 / 3) and reasons == ("samples:verb 1/3",)
-    squared = dataclasses.replace(CFG, sample_exponent=2.0)
-    assert row_confidence(row, _evidence(shares=shares), squared)[0] == pytest.approx(1 / 9)
+    assert value == pytest.approx((1 / 3) ** 0.5) and reasons == ("samples:verb 1/3",)  # default exponent 0.5
+    linear = dataclasses.replace(CFG, sample_exponent=1.0)
+    assert row_confidence(row, _evidence(shares=shares), linear)[0] == pytest.approx(1 / 3)
+    ignored = dataclasses.replace(CFG, sample_exponent=0.0)
+    assert row_confidence(row, _evidence(shares=shares), ignored) == (1.0, ("samples:verb 1/3",))
     assert sample_doubt(_row("approach", phase_ids=(0,)), shares) == (pytest.approx(2 / 3), "samples:object 2/3")
     assert sample_doubt(_row("approach", phase_ids=(5,)), shares) == (1.0, None)  # no samples for phase 5
     base = dataclasses.replace(_row("idle"), stream="base")
@@ -156,7 +158,7 @@ def test_repairs_count_once_per_rule_and_fallbacks_and_flags_apart() -> None:
 
 
 def test_the_whole_product_with_a_short_row() -> None:
-    # 2/3 agreement x one contradiction (0.5) x one repair (0.8) x one flag (0.6) x a 0.3 s row (0.5 + 0.5 * 0.3)
+    # sqrt(2/3) agreement x one contradiction (0.5) x one repair (0.8) x one flag (0.6) x a 0.3 s row (0.5 + 0.5 * 0.3)
     row = _row("grasp", start=40, end=43, provenance=("vl", "R1:approach"), flags=("name-change",))
     ev = _evidence(shares={0: _shares(left__event=Share(2, 3))}, held=True)
     value, reasons = row_confidence(row, ev, CFG)
@@ -167,9 +169,9 @@ def test_the_whole_product_with_a_short_row() -> None:
         "flag:name-change",
         "short:0.3 s",
     )
-    assert value == pytest.approx(2 / 3 * 0.5 * 0.8 * 0.6 * 0.65)
+    assert value == pytest.approx((2 / 3) ** 0.5 * 0.5 * 0.8 * 0.6 * 0.65)
     rows = score_rows({"left": [row]}, shares=ev.shares, moving={"left": ev.moving}, held={"left": ev.held})  # type: ignore[dict-item]
-    assert rows["left"][0].confidence == round(2 / 3 * 0.5 * 0.8 * 0.6 * 0.65, 4) == 0.104
+    assert rows["left"][0].confidence == round((2 / 3) ** 0.5 * 0.5 * 0.8 * 0.6 * 0.65, 4) == 0.1274
 
 
 def test_config_is_checked() -> None:

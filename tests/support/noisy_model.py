@@ -5,9 +5,10 @@ phase's time range from the prompt, words every class in turn with free-form phr
 vision-language model behaves when sampled K times at a temperature above 0:
 
 - on a seeded ``unsure_fraction`` of the phases it has one wrong reading of one arm (the arm that acts, if
-  one does): a wrong object from the inventory, or a confused class (approach for retract and back, hold
-  for grasp, release for hold, hold for release, approach for idle); each sample gives that wrong reading
-  with probability ``p_wrong``, else the true one, so samples disagree and the majority may be wrong;
+  one does): a wrong object from the inventory (with probability ``object_share``), or a confused class
+  (approach for retract and back, hold for grasp, release for hold, hold for release, approach for idle);
+  each sample gives that wrong reading with probability ``p_wrong``, else the true one, so samples disagree
+  and the majority may be wrong;
 - on a seeded ``steady_wrong_fraction`` of the phases every sample gives the wrong reading (a confident
   mistake, invisible to sample agreement);
 - elsewhere every sample is right.
@@ -73,6 +74,8 @@ class NoisyModel:
         unsure_fraction: share of phases on which samples disagree, in [0, 1].
         p_wrong: probability that a sample of an unsure phase gives the wrong reading.
         steady_wrong_fraction: share of phases on which every sample gives the wrong reading.
+        object_share: chance that a wrong reading names a wrong object (where the arm acts on one and the
+            inventory has another), else it confuses the class, in [0, 1].
         readings: per phase range, its wrong reading (None: a phase it gets right), as decided.
     """
 
@@ -81,6 +84,7 @@ class NoisyModel:
     unsure_fraction: float = 0.2
     p_wrong: float = 0.5
     steady_wrong_fraction: float = 0.0
+    object_share: float = 0.5
     readings: dict[tuple[float, float], WrongReading | None] = field(default_factory=dict)
     _words: ScriptedModel = field(init=False)
 
@@ -99,7 +103,7 @@ class NoisyModel:
             arm = rng.choice(acting or ["left", "right"])
             primitive, target = salient(self.truth, arm, lo, hi)
             others = [name for name in inventory if name != target]
-            if primitive != "idle" and others and rng.random() < 0.5:
+            if primitive != "idle" and others and rng.random() < self.object_share:
                 wrong_primitive, wrong_target = primitive, rng.choice(others)
             else:
                 wrong_primitive = CONFUSIONS[primitive]
