@@ -961,6 +961,17 @@ def format_report(report: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _json_safe(value: Any) -> Any:
+    """``value`` with NaN (a share of no wrong rows, a percentile of no times) as None, for strict JSON."""
+    if isinstance(value, float) and math.isnan(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_safe(v) for v in value]
+    return value
+
+
 def _episodes(text: str) -> tuple[tuple[str, int], ...]:
     out = []
     for part in text.split(","):
@@ -1004,7 +1015,7 @@ def main(argv: list[str] | None = None) -> int:
             report = run_session(Path(tmp), **kwargs)
     print(format_report(report))
     if args.out:
-        Path(args.out).write_text(json.dumps(report, indent=2) + "\n")
+        Path(args.out).write_text(json.dumps(_json_safe(report), indent=2, allow_nan=False) + "\n")
     return 0 if all(o["wrong_left"] == 0 for o in report["orders"].values()) else 1
 
 
