@@ -138,6 +138,7 @@ def test_label_a_root_of_datasets_in_one_run(tmp_path: Path, capsys: pytest.Capt
         "manifest: 2 dataset(s), 3 episode(s) to label, 0 already done\n"
         "  group/task_b: 2 to do, 0 done (2 selected)\n"
         "  task_a: 1 to do, 0 done (1 selected)\n"
+        "no model calls: the offline kinematic reasoner answers from the signals\n"
     )
     assert not out.exists()
     assert main([*base, "--workers", "2"]) == 0
