@@ -68,7 +68,9 @@ def test_k_samples_are_asked_at_the_sample_temperature_with_distinct_seeds_and_a
         assert len(server.requests) == 3 * n and len(cache) == 3 * n
         assert all(not r.problems for r in server.requests)
         assert {r.body["temperature"] for r in server.requests} == {0.7}
-        assert [r.body["seed"] for r in server.requests] == [0, 1, 2] * n
+        # phases in order; the K samples of a phase at once (any order among them)
+        assert [sorted(r.body["seed"] for r in server.requests[3 * i : 3 * i + 3]) for i in range(n)] == [[0, 1, 2]] * n
+        assert all(len({r.prompt_text for r in server.requests[3 * i : 3 * i + 3]}) == 1 for i in range(n))
         for i, rec in enumerate(first.phases):
             assert rec.attempts == 3 and len(rec.samples) == 3 and rec.provenance == ("vl",)
             assert [s.sample for s in rec.samples] == [0, 1, 2]
@@ -93,7 +95,9 @@ def test_k_samples_are_asked_at_the_sample_temperature_with_distinct_seeds_and_a
 
         five = _run(server, ep, seg, dataclasses.replace(CONFIG, samples=5), cache)  # 2 more samples per phase
         assert len(server.requests) == 5 * n and five.answers == first.answers
-        assert [r.body["seed"] for r in server.requests[3 * n :]] == [3, 4] * n
+        assert [
+            sorted(r.body["seed"] for r in server.requests[3 * n + 2 * i : 3 * n + 2 * i + 2]) for i in range(n)
+        ] == [[3, 4]] * n
 
 
 def test_one_sample_keeps_the_temperature_and_the_cache_keys_of_before(
@@ -145,22 +149,34 @@ def test_sample_and_repeat_indices_are_distinct_cache_keys_and_sample_0_keeps_th
     assert keys[1, 0] == _legacy_key(dataclasses.replace(req, repeat=1), params)
 
 
+def _breaks(seeds: set[int]) -> Any:
+    """An answer function whose first-phase replies to the samples of these seeds are not JSON."""
+
+    def answer(request: RecordedRequest) -> dict[str, Any] | str:
+        if "first phase" in request.prompt_text.lower() and request.body.get("seed") in seeds:
+            return "no JSON here"
+        return default_answer(request)
+
+    return answer
+
+
 def test_a_failed_sample_counts_against_the_vote_and_all_failed_falls_back(
     pick_place: tuple[Episode, Segmentation],
 ) -> None:
     ep, seg = pick_place
     n = len(seg.phases)
-    with OpenAITestServer(faults=[("400", "bad request")]) as srv:  # sample 0 of phase 0 fails for good
+    with OpenAITestServer(answer=_breaks({1})) as srv:  # sample 1 of phase 0 answers nonsense (no re-ask)
         result = _run(srv, ep, seg, CONFIG)
     first = result.phases[0]
-    assert first.fallback is None and first.visual and first.samples[0].answer is None
-    assert first.samples[0].fallback == "backend_error" and first.vote is not None
+    assert first.fallback is None and first.visual and [s.answer is None for s in first.samples] == [False, True, False]
+    assert first.samples[1].fallback == "invalid_answer" and first.vote is not None
     assert first.vote.shares["left.verb"] == Share(2, 3)  # the two answers agree; the failure counts against
     assert len(srv.requests) == 3 * n
-    with OpenAITestServer(faults=[("400", "bad")] * 3) as srv:
+    with OpenAITestServer(answer=_breaks({0, 1, 2})) as srv:
         result = _run(srv, ep, seg, CONFIG)
-    assert result.phases[0].fallback == "backend_error" and result.phases[0].provenance == ("vl_failed", "kinematic")
+    assert result.phases[0].fallback == "invalid_answer" and result.phases[0].provenance == ("vl_failed", "kinematic")
     assert result.phases[0].vote is None and len(result.phases[0].samples) == 3
+    assert all(p.vote is not None for p in result.phases[1:])
 
 
 def test_the_offline_reasoner_ignores_samples(pick_place: tuple[Episode, Segmentation]) -> None:
