@@ -140,7 +140,8 @@ def test_every_rail_draws_its_rows(short: _Labelled) -> None:
         # the arm's gripper events (▼ close, ▲ open) atop its rail; no ◆: no repair rule shaped these rows
         assert agg.markers == (_event_markers(short, stream) if stream != "base" else [])
     assert r["left arm\naggregated"].texts == ["idle", "grasp", "hold: carry (unnamed object)", "release", "idle"]
-    assert r["base\naggregated"].texts == ["idle", "navigate fwd", "turn ↺ left", "idle"]
+    # the turn row ends where the base stops turning (base:motion-split), too short for "turn ↺ left"
+    assert r["base\naggregated"].texts == ["idle", "navigate fwd", "turn", "idle"]
     assert r["base\nraw per phase"].bar_colors().count(CLASS_COLORS["navigate"]) == 3
     for level in ("left", "right", "base"):
         lane = r[f"reference\n{level}"]
