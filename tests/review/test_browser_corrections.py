@@ -368,3 +368,58 @@ def test_two_reviewers_in_conflict_hand_the_clip_to_a_third(serve_review, browse
     _open(c, served.url, "third")
     assert c.evaluate("window.review.clip.clip_id") == clip_id
     assert "corrected Left arm differently here" in c.locator("#clip-info .disputed").inner_text()
+
+
+def test_a_words_start_completes_it_in_the_editor_and_speed_has_keys(serve_review, page: Any) -> None:  # type: ignore[no-untyped-def]
+    served = serve_review(reviewers=())
+    _open(page, served.url, "ac1")
+    study = served.review.study
+    clip_id, k = _clip_with_inner_row(page, study, "ac1")
+    ep = study.clip(clip_id).episode_index
+    r = study.original(ep).streams["left"][k]
+    _seek_frame(page, r["start_frame"] + 4)
+    page.keyboard.press("s")
+    page.keyboard.press("k")
+    page.wait_for_selector("#editor:not([hidden])")
+    page.keyboard.type("ret")  # approach, grasp, hold, release, retract: "re" is release, "ret" retract
+    value = page.evaluate(
+        "(() => { const i = document.getElementById('edit-kind');"
+        " return [i.value, i.selectionStart, i.selectionEnd]; })()"
+    )
+    assert value == ["retract", 3, 7]
+    page.keyboard.press("Tab")
+    page.keyboard.press("Control+a")
+    page.keyboard.type("pull ba")
+    assert page.evaluate("document.getElementById('edit-verb').value") == "pull back"
+    page.keyboard.press("Tab")
+    page.keyboard.press("Control+a")
+    page.keyboard.type("cu")  # no object starts with "cu": nothing is filled in
+    page.keyboard.press("Backspace")
+    page.keyboard.press("Backspace")
+    obj = page.evaluate("window.review.episode.objects[0].name")
+    page.keyboard.type(obj[:2])
+    assert page.evaluate("document.getElementById('edit-object').value") == obj
+    page.keyboard.press("Enter")
+    page.wait_for_selector("#editor", state="hidden")
+    _saved(page)
+    row = study.corrected("ac1", ep).streams["left"][k]
+    assert (row["kind"], row["verb"], row["object"]) == ("retract", "pull back", obj)
+    # a typed word that is a prefix of a longer one: Delete drops the filled-in rest
+    page.keyboard.press("o")
+    page.keyboard.press("Control+a")
+    page.keyboard.type(obj[:2])
+    page.keyboard.press("Delete")
+    assert page.evaluate("document.getElementById('edit-object').value") == obj[:2]
+    page.keyboard.press("Escape")
+    page.wait_for_selector("#editor", state="hidden")
+    assert page.evaluate("document.getElementById('speed').value") == "1"
+    page.keyboard.press("=")
+    page.keyboard.press("=")
+    assert page.evaluate(
+        "[document.getElementById('speed').value, document.getElementById('video-head').playbackRate]"
+    ) == [
+        "2",
+        2,
+    ]
+    page.keyboard.press("-")
+    assert page.evaluate("document.getElementById('video-head').playbackRate") == 1.5

@@ -662,8 +662,18 @@
       if (state.activeQ) answer(state.activeQ, choice.id);
     } else if (k === "Enter") openClip(state.pos + (ev.shiftKey ? -1 : 1));
     else if (k === "?") $("help").hidden = false;
+    else if (k === "-" || k === "_") stepSpeed(-1);
+    else if (k === "=" || k === "+") stepSpeed(1);
     else handled = false;
     if (handled) ev.preventDefault();
+  }
+
+  function stepSpeed(dir) {  // the next slower / faster playback speed of the speed menu
+    const sel = $("speed");
+    const i = Math.max(0, Math.min(sel.options.length - 1, sel.selectedIndex + dir));
+    sel.selectedIndex = i;
+    state.player.rate = Number(sel.value);
+    toast(`playback ${sel.options[i].textContent}`, "info");
   }
 
   // ------------------------------------------------------------------ corrections
@@ -805,8 +815,13 @@
     fill("list-kinds", state.study.kinds[sel.stream]);
     // the episode's own verbs of this stream first, then (arms) the lexicon's phrases
     const own = [...new Set((ep.original || ep.streams)[sel.stream].map((x) => x.verb).filter(Boolean))];
-    fill("list-verbs", [...own, ...(sel.stream === "base" ? [] : state.study.verbs.filter((v) => !own.includes(v)))]);
+    const verbs = [...own, ...(sel.stream === "base" ? [] : state.study.verbs.filter((v) => !own.includes(v)))];
+    fill("list-verbs", verbs);
     fill("list-objects", state.episode.objects || []);
+    completions.kind = state.study.kinds[sel.stream].slice();
+    completions.verb = verbs;
+    completions.object = [...(state.episode.objects || []).map((o) => o.name),
+      ...(state.episode.objects || []).flatMap((o) => o.synonyms || [])];
     $("editor-title").textContent = `${STREAM_TITLE[sel.stream]} · row ${sel.row + 1} · ${fmt(r.start_s)}–${fmt(r.end_s)} s`;
     $("edit-kind").value = r.kind;
     $("edit-verb").value = r.verb || "";
@@ -818,7 +833,28 @@
     input.focus();
     input.select();
   }
-  function closeEditor() { $("editor").hidden = true; }
+  function closeEditor() {
+    // give the focus back at once (a hidden input keeps it until the next frame: the next key would go to it)
+    if (document.activeElement && $("editor").contains(document.activeElement)) document.activeElement.blur();
+    $("editor").hidden = true;
+  }
+
+  // inline completion in the editor: typing a word's start fills in the first candidate with the rest
+  // selected (keep typing to overwrite it, Delete to drop it, Enter or Tab to take it), as an address bar does
+  const completions = { kind: [], verb: [], object: [] };
+  function inlineComplete(field) {
+    const input = $(`edit-${field}`);
+    input.addEventListener("input", (ev) => {
+      if (!ev.inputType || !ev.inputType.startsWith("insert")) return;  // deleting never completes
+      const typed = input.value;
+      if (!typed || input.selectionStart !== typed.length) return;
+      const low = typed.toLowerCase();
+      const hit = completions[field].find((c) => c.toLowerCase().startsWith(low) && c.length > typed.length);
+      if (!hit) return;
+      input.value = typed + hit.slice(typed.length);
+      input.setSelectionRange(typed.length, input.value.length);
+    });
+  }
   function submitEditor(ev) {
     ev.preventDefault();
     const sel = state.selected;
@@ -1094,6 +1130,7 @@
   $("editor-form").addEventListener("submit", submitEditor);
   $("editor-form").addEventListener("keydown", (ev) => { if (ev.key === "Escape") { ev.preventDefault(); closeEditor(); } });
   $("editor-cancel").addEventListener("click", closeEditor);
+  for (const field of ["kind", "verb", "object"]) inlineComplete(field);
   document.addEventListener("keydown", onKey);
   // a clicked button gives the focus back, so that Space and Enter stay shortcuts and never re-click it
   document.addEventListener("click", (e) => {
