@@ -391,6 +391,11 @@ def test_a_words_start_completes_it_in_the_editor_and_speed_has_keys(serve_revie
     page.keyboard.press("Control+a")
     page.keyboard.type("pull ba")
     assert page.evaluate("document.getElementById('edit-verb').value") == "pull back"
+    page.keyboard.press("Control+a")
+    page.keyboard.type("reach")  # a whole verb stays as typed although "reach for" is one too
+    assert page.evaluate("document.getElementById('edit-verb').value") == "reach"
+    page.keyboard.press("Control+a")
+    page.keyboard.type("pull ba")
     page.keyboard.press("Tab")
     page.keyboard.press("Control+a")
     page.keyboard.type("cu")  # no object starts with "cu": nothing is filled in

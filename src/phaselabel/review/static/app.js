@@ -840,7 +840,8 @@
   }
 
   // inline completion in the editor: typing a word's start fills in the first candidate with the rest
-  // selected (keep typing to overwrite it, Delete to drop it, Enter or Tab to take it), as an address bar does
+  // selected (keep typing to overwrite it, Delete to drop it, Enter or Tab to take it), as a spreadsheet does;
+  // text that is a whole candidate already is left alone
   const completions = { kind: [], verb: [], object: [] };
   function inlineComplete(field) {
     const input = $(`edit-${field}`);
@@ -849,6 +850,8 @@
       const typed = input.value;
       if (!typed || input.selectionStart !== typed.length) return;
       const low = typed.toLowerCase();
+      // a whole candidate typed stays as typed ("reach" is not turned into "reach for")
+      if (completions[field].some((c) => c.toLowerCase() === low)) return;
       const hit = completions[field].find((c) => c.toLowerCase().startsWith(low) && c.length > typed.length);
       if (!hit) return;
       input.value = typed + hit.slice(typed.length);
