@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -191,3 +192,19 @@ def test_samples_and_sample_temperature_are_checked() -> None:
     for bad in ({"samples": 0}, {"samples": True}, {"samples": 2.0}, {"sample_temperature": 0.0}):
         with pytest.raises(ConfigError, match=r"ReasonConfig\.(samples|sample_temperature)"):
             ReasonConfig(**bad)  # type: ignore[arg-type]
+
+
+def test_the_k_samples_of_a_phase_are_asked_at_once_within_the_limits(
+    pick_place: tuple[Episode, Segmentation],
+) -> None:
+    ep, seg = pick_place
+    n = len(seg.phases)
+    latency_s = 0.25
+    limiter = RequestLimiter(3)
+    with OpenAITestServer(latency_s=latency_s) as srv:
+        with OpenAICompatBackend(model="test-vl", base_url=srv.url, api_key="k", config=CONFIG) as backend:
+            started = time.perf_counter()
+            reason_episode(ep, seg, backend, config=CONFIG, frames=FRAMES, limiter=limiter)
+            wall_s = time.perf_counter() - started
+    assert len(srv.requests) == 3 * n and limiter.stats().peak_in_flight == 3
+    assert wall_s < 2 * n * latency_s  # one after the other would take 3 * n * latency_s

@@ -30,6 +30,7 @@ from phaselabel.batch.tasks import (
 from phaselabel.config import SegmentConfig
 from phaselabel.errors import ConfigError
 from phaselabel.layout import MANIFEST_FILE, RUN_SUMMARY_FILE, summary_file_name
+from phaselabel.reason.inventory import INVENTORY_SOURCES
 from phaselabel.reason.run import ReasonTotals
 
 __all__ = ["BatchSummary", "DatasetJob", "DatasetPlan", "RunSummary", "plan_run", "run_batch"]
@@ -56,6 +57,8 @@ class RunSummary:
         unknown_verbs: verb -> number of arm answers whose verb the lexicon does not know (``label``).
         fallbacks: episode -> the phases whose model answer failed, so the offline answer stands in.
         reasoning: the reasoning stage's totals (calls, cache hits, tokens, cost), when it ran.
+        inventory_sources: episodes finished in this run by where their object inventory came from, every
+            source listed (``dataset``, ``model``, ``task-text``, ``none``), when the reasoning stage ran.
         wall_s: wall time of the run, seconds.
     """
 
@@ -72,6 +75,7 @@ class RunSummary:
     unknown_verbs: dict[str, int] = field(default_factory=dict)
     fallbacks: dict[int, list[int]] = field(default_factory=dict)
     reasoning: dict[str, object] | None = None
+    inventory_sources: dict[str, int] | None = None
     wall_s: float = 0.0
 
     @property
@@ -99,6 +103,7 @@ class RunSummary:
             "fallback_phases": self.n_fallback_phases,
             "fallbacks": [{"episode_index": i, "phases": self.fallbacks[i]} for i in sorted(self.fallbacks)],
             "reasoning": self.reasoning,
+            "inventory_sources": self.inventory_sources,
             "wall_s": round(self.wall_s, 3),
         }
 
@@ -263,17 +268,24 @@ class _Tally:
         if result.answered_by is not None:
             self.answered_by = result.answered_by
 
+    def inventory_sources(self) -> dict[str, int] | None:
+        if self.totals is None:
+            return None
+        return {source: self.totals.inventory_sources.get(source, 0) for source in INVENTORY_SOURCES}
+
     def reasoning(self, config: BatchTaskConfig) -> dict[str, object] | None:
         if self.totals is None:
             return None
         rc = config.reason_config
         name, model, visual = self.answered_by or ("", "", False)
+        totals = self.totals.to_dict()
+        del totals["inventory_sources"]  # the summary's own top-level entry (see inventory_sources)
         return {
             "backend": name,
             "model": model,
             "visual": visual,
             "repeat": config.repeat,
-            **self.totals.to_dict(),
+            **totals,
             "vl_calls": self.totals.requests if visual else 0,
             "price_in_per_mtok": rc.price_in_per_mtok,
             "price_out_per_mtok": rc.price_out_per_mtok,
@@ -377,6 +389,7 @@ def run_batch(
         s = tallies[d].summary
         s.done.sort()
         s.reasoning = tallies[d].reasoning(config)
+        s.inventory_sources = tallies[d].inventory_sources()
         s.wall_s = time.perf_counter() - run_started
         if config.stage == "label":
             write_tables(plans[d].job.out_dir, sorted(set(s.done) | set(s.skipped)), spools.get(d))

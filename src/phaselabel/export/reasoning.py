@@ -7,6 +7,13 @@ time range, label, the answer, its provenance (``vl``, ``cached``, ``reasked``, 
 ``vl_failed``), the backend calls made (``attempts``, ``calls[]``), whether it was a cache hit,
 tokens in/out, latency, the request hash, the image times and bytes, and the error and fallback
 reason when the kinematic answer replaced a failed VL answer.
+
+The object inventory the phases could name (:mod:`phaselabel.reason.inventory`) is ``inventory`` (the names)
+and ``inventory_source`` (``dataset``, ``model``, ``task-text`` or ``none``), with ``inventory_call`` (cache hit,
+calls, tokens, request hash, head-picture times, fallback reason and error) when a model call was due, else
+null. Files written before the inventory was recorded read as ``inventory: []`` and ``inventory_source:
+"none"`` (the names those runs used, the dataset's own list, were not written down); a file that lists names
+but no source reads as ``"dataset"``.
 """
 
 from __future__ import annotations
@@ -15,12 +22,13 @@ import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from phaselabel._shared.atomic import atomic_write_json
 from phaselabel._version import __version__
 from phaselabel.export.document import read_document
 from phaselabel.export.phases import PhaseSpan
+from phaselabel.reason.inventory import InventoryCall, InventorySource
 from phaselabel.reason.schema import ANSWER_SCHEMA_VERSION, PhaseAnswer
 
 if TYPE_CHECKING:
@@ -84,7 +92,18 @@ class ReasoningFile(BaseModel):
     model: str
     visual: bool
     repeat: int = 0
+    inventory: list[str] = Field(default_factory=list)
+    inventory_source: InventorySource = "none"
+    inventory_call: InventoryCall | None = None
     phases: list[PhaseReasoningRecord]
+
+    @model_validator(mode="before")
+    @classmethod
+    def _inventory_defaults(cls, data: object) -> object:
+        """A file with names but no source (none is written so) had them from the dataset."""
+        if isinstance(data, dict) and "inventory_source" not in data and data.get("inventory"):
+            return {**data, "inventory_source": "dataset"}
+        return data
 
 
 def reasoning_document(result: EpisodeReasoning, *, extra: dict[str, object] | None = None) -> dict[str, object]:
@@ -98,6 +117,9 @@ def reasoning_document(result: EpisodeReasoning, *, extra: dict[str, object] | N
         "model": result.model,
         "visual": result.visual,
         "repeat": result.repeat,
+        "inventory": list(result.inventory),
+        "inventory_source": result.inventory_source,
+        "inventory_call": None if result.inventory_call is None else result.inventory_call.model_dump(mode="json"),
         "generation_params": dict(result.params),
         "totals": result.totals.to_dict(),
         "phases": [p.to_dict() for p in result.phases],

@@ -12,6 +12,9 @@
   majority-voted per field (:func:`phaselabel.reason.vote.vote`); the next phase's prompt carries the voted
   answer, and the record keeps the samples and the per-field shares. A phase falls back only when every
   sample failed. The offline kinematic reasoner is deterministic and answers once whatever K.
+* Before the first phase the episode's object inventory is settled (:mod:`phaselabel.reason.inventory`: the
+  dataset's list, one model call, or the task text's nouns); every phase request lists it and its schema
+  limits object names to it.
 
 Whole datasets are reasoned by the batch runner's ``reason`` stage (:func:`phaselabel.run.reason_dataset`),
 which writes the files; nothing here touches the disk.
@@ -23,6 +26,7 @@ import logging
 import time
 from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from functools import partial
 from typing import Any, Literal
@@ -35,6 +39,7 @@ from phaselabel.reason.backends.kinematic import kinematic_answer
 from phaselabel.reason.cache import ResponseCache
 from phaselabel.reason.evidence import PhaseEvidence, build_evidence
 from phaselabel.reason.images import phase_triptychs
+from phaselabel.reason.inventory import InventoryCall, episode_inventory
 from phaselabel.reason.limits import RequestLimiter
 from phaselabel.reason.prompt import build_request
 from phaselabel.reason.retry import call_with_retries
@@ -219,11 +224,13 @@ class ReasonTotals:
 
     Attributes:
         phases: phases answered.
-        requests: backend calls made (retries and re-asks included).
-        cached_hits: phases answered from the cache.
+        requests: backend calls made (retries and re-asks included; an episode's inventory call too).
+        cached_hits: replies taken from the cache (phases, and inventory calls).
         fallbacks: phases that fell back to the kinematic answer, by reason.
-        tokens_in: input tokens of every call.
+        tokens_in: input tokens of every call (the inventory call's included).
         tokens_out: output tokens of every call.
+        inventory_sources: episodes by where their object inventory came from (``dataset``, ``model``,
+            ``task-text``, ``none``; :mod:`phaselabel.reason.inventory`).
     """
 
     phases: int = 0
@@ -232,6 +239,7 @@ class ReasonTotals:
     fallbacks: Mapping[str, int] = field(default_factory=dict)
     tokens_in: int = 0
     tokens_out: int = 0
+    inventory_sources: Mapping[str, int] = field(default_factory=dict)
 
     @classmethod
     def of(cls, records: Sequence[PhaseReasoning]) -> ReasonTotals:
@@ -253,6 +261,19 @@ class ReasonTotals:
             fallbacks=dict(Counter(self.fallbacks) + Counter(other.fallbacks)),
             tokens_in=self.tokens_in + other.tokens_in,
             tokens_out=self.tokens_out + other.tokens_out,
+            inventory_sources=dict(Counter(self.inventory_sources) + Counter(other.inventory_sources)),
+        )
+
+    @classmethod
+    def of_inventory(cls, source: str, call: InventoryCall | None) -> ReasonTotals:
+        """The counts of one episode's inventory: its source, and its call (None when none was due)."""
+        call = call or InventoryCall()
+        return cls(
+            requests=call.attempts,
+            cached_hits=int(call.cached),
+            tokens_in=call.tokens_in,
+            tokens_out=call.tokens_out,
+            inventory_sources={source: 1},
         )
 
     def cost(self, config: ReasonConfig) -> float:
@@ -268,6 +289,7 @@ class ReasonTotals:
             "fallbacks": dict(self.fallbacks),
             "tokens_in": self.tokens_in,
             "tokens_out": self.tokens_out,
+            "inventory_sources": dict(self.inventory_sources),
         }
 
 
@@ -284,6 +306,10 @@ class EpisodeReasoning:
         repeat: the repeat index the requests carried.
         params: the backend's generation parameters.
         phases: one record per phase, in order.
+        inventory: the object names every phase answer could use (empty: names were free).
+        inventory_source: where they came from: ``dataset``, ``model``, ``task-text`` or ``none``
+            (:mod:`phaselabel.reason.inventory`).
+        inventory_call: the episode's inventory call, when one was due (None otherwise).
     """
 
     episode_index: int
@@ -294,11 +320,14 @@ class EpisodeReasoning:
     repeat: int
     params: Mapping[str, Any]
     phases: tuple[PhaseReasoning, ...]
+    inventory: tuple[str, ...] = ()
+    inventory_source: str = "none"
+    inventory_call: InventoryCall | None = None
 
     @property
     def totals(self) -> ReasonTotals:
-        """Calls, cache hits, fallbacks and tokens over every phase."""
-        return ReasonTotals.of(self.phases)
+        """Calls, cache hits, fallbacks and tokens over every phase and the inventory call; the inventory's source."""
+        return ReasonTotals.of(self.phases) + ReasonTotals.of_inventory(self.inventory_source, self.inventory_call)
 
     @property
     def answers(self) -> list[PhaseAnswer]:
@@ -354,18 +383,18 @@ def _phase_fields(evidence: PhaseEvidence) -> dict[str, Any]:
 
 def _offline_phase(episode: Episode, evidence: PhaseEvidence, backend: Backend, repeat: int) -> PhaseReasoning:
     """A phase answered by a non-visual (local, free) backend: no images, cache, limiter or retries."""
-    request = build_request(episode, evidence, images=(), image_times_s=(), repeat=repeat)
+    request = build_request(episode, evidence, images=(), image_times_s=(), repeat=repeat, inventory=evidence.inventory)
     reply = backend.complete(request)
-    answer = parse_answer(reply.text, episode.objects)
+    answer = parse_answer(reply.text, request.inventory)
     return PhaseReasoning(**_phase_fields(evidence), answer=answer, provenance=(backend.name,), visual=False)
 
 
 def _ask_sample(
     episode: Episode,
     request: PhaseRequest,
+    *,
     backend: Backend,
     params: dict[str, Any],
-    *,
     config: ReasonConfig,
     cache: ResponseCache | None,
     limiter: RequestLimiter,
@@ -379,7 +408,7 @@ def _ask_sample(
         hit = cache.get(key)
         if hit is not None:
             try:
-                answer = parse_answer(hit.text, episode.objects)
+                answer = parse_answer(hit.text, request.inventory)
             except AnswerError as exc:
                 log.warning("%s: cached reply is invalid now (%s)", where, exc)
             else:
@@ -397,7 +426,7 @@ def _ask_sample(
             fallback, error = ("retries_exhausted" if exc.retryable else "backend_error"), str(exc)
             break
         try:
-            answer = parse_answer(reply.text, episode.objects)
+            answer = parse_answer(reply.text, request.inventory)
         except AnswerError as exc:
             calls.mark_invalid(str(exc))
             feedback = error = str(exc)
@@ -451,20 +480,17 @@ def _reason_phase(
         )
     images = tuple(jpeg for _, jpeg in shots)
     times = tuple(t for t, _ in shots)
-    request = build_request(episode, evidence, images=images, image_times_s=times, repeat=repeat)
+    request = build_request(
+        episode, evidence, images=images, image_times_s=times, repeat=repeat, inventory=evidence.inventory
+    )
     # the K samples share the pictures and the prompt (it carries the previous phase's voted answer)
-    samples = [
-        _ask_sample(
-            episode,
-            request if k == 0 else replace(request, sample=k),
-            backend,
-            params,
-            config=config,
-            cache=cache,
-            limiter=limiter,
-        )
-        for k in range(config.samples)
-    ]
+    ask = partial(_ask_sample, episode, backend=backend, params=params, config=config, cache=cache, limiter=limiter)
+    requests = [request if k == 0 else replace(request, sample=k) for k in range(config.samples)]
+    if len(requests) == 1 or config.max_in_flight == 1:
+        samples = [ask(r) for r in requests]
+    else:  # the K samples are independent: asked at once, within the limiter's slots
+        with ThreadPoolExecutor(max_workers=min(len(requests), config.max_in_flight)) as pool:
+            samples = list(pool.map(ask, requests))
     calls = [c for s in samples for c in s.calls]
     shown: dict[str, Any] = {
         "request_hash": samples[0].request_hash,
@@ -547,7 +573,11 @@ def reason_episode(
     repeat: int = 0,
     on_phase: Callable[[PhaseReasoning], None] | None = None,
 ) -> EpisodeReasoning:
-    """Describe every phase of one episode, in chronological order.
+    """Describe every phase of one episode, in chronological order, after settling its object inventory.
+
+    The inventory (:func:`~phaselabel.reason.inventory.episode_inventory`: the dataset's list, one model call,
+    or the task text's nouns) is the object list of every phase request: the prompt lists it and the schema
+    limits object names to it.
 
     Args:
         episode: the episode (cameras optional: a missing camera is a blank panel).
@@ -576,10 +606,13 @@ def reason_episode(
     params = dict(backend.generation_params())
     if backend.visual and limiter is None:
         limiter = RequestLimiter(config.max_in_flight, config.requests_per_minute)
+    inventory = episode_inventory(
+        episode, backend, config=config, frames=frames, cache=cache, limiter=limiter, repeat=repeat
+    )
     previous: PhaseAnswer | None = None
     records: list[PhaseReasoning] = []
     for evidence in build_evidence(episode, seg, config=config.evidence):
-        ev = replace(evidence, previous=previous)
+        ev = replace(evidence, previous=previous, inventory=inventory.names)
         if backend.visual:
             assert limiter is not None
             record = _reason_phase(
@@ -600,4 +633,7 @@ def reason_episode(
         repeat=repeat,
         params=params,
         phases=tuple(records),
+        inventory=inventory.names,
+        inventory_source=inventory.source,
+        inventory_call=inventory.call,
     )
