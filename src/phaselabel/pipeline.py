@@ -146,8 +146,8 @@ def label(
         config=cfg.aggregate,
         possession=seg.possession,
         activity=seg.arm_active,
-        inventory=getattr(reasoning, "inventory", tuple(episode.objects)),
-        inventory_source=getattr(reasoning, "inventory_source", "dataset" if episode.objects else "none"),
+        inventory=reasoning.inventory,
+        inventory_source=reasoning.inventory_source,
         base=seg.base,
     )
     # after every rule and the consistency check's flags: how sure each row is (design §5.1)

@@ -118,6 +118,9 @@ def test_label_composes_the_truth_despite_the_slips(
             assert abs(a - c) <= 1.0 / FPS + 1e-6 and abs(b - d) <= 1.0 / FPS + 1e-6, (arm, (a, b), (c, d))
     # the contradictions, repaired and counted: the renamed hold, the hallucinated left release, grasps not yet held
     assert doc["consistency"] == consistency
+    # and the run summary counts them, repaired apart from flagged
+    summary = json.loads((out / "run_summary.json").read_text(encoding="utf-8"))
+    assert summary["consistency"] == {"repaired": consistency, "flagged": {}}
     # composed rows name their partner, which names them back with the same composition
     composed = 0
     for stream in ("left", "right"):

@@ -55,6 +55,8 @@ class RunSummary:
         rows: rows written per stream (``label``).
         rules: aggregation rule -> number of applications (``label``).
         unknown_verbs: verb -> number of arm answers whose verb the lexicon does not know (``label``).
+        consistency: contradictions across the streams (design §4.1) by the rule that repaired them, and
+            ``flag:NAME`` for those left on rows for review (``label``).
         fallbacks: episode -> the phases whose model answer failed, so the offline answer stands in.
         reasoning: the reasoning stage's totals (calls, cache hits, tokens, cost), when it ran.
         inventory_sources: episodes finished in this run by where their object inventory came from, every
@@ -73,6 +75,7 @@ class RunSummary:
     rows: dict[str, int] = field(default_factory=lambda: {"base": 0, "left": 0, "right": 0})
     rules: dict[str, int] = field(default_factory=dict)
     unknown_verbs: dict[str, int] = field(default_factory=dict)
+    consistency: dict[str, int] = field(default_factory=dict)
     fallbacks: dict[int, list[int]] = field(default_factory=dict)
     reasoning: dict[str, object] | None = None
     inventory_sources: dict[str, int] | None = None
@@ -99,6 +102,10 @@ class RunSummary:
             "repairs": {k: v for k, v in sorted(self.rules.items()) if k.startswith("R")},
             "rules": dict(sorted(self.rules.items())),
             "unknown_verbs": dict(sorted(self.unknown_verbs.items())),
+            "consistency": {
+                "repaired": {k: v for k, v in sorted(self.consistency.items()) if not k.startswith("flag:")},
+                "flagged": {k[5:]: v for k, v in sorted(self.consistency.items()) if k.startswith("flag:")},
+            },
             "failures": [{"episode_index": i, "error": e} for i, e in sorted(self.failed)],
             "fallback_phases": self.n_fallback_phases,
             "fallbacks": [{"episode_index": i, "phases": self.fallbacks[i]} for i in sorted(self.fallbacks)],
@@ -263,6 +270,7 @@ class _Tally:
         _add_counts(s.rows, result.rows)
         _add_counts(s.rules, result.rules)
         _add_counts(s.unknown_verbs, result.unknown_verbs)
+        _add_counts(s.consistency, result.consistency)
         if result.reasoning is not None:
             self.totals = (self.totals or ReasonTotals()) + result.reasoning
         if result.answered_by is not None:

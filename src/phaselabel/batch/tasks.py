@@ -315,6 +315,7 @@ class EpisodeResult:
         rows: rows per stream (``label``).
         rules: aggregation rule -> applications (``label``).
         unknown_verbs: verb -> arm answers with that unknown verb (``label``).
+        consistency: contradiction rule or ``flag:NAME`` -> count, across the streams (``label``, design §4.1).
         reasoning: the reasoning counts (``label``; on failure None).
         answered_by: ``(backend name, model, visual)`` (``label``).
         fallback_phases: phases whose model answer failed, so the offline answer stands in (``reason``, ``label``).
@@ -332,6 +333,7 @@ class EpisodeResult:
     rows: dict[str, int] = field(default_factory=dict)
     rules: dict[str, int] = field(default_factory=dict)
     unknown_verbs: dict[str, int] = field(default_factory=dict)
+    consistency: dict[str, int] = field(default_factory=dict)
     reasoning: ReasonTotals | None = None
     answered_by: tuple[str, str, bool] | None = None
     fallback_phases: tuple[int, ...] = ()
@@ -598,6 +600,7 @@ def _label_task(
         rows=labels.rows,
         rules=dict(labels.report.rules),
         unknown_verbs=dict(labels.report.unknown_verbs),
+        consistency=dict(labels.graph.consistency),
         reasoning=labels.totals,
         answered_by=(backend.name, backend.model, bool(backend.visual)),
         fallback_phases=tuple(p.index for p in labels.reasoning.phases if p.fallback is not None),
