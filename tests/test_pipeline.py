@@ -78,3 +78,17 @@ def test_label_in_memory_equals_the_streams_a_batch_run_writes(tmp_path: Path) -
 def test_label_config_rejects_a_wrong_stage_config() -> None:
     with pytest.raises(ConfigError, match=r"LabelConfig\.segment must be a SegmentConfig, got AggregateConfig"):
         LabelConfig(segment=AggregateConfig())  # type: ignore[arg-type]
+
+
+def test_a_one_armed_robot_without_a_base_says_so_in_its_descriptions() -> None:
+    """The real SO-101 recording (one right arm, no base): the missing streams are not described as an idle arm
+    and a base that stays in place, and the arm it has is described by its own rows."""
+    from pathlib import Path
+
+    fixture = Path(__file__).parent / "fixtures" / "lerobot-v3-so101-record-test"
+    source = phaselabel.open_source(str(fixture))
+    labels = phaselabel.label(source.load(source.indices()[0]))
+    assert {r.description for r in labels.streams["left"]} == {"This robot has no left arm."}
+    assert {r.description for r in labels.streams["base"]} == {"The robot has no mobile base."}
+    assert [r.kind for r in labels.streams["right"]] == ["grasp", "hold", "release", "idle"]
+    assert all(r.description.startswith("Right arm: ") for r in labels.streams["right"])

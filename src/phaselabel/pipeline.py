@@ -149,6 +149,7 @@ def label(
         inventory=reasoning.inventory,
         inventory_source=reasoning.inventory_source,
         base=seg.base,
+        absent=[arm for arm in ("left", "right") if arm not in seg.arms] + (["base"] if seg.base is None else []),
     )
     # after every rule and the consistency check's flags: how sure each row is (design §5.1)
     streams = score_labels(result.streams, seg, reasoning, cfg.confidence)

@@ -42,7 +42,7 @@ from __future__ import annotations
 
 import itertools
 from collections import Counter
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Collection, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Literal
 
@@ -669,10 +669,12 @@ def describe_base_row(row: StreamRow) -> str:
     return f"The robot {what}{where}."
 
 
-def _base_descriptions(rows: list[StreamRow], acts: Sequence[tuple[str, str | None, int, int]]) -> list[StreamRow]:
+def _base_descriptions(
+    rows: list[StreamRow], acts: Sequence[tuple[str, str | None, int, int]], *, moves: bool = True
+) -> list[StreamRow]:
     out = []
     for row in rows:
-        said = [describe_base_row(row)]
+        said = [describe_base_row(row) if moves else "The robot has no mobile base."]
         for kind, obj, lo, hi in acts:
             if min(row.end_frame, hi) > max(row.start_frame, lo):
                 what = f"the {obj}" if obj and obj != UNNAMED_OBJECT else "an object"
@@ -692,6 +694,7 @@ def compose(
     times: FloatArray,
     rules: Counter[str],
     inventory_source: str = "none",
+    absent: Collection[str] = (),
 ) -> tuple[dict[str, list[StreamRow]], PossessionGraph]:
     """Steps 3–5 of the module docstring on the aggregated streams.
 
@@ -702,6 +705,8 @@ def compose(
         times: (T+1,) frame times with the episode end appended, seconds.
         rules: the aggregation's rule counter (new repairs are added; the possession contradictions are read).
         inventory_source: where the inventory came from (recorded in the graph).
+        absent: the streams this robot does not have (``left``/``right`` arm, ``base``): their rows say so
+            instead of describing an idle arm or a base that stays in place.
 
     Returns:
         The streams (arm rows composed, repaired and described; base rows described) and the graph.
@@ -717,9 +722,12 @@ def compose(
     acts = _compose_pairs(out, identity, flags) if all(arm in out for arm in _ARMS) else []
     for arm in _ARMS:
         if arm in out:
-            out[arm] = [replace(r, description=describe_arm_row(r)) for r in out[arm]]
+            if arm in absent:
+                out[arm] = [replace(r, description=f"This robot has no {arm} arm.") for r in out[arm]]
+            else:
+                out[arm] = [replace(r, description=describe_arm_row(r)) for r in out[arm]]
     if "base" in out:
-        out["base"] = _base_descriptions(out["base"], acts)
+        out["base"] = _base_descriptions(out["base"], acts, moves="base" not in absent)
     consistency = {rule: rules[rule] for rule in CONSISTENCY_RULES if rules.get(rule)}
     if identity.same_object_contradictions:
         consistency[SAME_OBJECT_RULE] = identity.same_object_contradictions

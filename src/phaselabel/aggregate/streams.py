@@ -36,7 +36,7 @@ from __future__ import annotations
 import math
 import re
 from collections import Counter
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -304,6 +304,7 @@ def aggregate(
     inventory: Sequence[str] = (),
     inventory_source: str = "none",
     base: SignalSegmentation | None = None,
+    absent: Collection[str] = (),
 ) -> Aggregation:
     """Aggregate one episode's answered phases into base, left and right rows (design §4).
 
@@ -324,6 +325,7 @@ def aggregate(
         base: the base's signed segmentation (:attr:`~phaselabel.segment.pipeline.Segmentation.base`); its
             navigate/turn rows are then cut where the base's own runs change direction
             (:mod:`phaselabel.aggregate.base_motion`).
+        absent: the streams the robot does not have (an arm, the base); their descriptions say so.
 
     Across the streams (``config.compose_arms``, design §4.1, :mod:`phaselabel.aggregate.compose`): each
     held object gets one name before the arms are aggregated, and afterwards the composed rows are marked,
@@ -384,7 +386,7 @@ def aggregate(
     if identity is None:
         return Aggregation(streams=streams, report=report)
     streams, graph = compose(
-        streams, identity, tracks, times=times, rules=report.rules, inventory_source=inventory_source
+        streams, identity, tracks, times=times, rules=report.rules, inventory_source=inventory_source, absent=absent
     )
     for rows in streams.values():
         check_cover(rows, n)
