@@ -27,7 +27,7 @@ from phaselabel.datasets.base import EpisodeSource
 from phaselabel.datasets.mapping import PROFILES
 from phaselabel.datasets.selection import select
 from phaselabel.datasets.source import open_source
-from phaselabel.errors import ConfigError, PhaselabelError
+from phaselabel.errors import ConfigError, DatasetError, PhaselabelError
 from phaselabel.reason.backends.base import Backend
 from phaselabel.reason.cache import ResponseCache
 from phaselabel.reason.run import ReasonTotals
@@ -83,6 +83,25 @@ def add_source_args(p: argparse.ArgumentParser, *, dataset_help: str) -> None:
     p.add_argument("--episodes", default=None, help="episode selection, e.g. 0-2,7 (default: all)")
     p.add_argument("--profile", default=None, choices=PROFILES, help="built-in field mapping (default: guessed)")
     p.add_argument("--mapping", default=None, help="field mapping file (TOML) for dataset folders")
+
+
+def add_one_episode_args(p: argparse.ArgumentParser) -> None:
+    """``LABELS_DIR --dataset D [--profile NAME | --mapping FILE] --episode N``: one labelled episode and its data
+    (``render``, ``view``)."""
+    p.add_argument("labels_dir", metavar="LABELS_DIR", help="output folder of phaselabel label")
+    p.add_argument("--dataset", required=True, help="the dataset the labels were made from (folder, sample, ...)")
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--profile", choices=PROFILES, help="built-in field mapping (default: guessed)")
+    group.add_argument("--mapping", help="field mapping TOML file")
+    p.add_argument("--episode", type=int, required=True, help="episode index")
+
+
+def check_episode(source: EpisodeSource, index: int, dataset: str) -> None:
+    """Raise a :class:`DatasetError` naming the first episodes when ``source`` has no episode ``index``."""
+    indices = source.indices()
+    if index not in indices:
+        shown = ", ".join(map(str, indices[:10])) + (", …" if len(indices) > 10 else "")
+        raise DatasetError(f"no episode {index} (episodes: {shown})", dataset=dataset)
 
 
 def add_segment_args(p: argparse.ArgumentParser) -> None:

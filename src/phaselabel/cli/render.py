@@ -6,9 +6,9 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from phaselabel.datasets.mapping import PROFILES
+from phaselabel.cli.common import add_one_episode_args, check_episode
 from phaselabel.datasets.source import open_source
-from phaselabel.errors import ConfigError, DatasetError
+from phaselabel.errors import ConfigError
 from phaselabel.export.render import RenderConfig, render_episode
 from phaselabel.export.streams import read_streams, rows_from_file
 from phaselabel.layout import STREAMS_FILE, episode_dir
@@ -28,12 +28,7 @@ def register(sub: Subparsers) -> None:
         description="Draw the current row of each stream (kind, verb, object), the frame's subtask sentence, "
         "gripper events and a timeline bar under the head camera (or the first camera the episode has).",
     )
-    p.add_argument("labels_dir", metavar="LABELS_DIR", help="output folder of phaselabel label")
-    p.add_argument("--dataset", required=True, help="the dataset the labels were made from (folder, sample, ...)")
-    group = p.add_mutually_exclusive_group()
-    group.add_argument("--profile", choices=PROFILES, help="built-in field mapping (default: guessed)")
-    group.add_argument("--mapping", help="field mapping TOML file")
-    p.add_argument("--episode", type=int, required=True, help="episode index")
+    add_one_episode_args(p)
     p.add_argument("--out", required=True, help="video file to write, e.g. clip.mp4")
     p.add_argument("--camera", default=None, help="camera to draw (head, left_wrist, right_wrist; default head)")
     p.add_argument("--width", type=int, default=640, help="output width in pixels (default 640)")
@@ -50,12 +45,7 @@ def render(args: argparse.Namespace) -> int:
     streams_path = episode_dir(args.labels_dir, args.episode) / STREAMS_FILE if args.episode >= 0 else None
     source = open_source(args.dataset, profile=args.profile, mapping=args.mapping)
     try:
-        if args.episode not in source.indices():
-            shown = ", ".join(map(str, source.indices()[:10]))
-            raise DatasetError(
-                f"no episode {args.episode} (episodes: {shown}{', …' if len(source.indices()) > 10 else ''})",
-                dataset=args.dataset,
-            )
+        check_episode(source, args.episode, args.dataset)
         if streams_path is None or not streams_path.is_file():
             raise ConfigError(
                 f"{streams_path} not found: episode {args.episode} is not labelled in {args.labels_dir} "

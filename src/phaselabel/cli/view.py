@@ -6,9 +6,9 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from phaselabel.datasets.mapping import PROFILES
+from phaselabel.cli.common import add_one_episode_args, check_episode
 from phaselabel.datasets.source import open_source
-from phaselabel.errors import ConfigError, DatasetError
+from phaselabel.errors import ConfigError
 from phaselabel.export.rerun_view import ViewConfig, write_rerun
 
 if TYPE_CHECKING:
@@ -26,12 +26,7 @@ def register(sub: Subparsers) -> None:
         "three label streams of one episode on one timeline, to a .rrd file that `rerun FILE.rrd` opens "
         "(needs pip install 'phaselabel[rerun]').",
     )
-    p.add_argument("labels_dir", metavar="LABELS_DIR", help="output folder of phaselabel label")
-    p.add_argument("--dataset", required=True, help="the dataset the labels were made from (folder, sample, ...)")
-    group = p.add_mutually_exclusive_group()
-    group.add_argument("--profile", choices=PROFILES, help="built-in field mapping (default: guessed)")
-    group.add_argument("--mapping", help="field mapping TOML file")
-    p.add_argument("--episode", type=int, required=True, help="episode index")
+    add_one_episode_args(p)
     p.add_argument("--out", default=None, help="recording to write, e.g. episode.rrd (needed unless --spawn)")
     p.add_argument("--spawn", action="store_true", help="also spawn a rerun viewer and stream to it")
     p.add_argument("--every-s", type=float, default=0.5, help="seconds between logged camera frames (default 0.5)")
@@ -50,12 +45,7 @@ def view(args: argparse.Namespace) -> int:
         raise ConfigError(f"--out {out}: the folder {out.parent} does not exist")
     source = open_source(args.dataset, profile=args.profile, mapping=args.mapping)
     try:
-        if args.episode not in source.indices():
-            shown = ", ".join(map(str, source.indices()[:10]))
-            raise DatasetError(
-                f"no episode {args.episode} (episodes: {shown}{', …' if len(source.indices()) > 10 else ''})",
-                dataset=args.dataset,
-            )
+        check_episode(source, args.episode, args.dataset)
         episode = source.load(args.episode)
         try:
             result = write_rerun(args.labels_dir, episode, args.episode, out, spawn=args.spawn, config=config)
