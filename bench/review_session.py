@@ -22,15 +22,17 @@ play it (``Space``) once at ``--speed`` (the video's time is moved to the clip's
 watch time is counted as clip length / speed), then correct each wrong row the clip is the first to show (at
 least half of it, or 1 s): ``ArrowUp``/``ArrowDown`` to its stream, ``[``/``]`` to the row; the neighbours the
 true run covers wholly (to 0.3 s, shown in the clip) are merged into it (``[`` to the first, ``M`` per row:
-the truth's release takes in the withdrawal the rows split off, for one); then ``K``, the true kind typed in
-full, ``Tab``, the kind as the verb, and ``Tab`` and the true object (``Backspace``: none) when that is wrong
-too, ``Enter`` (``O`` alone when only the object is wrong); then each edge still off the true edge by more than
-0.3 s is moved by seeking with ``Shift+ArrowLeft/Right`` (1 s) and ``ArrowLeft/Right`` (a frame) and ``B``/``E``,
-when the true edge lies inside the clip and between the neighbours' other edges. Then every question of the
-clip is answered (``N`` for a stream with a wrong row in the clip, and for the time question when a row was
-merged or an edge moved; ``F`` otherwise) and ``Enter`` opens the next clip. Words are typed in full: the
-editor's completion list (an HTML datalist) cannot be driven by keys in headless Chromium, so the keys of a
-label edit are an upper bound. The reviewer's profile and the playback speed are set up once outside the count
+the truth's release takes in the withdrawal the rows split off, for one); then ``K`` and the true kind's start until
+the editor's inline completion shows the whole word (the verb follows the kind by itself: the kind's own word,
+typed the same way only if the page did not put it there), and ``Tab`` and the true object's start (``Backspace``:
+none) when that is wrong too, ``Enter`` (``O`` alone when only the object is wrong); then each edge still off the
+true edge by more than 0.3 s is moved by seeking with ``Shift+ArrowLeft/Right`` (1 s) and ``ArrowLeft/Right`` (a
+frame) and ``B``/``E``, when the true edge lies inside the clip and between the neighbours' other edges. Then the
+clip's questions: a stream with a wrong row in the clip is Not fair, and so is the time question when a row was
+merged or an edge moved; a correction in the clip has answered its question so already (the page does that, and
+the script checks it never does so elsewhere); any other such question gets ``N`` (with its number key when the
+page is not on it); ``A`` then answers the rest Fair and opens the next clip (``Enter`` when nothing is left).
+The reviewer's profile and the playback speed are set up once outside the count
 (the page has no key for the speed). The keys used are checked against the page's help overlay first.
 
 Measured: every key sent (a chord such as ``Shift+ArrowRight`` counts its keys); per action the page's response
@@ -40,11 +42,12 @@ a per-frame check in the page: the selected row, the moved edge, the new label, 
 not timed. The person's time per episode comes from the keystroke-level model (Card, Moran & Newell, "The
 keystroke-level model for user performance time with interactive systems", CACM 23(7), 1980), with its usual
 values: K = 0.28 s per keystroke (an average non-secretary typist, 40 wpm) and M = 1.35 s per mental act; here
-one M to start each clip, one per answer, one to find each wrong row, one per merge (of one or more rows), one
-per label edit and one per edge moved; plus the watch time and the page's measured response times. It is given
-relative to the episode's length (clips are credited to their episode). Targets (issue 17): p95 response under
-100 ms; at most 1x the episode's length (people correcting from nothing in Label Studio: 4.5x, median of 498
-episodes).
+one M to start each clip, one per ``N`` typed, one for the ``A`` of the rest, one to find each wrong row, one
+per merge (of one or more rows), one per label edit and one per edge moved; plus the watch time (the clip at
+``--speed``, its still stretches, where every stream is idle, ``--still-speed`` times faster, as the page plays
+them) and the page's measured response times. It is given relative to the episode's length (clips are credited
+to their episode). Targets (issue 17): p95 response under 100 ms; at most 1x the episode's length (people
+correcting from nothing in Label Studio: 4.5x, median of 498 episodes).
 
 Last, ``phaselabel review-export DB --labels LABELS --corrected OUT`` runs on each database and the corrected
 ``streams.json`` are read back: rows changed by the reviewer and wrong rows left are counted.
@@ -308,12 +311,12 @@ def _free_port() -> int:
 
 
 @contextmanager
-def serving(study: Study, db: Path, *, order: str, clip_s: float, log: Path) -> Iterator[str]:
+def serving(study: Study, db: Path, *, order: str, clip_s: float, still_speed: float, log: Path) -> Iterator[str]:
     """``phaselabel review`` on the study's labels (a subprocess on loopback); yields its URL."""
     port = _free_port()
     cmd = [sys.executable, "-m", "phaselabel", "review", str(study.labels), "--dataset", str(study.dataset)]
     cmd += ["--profile", "galaxea", "--db", str(db), "--port", str(port), "--seed", "7", "--clip-s", str(clip_s)]
-    cmd += ["--min-clip-s", str(0.4 * clip_s), "--max-clip-s", str(2 * clip_s)]
+    cmd += ["--min-clip-s", str(0.4 * clip_s), "--max-clip-s", str(2 * clip_s), "--still-speed", str(still_speed)]
     if order == "confidence":
         cmd += ["--order", "confidence"]
     url = f"http://127.0.0.1:{port}"
@@ -348,6 +351,7 @@ class ClipTally:
     keys: int = 0
     mental: int = 0
     watch_s: float = 0.0
+    still_s: float = 0.0
     wait_s: float = 0.0
     correction_keys: int = 0
     wrong_found: int = 0
@@ -419,6 +423,17 @@ class Driver:
             self.count(ch)
         self.page.keyboard.type(text)
 
+    def complete(self, field: str, word: str) -> None:
+        """Type ``word``'s start into the editor's ``field`` until its inline completion shows the whole word."""
+        value = f"document.getElementById('edit-{field}').value"
+        for i, ch in enumerate(word):
+            if i and self.state(value).lower() == word.lower():
+                return
+            self.count(ch)
+            self.page.keyboard.type(ch)
+        if self.state(value).lower() != word.lower():
+            raise RuntimeError(f"the editor's {field} reads {self.state(value)!r} after typing {word!r}")
+
     def native(self, key: str) -> None:
         """A key the browser handles itself in the editor (Tab, Backspace): counted, not timed."""
         self.count(key)
@@ -458,10 +473,18 @@ def _focus(d: Driver, stream: str) -> None:
 
 
 def _select(d: Driver, stream: str, row: int) -> bool:
+    shown = (
+        "(() => { const s = window.review.selected, c = window.review.clip; if (!s) return false; "
+        "const r = window.review.episode.streams[s.stream][s.row]; "
+        "return !!r && s.stream === window.review.focusStream && r.end_s > c.start_s && r.start_s < c.end_s; })()"
+    )
     for _ in range(40):
         sel = d.state("window.review.selected")
         if sel and sel["stream"] == stream and sel["row"] == row:
             return True
+        if not d.state(shown):  # nothing selected in this clip's focused stream: the row under the playhead
+            d.press("s", "select at playhead", f"{_SEL_DOM} !== before", before=_SEL_DOM)
+            continue
         key = "[" if sel is None or sel["row"] > row else "]"
         d.press(key, "row jump", f"{_SEL_DOM} !== before", before=_SEL_DOM)
     return False
@@ -497,14 +520,18 @@ def _edit_label(d: Driver, w: WrongRow, row: int, r: dict[str, Any]) -> None:
     d.think()
     d.press("k" if need_kind else "o", "open editor", _EDITOR_OPEN.format(field="kind" if need_kind else "object"))
     if need_kind:
-        d.type(w.true_kind)
-        d.native("Tab")
-        d.type(w.true_kind)  # the verb: the kind's own word
-        d.result.kind_edits += 1
-        if need_object:
+        d.complete("kind", w.true_kind)
+        tabs = 2  # kind -> verb -> object
+        if d.state("document.getElementById('edit-verb').value") != w.true_kind:  # the page fills the kind's word
             d.native("Tab")
+            d.complete("verb", w.true_kind)
+            tabs = 1
+        if need_object:
+            for _ in range(tabs):
+                d.native("Tab")
+        d.result.kind_edits += 1
     if need_object and w.true_object:
-        d.type(w.true_object)
+        d.complete("object", w.true_object)
     elif need_object:
         d.native("Backspace")  # the text is selected: no object
     d.result.object_edits += need_object
@@ -525,7 +552,11 @@ def _fix(d: Driver, w: WrongRow, clip: dict[str, Any], fps: float, alive: list[i
     _focus(d, w.stream)
     cur = alive.index(w.row)
     if not _select(d, w.stream, cur):
-        raise RuntimeError(f"could not select {w.stream} row {w.row} of episode {w.episode}")
+        seen = d.state(_STATE)
+        spans = [(r["start_frame"], r["end_frame"], r["kind"]) for r in _rows(d, w.stream)]
+        raise RuntimeError(
+            f"could not select {w.stream} row {w.row} (now {cur}) of episode {w.episode}: {seen} {spans}"
+        )
     rows = _rows(d, w.stream)
     tol = EDGE_TOLERANCE_S * fps
     lo_f, hi_f = clip["start_s"] * fps, clip["end_s"] * fps
@@ -601,14 +632,15 @@ KEYS_USED = (
     ("←", "one frame"),
     ("Shift", "one second"),
     ("[", "next row"),
+    ("S", "under the playhead"),
     ("↑", "focus the stream"),
     ("K", "kind"),
     ("O", "object"),
     ("M", "merge"),
     ("B", "playhead"),
     ("E", "playhead"),
-    ("F", "fair"),
     ("N", "not fair"),
+    ("A", "all fair"),
     ("Enter", "next"),
 )
 
@@ -641,7 +673,7 @@ def review_session(page: Any, url: str, study: Study, order: str, *, speed: floa
     page.wait_for_selector("body[data-ready='1']")
     check_keys(page)
     page.select_option("#speed", f"{speed:g}")
-    page.wait_for_function(f"document.querySelector('#video-head').playbackRate === {speed}")
+    page.wait_for_function(f"Number(document.querySelector('#speed').value) === {speed}")
     for pos, clip in enumerate(clips):
         tally = ClipTally(
             clip_id=clip["clip_id"],
@@ -662,7 +694,11 @@ def review_session(page: Any, url: str, study: Study, order: str, *, speed: floa
             "window.review.player.seek(Math.min(window.review.player.time, "
             "window.review.clip.end_s - window.review.player.frame / 2))"
         )
-        tally.watch_s = tally.length_s / speed
+        # the page plays its still stretches (every stream idle) faster: watching takes what the page plays
+        still = sum(b - a for a, b in d.state("window.review.still"))
+        fast = d.state("window.review.study.playback.still_speed")
+        tally.still_s = still
+        tally.watch_s = (tally.length_s - still) / speed + still / (speed * fast)
         edits = 0
         d.correcting = True
         for w in sorted(plan.get(pos, []), key=lambda w: (STREAMS.index(w.stream), w.row)):
@@ -686,21 +722,40 @@ def review_session(page: Any, url: str, study: Study, order: str, *, speed: floa
             and w.start_frame / fps < clip["end_s"]
             and w.end_frame / fps > clip["start_s"]
         }
+        # (a correction answered its question Not fair already: the page did it, checked here)
+        given = d.state("JSON.parse(JSON.stringify(window.review.answers))")
+        fair: list[str] = []
         for q in ("time", "left", "right", "base"):
             if q in clip["hidden"]:
                 continue
             bad = edits > 0 if q == "time" else q in bad_here
-            choice = "not_fair" if bad else "fair"
+            if not bad:
+                fair.append(q)
+                continue
+            if given.get(q) == "not_fair":
+                continue
             d.think()
             if d.state("window.review.activeQ") != q:  # the page moves on by itself; else choose the question
                 number = str(("time", "left", "right", "base").index(q) + 1)
                 d.press(number, "choose question", f"window.review.activeQ === '{q}'")
             d.press(
-                "n" if bad else "f",
+                "n",
                 "answer",
-                f"document.querySelector('.question[data-question={q}] .choice-{choice}.selected') !== null",
+                f"document.querySelector('.question[data-question={q}] .choice-not_fair.selected') !== null",
             )
-        if pos + 1 < len(clips):
+        wrongly = [q for q in fair if given.get(q)]
+        if wrongly:
+            raise RuntimeError(f"clip {clip['clip_id']}: the page answered {wrongly} although no row there was wrong")
+        last = pos + 1 == len(clips)
+        if fair:  # the rest is fair: one decision, one key (A also opens the next clip)
+            d.think()
+            effect = (
+                f"document.querySelectorAll('.question .choice-fair.selected').length === {len(fair)}"
+                if last
+                else f"document.body.dataset.clip === '{clips[pos + 1]['clip_id']}'"
+            )
+            d.press("a", "all fair, next clip" if not last else "all fair", effect)
+        elif not last:
             d.press("Enter", "next clip", f"document.body.dataset.clip === '{clips[pos + 1]['clip_id']}'")
     page.wait_for_selector("#save-status[data-state='saved']", timeout=30_000)
     return result
@@ -729,6 +784,7 @@ def run_session(
     object_share: float = 0.5,
     speed: float = 2.0,
     clip_s: float = 20.0,
+    still_speed: float = 4.0,
 ) -> dict[str, Any]:
     """Label the study in ``root``, review it in both orders by keys, export the corrections; the numbers."""
     started = time.perf_counter()
@@ -744,7 +800,7 @@ def run_session(
         try:
             for order in ORDERS:
                 db = root / f"review-{order}.sqlite"
-                with serving(study, db, order=order, clip_s=clip_s, log=log) as url:
+                with serving(study, db, order=order, clip_s=clip_s, still_speed=still_speed, log=log) as url:
                     context = browser.new_context(viewport={"width": 1440, "height": 900})
                     context.add_init_script(PROBE_JS)
                     page = context.new_page()
@@ -769,6 +825,7 @@ def run_session(
         object_share=object_share,
         speed=speed,
         clip_s=clip_s,
+        still_speed=still_speed,
         labelled_s=labelled_s,
         wall_s=time.perf_counter() - started,
     )
@@ -834,6 +891,7 @@ def _order_numbers(study: Study, r: OrderResult) -> dict[str, Any]:
             "watch": sum(c.watch_s for c in r.clips),
             "page": sum(c.wait_s for c in r.clips),
         },
+        "still_s": sum(c.still_s for c in r.clips),
         "keys_per_episode_each": [sum(c.keys for c in r.clips if c.episode == i) for i in range(len(study.items))],
         "clips_per_episode": [sum(c.episode == i for c in r.clips) for i in range(len(study.items))],
         "untimed": r.untimed,
@@ -885,8 +943,9 @@ def format_report(report: dict[str, Any]) -> str:
         f"(each sample wrong with p {cfg['p_wrong']:g}), steadily wrong {cfg['steady']:.0%}, "
         f"wrong objects {cfg['object_share']:.0%} of wrong readings: "
         f"{st['wrong_rows']} of {st['arm_rows']} arm rows wrong",
-        f"keyboard-only session at {cfg['speed']:g}x playback, clips of about {cfg['clip_s']:g} s; KLM K = {K_S} s, "
-        f"M = {M_S} s; person time = keys x K + mental acts x M + watching + the page's response",
+        f"keyboard-only session at {cfg['speed']:g}x playback (still stretches {cfg['still_speed']:g}x faster), clips "
+        f"of about {cfg['clip_s']:g} s; KLM K = {K_S} s, M = {M_S} s; person time = keys x K + mental acts x M + "
+        "watching + the page's response",
         "",
     ]
     rows: list[tuple[str, ...]] = []
@@ -928,7 +987,8 @@ def format_report(report: dict[str, Any]) -> str:
     lines += [
         "person time, s, by part: "
         + "; ".join(
-            f"{order}: keys {p['keys']:.0f}, mental {p['mental']:.0f}, watching {p['watch']:.0f}, page {p['page']:.1f}"
+            f"{order}: keys {p['keys']:.0f}, mental {p['mental']:.0f}, watching {p['watch']:.0f} (of it "
+            f"{report['orders'][order]['still_s']:.0f} s of clips still), page {p['page']:.1f}"
             for order, p in parts.items()
         ),
         "",
@@ -991,6 +1051,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--object-share", type=float, default=0.5, help="chance a wrong reading is a wrong object")
     parser.add_argument("--speed", type=float, default=2.0, choices=(0.5, 1.0, 1.5, 2.0), help="playback speed")
     parser.add_argument("--clip-s", type=float, default=20.0, help="target clip length, s (the review default 20)")
+    parser.add_argument(
+        "--still-speed", type=float, default=4.0, help="still stretches play this much faster (the review default 4)"
+    )
     parser.add_argument("--out", help="also write the numbers as JSON to this file")
     parser.add_argument("--keep", help="work in this folder and keep it (default: a temporary one)")
     args = parser.parse_args(argv)
@@ -1006,6 +1069,7 @@ def main(argv: list[str] | None = None) -> int:
         "object_share": args.object_share,
         "speed": args.speed,
         "clip_s": args.clip_s,
+        "still_speed": args.still_speed,
     }
     if args.keep:
         Path(args.keep).mkdir(parents=True, exist_ok=True)

@@ -19,7 +19,7 @@ from phaselabel.export.lerobot_writeback import check_destination, needs_convers
 from phaselabel.layout import STREAMS_FILE
 from phaselabel.review.export import WINNER_RULE, export_corrected, write_answers
 from phaselabel.review.schema import CLIP_ORDERS
-from phaselabel.review.study import ClipConfig, Study, StudyConfig
+from phaselabel.review.study import ClipConfig, PlaybackConfig, Study, StudyConfig
 
 if TYPE_CHECKING:
     from phaselabel.cli.common import Subparsers
@@ -73,6 +73,20 @@ def register(sub: Subparsers) -> None:
         default=0.5,
         help="two reviewers' boundaries more than this apart disagree and the clip goes to a third, s (default 0.5)",
     )
+    p.add_argument(
+        "--still-speed",
+        type=float,
+        default=4.0,
+        help="still stretches (every stream idle) play this many times faster than the chosen speed; 1 = as the "
+        "rest (default 4)",
+    )
+    p.add_argument("--still-min-s", type=float, default=1.0, help="shortest still stretch played faster, s (default 1)")
+    p.add_argument(
+        "--still-margin-s",
+        type=float,
+        default=0.5,
+        help="time kept at the chosen speed at each end of a still stretch, s (default 0.5)",
+    )
     p.add_argument("--reviewer", action="append", default=[], metavar="ID", help="register a reviewer now (repeat)")
     p.set_defaults(func=review)
 
@@ -119,11 +133,20 @@ def review(args: argparse.Namespace) -> int:
         low_confidence=args.low_confidence,
         conflict_tolerance_s=args.conflict_tolerance_s,
     )
+    playback = PlaybackConfig(
+        still_speed=args.still_speed, still_min_s=args.still_min_s, still_margin_s=args.still_margin_s
+    )
     source = open_source(args.dataset, profile=args.profile, mapping=args.mapping)
     study = Study(args.db, config=study_config)
     try:
         app_state = open_review(
-            Path(args.labels_dir), source, args.db, clip_config=clip_config, study=study, reviewers=tuple(args.reviewer)
+            Path(args.labels_dir),
+            source,
+            args.db,
+            clip_config=clip_config,
+            study=study,
+            reviewers=tuple(args.reviewer),
+            playback=playback,
         )
         app = create_app(app_state, token=token, loopback=loopback)
         shown = f"[{args.host}]" if ":" in args.host else args.host

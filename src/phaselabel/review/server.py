@@ -56,6 +56,7 @@ from phaselabel.review.media import VideoCache
 from phaselabel.review.schema import ANSWERS, CORRECTION_ACTIONS, EXPERIENCE_LEVELS, FAMILIARITY, QUESTIONS
 from phaselabel.review.study import (
     ClipConfig,
+    PlaybackConfig,
     ReviewError,
     Study,
     build_clips,
@@ -165,6 +166,7 @@ class ReviewApp:
     source: EpisodeSource
     videos: VideoCache
     dataset: str
+    playback: PlaybackConfig = field(default_factory=PlaybackConfig)
     _episodes: dict[int, dict[str, Any]] = field(default_factory=dict, repr=False)
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
@@ -236,6 +238,7 @@ def open_review(
     clip_config: ClipConfig | None = None,
     study: Study | None = None,
     reviewers: tuple[str, ...] = (),
+    playback: PlaybackConfig | None = None,
 ) -> ReviewApp:
     """Open (or set up, on first use) the review study of a labels folder.
 
@@ -246,6 +249,7 @@ def open_review(
         clip_config: clip lengths for a new study (an existing study keeps its clips).
         study: an open study on ``db_path`` with its own :class:`StudyConfig` (default: a new default one).
         reviewers: reviewer ids to register now (in this order).
+        playback: how the page plays clips (default: :class:`PlaybackConfig`'s defaults).
 
     Raises:
         ReviewError: the labels folder has no labelled episode.
@@ -285,6 +289,7 @@ def open_review(
         source=source,
         videos=VideoCache(source, root, episodes=study_episodes),
         dataset=name,
+        playback=playback or PlaybackConfig(),
     )
 
 
@@ -396,6 +401,7 @@ def create_app(
                 "low_confidence": study.config.low_confidence,
                 "order": study.config.order,
                 "conflict_tolerance_s": study.config.conflict_tolerance_s,
+                "playback": review.playback.to_dict(),
             }
         )
 

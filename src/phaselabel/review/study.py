@@ -114,6 +114,44 @@ class ClipConfig:
 
 
 @dataclass(frozen=True, kw_only=True)
+class PlaybackConfig:
+    """How the review page plays a clip.
+
+    A still stretch is a time in which every stream's row is idle (the kinematics saw nothing move): it holds
+    nothing the questions ask about, so the page plays it faster, keeping the stretch's ends (where a motion
+    starts or stops) at the reviewer's speed. It is marked on the time axis, and the reviewer can slow down or
+    pause there as anywhere.
+
+    Attributes:
+        still_speed: how many times faster than the chosen playback speed still stretches play (a factor;
+            1 = as the rest). Browsers play video at up to 16x in all.
+        still_min_s: shortest still stretch played faster, seconds (after taking off the margins).
+        still_margin_s: time kept at the chosen speed at each end of a still stretch (not at the episode's
+            start or end), seconds.
+    """
+
+    still_speed: float = 4.0
+    still_min_s: float = 1.0
+    still_margin_s: float = 0.5
+
+    def __post_init__(self) -> None:
+        checks = (
+            ("still_speed", 1.0, 8.0, "a factor in [1, 8]"),
+            ("still_min_s", 0.0, math.inf, "a positive number of seconds"),
+            ("still_margin_s", 0.0, math.inf, "seconds >= 0"),
+        )
+        for name, lo, hi, what in checks:
+            value = getattr(self, name)
+            number = not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
+            if not number or not lo <= value <= hi or (name == "still_min_s" and value == 0):
+                raise ConfigError(f"PlaybackConfig.{name} must be {what}, got {value!r}")
+
+    def to_dict(self) -> dict[str, float]:
+        """The page's copy (``/api/study`` ``playback``)."""
+        return {"still_speed": self.still_speed, "still_min_s": self.still_min_s, "still_margin_s": self.still_margin_s}
+
+
+@dataclass(frozen=True, kw_only=True)
 class StudyConfig:
     """Who reviews what.
 

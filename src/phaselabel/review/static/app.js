@@ -104,6 +104,7 @@
   }
 
   function queueAnswers(clipId, answers) {
+    delete prefetched.answers[clipId];
     const p = loadPending();
     const entry = p[clipId] || { answers: {} };
     Object.assign(entry.answers, answers);
@@ -139,6 +140,7 @@
   }
   function saveCorrQueue(q) { localStorage.setItem(corrKey(), JSON.stringify(q)); }
   function queueCorrection(e, expect) {
+    delete prefetched.corrections[state.episode.episode_index];
     const q = loadCorrQueue();
     q.push({
       episode_index: state.episode.episode_index,
@@ -237,6 +239,7 @@
         else { p.time; vPaused = true; }
       },
       set rate(r) { vRate = r; head.playbackRate = r; for (const w of wrists) w.playbackRate = r; },
+      get rate() { return vRate; },
       sync() {
         if (!hasVideo) return;
         for (const w of wrists) {
@@ -348,6 +351,14 @@
     }
     const axis = $("axis");
     axis.textContent = "";
+    state.still = stillSpans();
+    for (const [a, b] of state.still) {
+      const band = el("div", "still-band");
+      band.style.left = pct(a);
+      band.style.width = `${(frac(b) - frac(a)) * 100}%`;
+      band.title = `${fmt(a)}–${fmt(b)} s: every stream idle, played ${state.study.playback.still_speed}× faster`;
+      axis.appendChild(band);
+    }
     const span = c.end_s - c.start_s;
     const step = span > 60 ? 10 : span > 25 ? 5 : span > 8 ? 2 : 1;
     for (let t = Math.ceil(c.start_s / step) * step; t <= c.end_s + 1e-6; t += step) {
@@ -415,10 +426,14 @@
   }
 
   function setActive(q) {
-    state.activeQ = q;
-    for (const card of document.querySelectorAll(".question")) card.classList.toggle("active", card.dataset.question === q);
+    markActive(q);
     const stream = QUESTIONS.find((x) => x.id === q);
     if (stream && stream.stream) setFocus(stream.stream);
+  }
+
+  function markActive(q) {  // the question F / N / C answer, leaving the focused stream as it is
+    state.activeQ = q;
+    for (const card of document.querySelectorAll(".question")) card.classList.toggle("active", card.dataset.question === q);
   }
 
   function setFocus(stream) {
@@ -532,15 +547,46 @@
       if (state.loop && !p.paused && t >= state.loop.end) { p.seek(state.loop.start); t = state.loop.start; }
       if (!p.paused && t >= state.clip.end_s) { p.pause(); p.seek(state.clip.end_s - p.frame / 2); t = p.time; }
       if (t < state.clip.start_s - 0.05) { p.seek(state.clip.start_s); t = state.clip.start_s; }
+      const rate = playbackRate(t);
+      if (p.rate !== rate) p.rate = rate;
       p.sync();
       $("playhead").style.left = `calc(var(--label-w) + (100% - var(--label-w) - var(--pad)) * ${Math.max(0, Math.min(1, frac(t)))})`;
-      $("clock").textContent = `${fmt(t - state.clip.start_s)} / ${fmt(state.clip.end_s - state.clip.start_s)} s  ·  episode ${fmt(t)} s`;
+      const fast = rate !== Number($("speed").value) ? `  ·  still: ${rate}×` : "";
+      $("clock").textContent = `${fmt(t - state.clip.start_s)} / ${fmt(state.clip.end_s - state.clip.start_s)} s  ·  episode ${fmt(t)} s${fast}`;
       $("overlay-time").textContent = `${fmt(t)} s`;
       $("play-label").textContent = p.paused ? "Play" : "Pause";
       renderNow(t);
       if (window.phaselabelPossession) window.phaselabelPossession.update(state, t);
     }
     requestAnimationFrame(tick);
+  }
+
+  // still stretches of the clip: where every stream's row is idle, less a margin at each end that a motion
+  // starts or stops in (none at the episode's own start and end); they play still_speed times faster
+  function stillSpans() {
+    const pb = state.study.playback;
+    if (!pb || pb.still_speed <= 1) return [];
+    const ep = state.episode, c = state.clip;
+    const busy = STREAMS.flatMap((s) => (ep.streams[s.id] || []).filter((r) => r.kind !== "idle").map((r) => [r.start_s, r.end_s]))
+      .sort((x, y) => x[0] - y[0]);
+    const out = [];
+    let from = 0;
+    const gap = (a, b) => {
+      const lo = a > 0 ? a + pb.still_margin_s : a, hi = b < ep.duration_s ? b - pb.still_margin_s : b;
+      const x = Math.max(lo, c.start_s), y = Math.min(hi, c.end_s);
+      if (hi - lo >= pb.still_min_s && y > x) out.push([x, y]);
+    };
+    for (const [a, b] of busy) {
+      if (a > from) gap(from, a);
+      from = Math.max(from, b);
+    }
+    if (ep.duration_s > from) gap(from, ep.duration_s);
+    return out;
+  }
+  function playbackRate(t) {  // the chosen speed, times still_speed inside a still stretch (not while looping)
+    const base = Number($("speed").value);
+    const still = !state.loop && (state.still || []).some(([a, b]) => t >= a && t < b);
+    return still ? base * state.study.playback.still_speed : base;
   }
 
   // ------------------------------------------------------------------ controls
@@ -660,7 +706,8 @@
       if (visibleQuestions().includes(q)) setActive(q);
     } else if (choice) {
       if (state.activeQ) answer(state.activeQ, choice.id);
-    } else if (k === "Enter") openClip(state.pos + (ev.shiftKey ? -1 : 1));
+    } else if (k === "a" || k === "A") allFair();
+    else if (k === "Enter") openClip(state.pos + (ev.shiftKey ? -1 : 1));
     else if (k === "?") $("help").hidden = false;
     else if (k === "-" || k === "_") stepSpeed(-1);
     else if (k === "=" || k === "+") stepSpeed(1);
@@ -683,8 +730,9 @@
   async function loadCorrections(ep, force) {
     if (!force && state.corr && state.corr.episode === ep.episode_index) return;
     if (!ep.original) ep.original = JSON.parse(JSON.stringify(ep.streams));
-    const rid = state.reviewer.reviewer_id;
-    const server = await api("GET", `/api/corrections/${encodeURIComponent(rid)}/${ep.episode_index}`);
+    const server = force
+      ? await api("GET", correctionsPath(ep.episode_index))
+      : await take(prefetched.corrections, ep.episode_index, correctionsPath(ep.episode_index));
     const entries = server.entries.map((e) => ({
       client_id: e.client_id, stream: e.stream, row_index: e.row_index, action: e.action, payload: e.payload,
     }));
@@ -764,7 +812,64 @@
     recompute();
     if (action === "split") select(sel.stream, sel.row + 1);  // the part after the playhead
     queueCorrection(e, [r.start_frame, r.end_frame]);
+    answerByCorrections();
     return true;
+  }
+
+  // a correction is a judgment, and answers for the reviewer the clip's questions not answered yet: an original
+  // row of the clip whose frames now mostly carry another label (kind, verb or object), or that is marked wrong,
+  // makes its stream's question Not fair; a boundary inside the clip that the original rows did not have, or an
+  // original one that is gone, the time question. The same holds for rows corrected in an earlier clip of the
+  // episode when the clip opens. An answer given stays as it is (an undo does not take it back: F does)
+  function answersFromCorrections() {
+    const res = state.corr && state.corr.result;
+    const ep = state.episode;
+    if (!res || !ep.original || state.corr.episode !== ep.episode_index || !state.clip) return {};
+    const fps = ep.fps, out = {};
+    const lo = Math.round(state.clip.start_s * fps), hi = Math.round(state.clip.end_s * fps);
+    const label = (r) => JSON.stringify([r.kind, r.verb || "", r.object || null]);
+    const inside = (f) => lo < f && f < hi;
+    for (const stream of Object.keys(res.changed)) {
+      if (!res.changed[stream].length && !res.flagged[stream].length) continue;
+      const orig = ep.original[stream] || [], now = ep.streams[stream];
+      for (const o of orig) {
+        if (o.end_frame <= lo || o.start_frame >= hi) continue;
+        let other = 0;
+        for (const r of now) {
+          const overlap = Math.min(o.end_frame, r.end_frame) - Math.max(o.start_frame, r.start_frame);
+          if (overlap > 0 && (label(r) !== label(o) || r.review_flag === "wrong")) other += overlap;
+        }
+        if (2 * other > o.end_frame - o.start_frame) out[stream] = "not_fair";
+      }
+      const before = new Set(orig.flatMap((o) => [o.start_frame, o.end_frame]).filter(inside));
+      const after = new Set(now.flatMap((r) => [r.start_frame, r.end_frame]).filter(inside));
+      if (before.size !== after.size || [...after].some((f) => !before.has(f))) out.time = "not_fair";
+    }
+    const vis = visibleQuestions();
+    for (const q of Object.keys(out)) if (!vis.includes(q) || state.answers[q]) delete out[q];
+    return out;
+  }
+  function answerByCorrections() {
+    const derived = answersFromCorrections();
+    if (!Object.keys(derived).length) return;
+    Object.assign(state.answers, derived);
+    showAnswers();
+    queueAnswers(state.clip.clip_id, derived);
+    if (derived[state.activeQ]) markActive(visibleQuestions().find((x) => !state.answers[x]) || state.activeQ);
+    renderProgress();
+  }
+
+  // every question of the clip not answered yet is Fair, then the next clip (one key for a clean clip)
+  function allFair() {
+    const open = visibleQuestions().filter((q) => !state.answers[q]);
+    if (open.length) {
+      const given = Object.fromEntries(open.map((q) => [q, "fair"]));
+      Object.assign(state.answers, given);
+      showAnswers();
+      queueAnswers(state.clip.clip_id, given);
+      renderProgress();
+    }
+    openClip(state.pos + 1);
   }
 
   function undoRedo(which) {
@@ -778,6 +883,7 @@
     recompute();
     select(top.stream, Math.min(top.row_index, state.episode.streams[top.stream].length - 1));
     queueCorrection(e, null);
+    answerByCorrections();
     toast(`${which === "undo" ? "undone" : "redone"}: ${top.action.replace("_", " ")} on ${STREAM_TITLE[top.stream]}`, "info");
   }
 
@@ -825,6 +931,8 @@
     $("editor-title").textContent = `${STREAM_TITLE[sel.stream]} · row ${sel.row + 1} · ${fmt(r.start_s)}–${fmt(r.end_s)} s`;
     $("edit-kind").value = r.kind;
     $("edit-verb").value = r.verb || "";
+    editorVerb.typed = false;
+    editorVerb.kind = r.kind;
     $("edit-object").value = r.object || "";
     $("editor-error").textContent = "";
     if (state.player) state.player.pause();
@@ -858,6 +966,22 @@
       input.setSelectionRange(typed.length, input.value.length);
     });
   }
+  // a new kind brings its own word as the verb ("grasp" -> "release": the verb "grasp" would be stale), as long
+  // as the reviewer has not typed a verb in this editor; the old verb comes back when the kind does
+  const editorVerb = { typed: false, kind: null };
+  function verbFollowsKind() {
+    $("edit-verb").addEventListener("input", () => { editorVerb.typed = true; });
+    $("edit-kind").addEventListener("input", () => {
+      if (editorVerb.typed || !state.selected) return;
+      const kind = $("edit-kind").value.trim();
+      const sel = state.selected;
+      if (!state.study.kinds[sel.stream].includes(kind)) return;
+      const r = state.episode.streams[sel.stream][sel.row];
+      $("edit-verb").value = kind === r.kind ? (r.verb || "") : kindVerb(kind);
+    });
+  }
+  const kindVerb = (kind) => (kind === "tool-use" ? "use" : kind);
+
   function submitEditor(ev) {
     ev.preventDefault();
     const sel = state.selected;
@@ -914,6 +1038,31 @@
     return state.episodes[index];
   }
 
+  // the next clip's episode, stored answers and corrections are fetched while the reviewer works on this one,
+  // so that opening it waits on no request; anything this page then changes drops the fetched copy (queueAnswers,
+  // queueCorrection), and a failed prefetch is simply asked again
+  const prefetched = { answers: {}, corrections: {} };
+  const answersPath = (clipId) =>
+    `/api/reviewers/${encodeURIComponent(state.reviewer.reviewer_id)}/answers/${encodeURIComponent(clipId)}`;
+  const correctionsPath = (ep) => `/api/corrections/${encodeURIComponent(state.reviewer.reviewer_id)}/${ep}`;
+  async function take(store, key, path) {
+    const p = store[key];
+    delete store[key];
+    if (p) { try { return await p; } catch (_) { /* asked again below */ } }
+    return api("GET", path);
+  }
+  function prefetch(i) {
+    const clip = state.clips[i];
+    if (!clip || !state.reviewer) return;
+    const quiet = (p) => { p.catch(() => {}); return p; };
+    loadEpisode(clip.episode_index).catch(() => {});
+    if (!prefetched.answers[clip.clip_id]) prefetched.answers[clip.clip_id] = quiet(api("GET", answersPath(clip.clip_id)));
+    const ep = clip.episode_index;
+    if ((!state.corr || state.corr.episode !== ep) && !prefetched.corrections[ep]) {
+      prefetched.corrections[ep] = quiet(api("GET", correctionsPath(ep)));
+    }
+  }
+
   function setUpVideos(ep) {
     const head = $("video-head");
     const wristBox = $("wrists");
@@ -962,7 +1111,7 @@
     history.replaceState(null, "", url);
     const [ep, stored] = await Promise.all([
       loadEpisode(clip.episode_index),
-      api("GET", `/api/reviewers/${encodeURIComponent(state.reviewer.reviewer_id)}/answers/${encodeURIComponent(clip.clip_id)}`),
+      take(prefetched.answers, clip.clip_id, answersPath(clip.clip_id)),
     ]);
     const switching = !state.episode || state.episode.episode_index !== ep.episode_index;
     state.clip = clip;
@@ -974,6 +1123,8 @@
     for (const [q, a] of Object.entries(stored.answers)) if (a !== "not_applicable") state.answers[q] = a;
     const pend = loadPending()[clip.clip_id];
     if (pend) Object.assign(state.answers, pend.answers);
+    const derived = answersFromCorrections();
+    Object.assign(state.answers, derived);
     if (switching || !state.player) setUpVideos(ep);
     $("now").dataset.built = "";
     $("clip-info").textContent = "";
@@ -990,8 +1141,10 @@
     renderLoop();
     renderProgress();
     seek(clip.start_s);
-    if (clip.hidden.length && !Object.keys(stored.answers).length) queueAnswers(clip.clip_id, {});
+    if (Object.keys(derived).length) queueAnswers(clip.clip_id, derived);
+    else if (clip.hidden.length && !Object.keys(stored.answers).length) queueAnswers(clip.clip_id, {});
     document.body.dataset.clip = clip.clip_id;
+    setTimeout(() => prefetch(i + 1), 0);
   }
 
   // ------------------------------------------------------------------ reviewer set-up
@@ -1118,6 +1271,7 @@
   $("btn-loop").addEventListener("click", toggleLoop);
   $("btn-prev-clip").addEventListener("click", () => openClip(state.pos - 1));
   $("btn-next-clip").addEventListener("click", () => openClip(state.pos + 1));
+  $("btn-all-fair").addEventListener("click", () => { if (state.clip) allFair(); });
   $("speed").addEventListener("change", () => { state.player.rate = Number($("speed").value); $("speed").blur(); });
   $("tracks").addEventListener("click", laneClick);
   $("axis").addEventListener("mousedown", (ev) => {
@@ -1134,6 +1288,7 @@
   $("editor-form").addEventListener("keydown", (ev) => { if (ev.key === "Escape") { ev.preventDefault(); closeEditor(); } });
   $("editor-cancel").addEventListener("click", closeEditor);
   for (const field of ["kind", "verb", "object"]) inlineComplete(field);
+  verbFollowsKind();
   document.addEventListener("keydown", onKey);
   // a clicked button gives the focus back, so that Space and Enter stay shortcuts and never re-click it
   document.addEventListener("click", (e) => {
