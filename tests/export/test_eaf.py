@@ -12,6 +12,7 @@ from phaselabel.export.eaf import (
     BASE_KINDS,
     EAF_CONSTRAINTS,
     EVENTS,
+    REVIEW_MARKS,
     child_values,
     eaf_element,
     phase_value,
@@ -375,6 +376,81 @@ def test_element_order_follows_the_eaf_schema() -> None:
     )
     header = root.find("HEADER")
     assert header is not None and [c.tag for c in header] == ["PROPERTY"]
+
+
+def test_review_marks_are_a_review_tier_under_every_stream(tmp_path: Path) -> None:
+    """The ELAN file of corrected labels: under each stream tier, after its other child tiers, ``STREAM:review``
+    (type and vocabulary ``review``) holds one annotation per marked row, referring to that row's annotation."""
+    marks = {"right": {1: "wrong", 2: "unsure"}, "base": {}}
+    path = write_eaf(tmp_path / "x.eaf", _streams(), phases=_phases(), marks=marks, date=DATE)
+    check_eaf_structure(path)
+    eaf = pympi.Elan.Eaf(str(path))
+    tiers = ["base", *CHILDREN["base"], "base:review", "left", *CHILDREN["left"], "left:review"]
+    tiers += ["right", *CHILDREN["right"], "right:review", "phases"]
+    assert list(eaf.get_tier_names()) == tiers
+    for stream in ("base", "left", "right"):
+        assert eaf.get_child_tiers_for(stream) == [*CHILDREN[stream], f"{stream}:review"]
+        assert eaf.get_parameters_for_tier(f"{stream}:review") == {
+            "LINGUISTIC_TYPE_REF": "review",
+            "TIER_ID": f"{stream}:review",
+            "PARENT_REF": stream,
+        }
+    assert eaf.get_ref_annotation_data_for_tier("right:review") == [
+        (667, 1667, "wrong", "grasp"),
+        (1667, 2033, "unsure", "idle"),
+    ]
+    assert eaf.get_ref_annotation_data_for_tier("base:review") == []
+    assert eaf.get_ref_annotation_data_for_tier("left:review") == []
+    assert eaf.linguistic_types["review"] == {
+        "GRAPHIC_REFERENCES": "false",
+        "LINGUISTIC_TYPE_ID": "review",
+        "TIME_ALIGNABLE": "false",
+        "CONSTRAINTS": "Symbolic_Association",
+        "CONTROLLED_VOCABULARY_REF": "review",
+    }
+    assert list(eaf.get_controlled_vocabulary_names()) == ["base-kind", "arm-kind", "event", "review"]
+    assert eaf.get_cv_entries("review") == {
+        "cve-review-wrong": ([("wrong", "und", None)], None),
+        "cve-review-unsure": ([("unsure", "und", None)], None),
+    }
+    assert eaf.get_cv_descriptions("review") == [("und", "a reviewer's mark of a row: wrong or unsure")]
+    # 19 annotations without marks (5 base, 12 right, 2 phases), then the two marks
+    assert ("lastUsedAnnotationId", "21") in eaf.properties
+    assert REVIEW_MARKS == ("wrong", "unsure")
+
+
+def test_without_marks_there_is_no_review_tier_and_with_none_given_they_are_empty(tmp_path: Path) -> None:
+    plain = eaf_element(_streams(), date=DATE)
+    assert not [t for t in plain.iter("TIER") if str(t.get("TIER_ID")).endswith(":review")]
+    assert "review" not in {lt.get("LINGUISTIC_TYPE_ID") for lt in plain.iter("LINGUISTIC_TYPE")}
+    assert "review" not in {cv.get("CV_ID") for cv in plain.iter("CONTROLLED_VOCABULARY")}
+    empty = eaf_element(_streams(), phases=_phases(), marks={}, date=DATE)
+    tags = [child.tag for child in empty]
+    assert tags == (
+        ["HEADER", "TIME_ORDER"]
+        + ["TIER"] * 23
+        + ["LINGUISTIC_TYPE"] * 11
+        + ["LANGUAGE"]
+        + ["CONSTRAINT"] * 4
+        + ["CONTROLLED_VOCABULARY"] * 4
+    )
+    review = [t for t in empty.iter("TIER") if str(t.get("TIER_ID")).endswith(":review")]
+    assert [t.get("TIER_ID") for t in review] == ["base:review", "left:review", "right:review"]
+    assert all(len(t) == 0 for t in review)
+
+
+def test_a_mark_outside_the_vocabulary_joins_it_and_a_mark_of_no_row_is_an_error(tmp_path: Path) -> None:
+    path = write_eaf(tmp_path / "x.eaf", _streams(), marks={"right": {0: "check"}}, date=DATE)
+    check_eaf_structure(path)
+    eaf = pympi.Elan.Eaf(str(path))
+    assert [v[0][0][0] for v in eaf.get_cv_entries("review").values()] == ["wrong", "unsure", "check"]
+    assert eaf.get_ref_annotation_data_for_tier("right:review") == [(0, 667, "check", "approach")]
+    with pytest.raises(ValueError, match=r"a review mark for right row 3, which does not exist \(the stream has 3"):
+        eaf_element(_streams(), marks={"right": {3: "wrong"}})
+    with pytest.raises(ValueError, match="a review mark for left row 0, which does not exist"):
+        eaf_element(_streams(), marks={"left": {0: "wrong"}})
+    with pytest.raises(ValueError, match="the review mark of right row 0 is empty"):
+        eaf_element(_streams(), marks={"right": {0: ""}})
 
 
 def test_sub_millisecond_interval_keeps_one_millisecond(tmp_path: Path) -> None:

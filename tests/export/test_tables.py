@@ -120,18 +120,19 @@ def test_jsonl_from_read_streams_matches_the_documents(tmp_path: Path) -> None:
 
 
 def test_write_csv_exact_content(tmp_path: Path) -> None:
+    """The table of ``label``: its rows carry no reviewer's mark, so the last column (``review_flag``) is empty."""
     path = write_csv(tmp_path / "rows.csv", table_rows(_episodes()))
     expected = (
         "episode_index,episode_id,stream,start_frame,end_frame,start_s,end_s,kind,verb,verbs,object,event,"
         "description,direction,phase_ids,gripper_events,provenance,extra,fps,"
-        "composition,role,partner,flags,confidence,confidence_reasons\n"
+        "composition,role,partner,flags,confidence,confidence_reasons,review_flag\n"
         '3,ep-3,base,0,10,0.0,1.0,navigate,drive,drive,,OTHERS,"Drive, then stop.",forward,0,,kinematic,,10.0,'
-        ",,,,,\n"
+        ",,,,,,\n"
         "3,ep-3,right,10,25,1.0,2.5,grasp,pick up,pick up;lift,tasse «bleue»,ACQUIRE,"
         '"Pick up the ""cup"",\ncarefully.",,1;2,right:close@12;right:open@20,llm;R2,'
-        '"{""facing_deg"":12.5,""lemmas"":[""pick up""]}",10.0,,,,,,\n'
+        '"{""facing_deg"":12.5,""lemmas"":[""pick up""]}",10.0,,,,,,,\n'
         '7,ep-7,base,0,10,0.0,1.0,navigate,drive,drive,,OTHERS,"Drive, then stop.",forward,0,,kinematic,,10.0,'
-        ",,,,,\n"
+        ",,,,,,\n"
     )
     assert path.read_bytes() == expected.encode("utf-8")
     assert expected.splitlines()[0].split(",") == list(CSV_COLUMNS)
@@ -143,9 +144,13 @@ def test_write_csv_without_rows_is_the_header(tmp_path: Path) -> None:
 
 
 def test_the_csv_has_every_column_of_the_jsonl() -> None:
-    """A row with every field (a base row with ``direction`` and ``extra``, an arm row with gripper events): each
-    key of its JSON Lines object is a CSV column, and the CSV has no column the JSON Lines lack."""
+    """A row with every field (a base row with ``direction`` and ``extra``, an arm row with gripper events and, as
+    in corrected labels, a reviewer's mark): each key of its JSON Lines object is a CSV column, and the CSV has no
+    column the JSON Lines lack."""
     base = StreamRow(**{**_base().__dict__, "extra": {"facing_deg": 90.0}})
-    rows = table_rows([streams_document(1, "ep-1", 10.0, 25, {"base": [base], "right": [_right()]})])
+    doc = streams_document(1, "ep-1", 10.0, 25, {"base": [base], "right": [_right()]})
+    doc["streams"]["right"][0]["review_flag"] = "wrong"  # type: ignore[index]
+    rows = table_rows([doc])
     keys = {k for row in rows for k in row}
     assert keys == set(CSV_COLUMNS), (sorted(keys - set(CSV_COLUMNS)), sorted(set(CSV_COLUMNS) - keys))
+    assert CSV_COLUMNS[-1] == "review_flag"  # new columns go at the end

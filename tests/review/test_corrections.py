@@ -211,3 +211,54 @@ def test_disagreement_compares_boundaries_within_the_tolerance_and_kinds_and_obj
     assert disagreement(base, other, **window) == "hold (cup) against hold (bowl)"
     assert disagreement(base, split, **window) == "3 against 4 row boundaries"
     assert disagreement(base, far, start_s=0.0, end_s=2.5, tolerance_s=0.5) is None  # outside the window
+
+
+def _edited(*changes: tuple[str, int, dict[str, Any]]) -> list[dict[str, Any]]:
+    entries = [_e(action, row, payload, f"c{k}") for k, (action, row, payload) in enumerate(changes)]
+    return replay(_original(), entries, fps=FPS, reviewer_id="ann").streams["left"]
+
+
+def test_disagreement_compares_verbs_after_normalisation() -> None:
+    window = {"start_s": 0.0, "end_s": 6.0, "tolerance_s": 0.5}
+    base = _original()["left"]
+    picks = _edited(("set", 1, {"verb": "picks up"}))
+    pick = _edited(("set", 1, {"verb": "pick up"}))
+    lift = _edited(("set", 1, {"verb": "lift"}))
+    holding = _edited(("set", 2, {"verb": "holding"}))
+    no_verb = _edited(("set", 2, {"verb": ""}))
+    assert disagreement(picks, pick, **window) is None  # "picks up" and "pick up" are one verb
+    assert disagreement(base, holding, **window) is None  # "hold" and "holding" too
+    assert disagreement(pick, lift, **window) == "grasp (cup): verb 'pick up' against 'lift'"
+    assert disagreement(base, picks, **window) == "grasp (cup): verb 'grasp' against 'picks up'"
+    assert disagreement(no_verb, base, **window) == "hold (cup): verb no verb against 'hold'"
+    assert disagreement(base, lift, start_s=3.0, end_s=6.0, tolerance_s=0.5) is None  # the row is outside
+    # kinds and objects are compared before verbs, the rows in time order
+    both = _edited(("set", 1, {"verb": "lift"}), ("set", 2, {"object": "bowl"}))
+    assert disagreement(base, both, **window) == "grasp (cup): verb 'grasp' against 'lift'"
+    assert disagreement(base, both, start_s=3.0, end_s=6.0, tolerance_s=0.5) == "hold (cup) against hold (bowl)"
+
+
+def test_disagreement_reports_a_wrong_mark_the_other_reviewer_did_not_make() -> None:
+    window = {"start_s": 0.0, "end_s": 6.0, "tolerance_s": 0.5}
+    base = _original()["left"]
+    wrong = _edited(("mark", 2, {"flag": "wrong"}))
+    unsure = _edited(("mark", 2, {"flag": "unsure"}))
+    also_wrong = _edited(("set", 1, {"verb": "picks up"}), ("mark", 2, {"flag": "wrong"}))
+    assert disagreement(wrong, base, **window) == "hold (cup): marked wrong against not marked"
+    assert disagreement(base, wrong, **window) == "hold (cup): not marked against marked wrong"
+    assert disagreement(wrong, unsure, **window) == "hold (cup): marked wrong against marked unsure"
+    assert disagreement(unsure, wrong, **window) == "hold (cup): marked unsure against marked wrong"
+    assert disagreement(unsure, base, **window) is None  # unsure against no mark agrees
+    assert disagreement(base, unsure, **window) is None
+    assert disagreement(unsure, unsure, **window) is None
+    assert disagreement(wrong, wrong, **window) is None
+    # both marked the row wrong; the verbs differ only in form
+    assert (
+        disagreement(_edited(("set", 1, {"verb": "pick up"}), ("mark", 2, {"flag": "wrong"})), also_wrong, **window)
+        is None
+    )
+    # a verb difference on an earlier row is found first
+    assert disagreement(also_wrong, _edited(("set", 1, {"verb": "lift"})), **window) == (
+        "grasp (cup): verb 'picks up' against 'lift'"
+    )
+    assert disagreement(wrong, base, start_s=0.0, end_s=2.5, tolerance_s=0.5) is None  # the marked row is outside

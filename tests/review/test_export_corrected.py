@@ -153,6 +153,11 @@ def test_corrected_labels_have_exact_rows_provenance_and_the_winning_reviewer(
     with (out_dir / "labels.csv").open(newline="") as f:
         table = list(csv.DictReader(f))
     assert len(table) == n_rows
+    # the reviewer's mark in the CSV too (review_flag, empty for every unmarked row)
+    assert [
+        (r["episode_index"], r["stream"], r["start_frame"], r["review_flag"]) for r in table if r["review_flag"]
+    ] == [("1", "right", "0", "wrong")]
+    assert sum(r["review_flag"] == "" for r in table) == n_rows - 1
     human = [r for r in table if "human:" in r["provenance"]]
     assert sorted((r["episode_index"], r["stream"], r["kind"], r["object"]) for r in human) == sorted(
         [
@@ -167,6 +172,14 @@ def test_corrected_labels_have_exact_rows_provenance_and_the_winning_reviewer(
     values = [a.findtext(".//ANNOTATION_VALUE") for a in root.iterfind(".//TIER[@TIER_ID='left:object']/ANNOTATION")]
     assert "plate" in values and "mug" not in values and "bowl" not in values
     assert root.find(".//MEDIA_DESCRIPTOR") is not None  # the dataset's video is linked
+    # bob's mark on the right:review tier, referring to the first right row's annotation
+    right0 = root.find(".//TIER[@TIER_ID='right']/ANNOTATION/ALIGNABLE_ANNOTATION")
+    assert right0 is not None
+    marks = list(root.iterfind(".//TIER[@TIER_ID='right:review']/ANNOTATION/REF_ANNOTATION"))
+    assert [(m.get("ANNOTATION_REF"), m.findtext("ANNOTATION_VALUE")) for m in marks] == [
+        (right0.get("ANNOTATION_ID"), "wrong")
+    ]
+    assert not list(root.iterfind(".//TIER[@TIER_ID='left:review']/ANNOTATION"))
     root0 = ET.parse(out_dir / "episode_000000" / "labels.eaf").getroot()
     slots = {s.get("TIME_SLOT_ID"): int(s.get("TIME_VALUE")) for s in root0.iterfind(".//TIME_SLOT")}
     assert round(new_end / fps0 * 1000) in slots.values()

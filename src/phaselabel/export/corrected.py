@@ -3,10 +3,11 @@
 One writer for every correction tool (the Label Studio import, the review app): the corrected document is
 the source ``streams.json`` with its rows replaced, validated against the same schema, plus a
 ``correction`` record saying who changed what. Rows a person changed carry ``human:<annotator>`` as their
-last provenance entry; everything else is kept as it was. Beside ``streams.json`` the folder can hold the
-episode's ELAN file (:func:`write_corrected_eaf`), the tables of every corrected episode
-(:func:`write_corrected_tables`) and a LeRobot copy of the dataset with the corrected rows
-(:func:`write_back_corrected`).
+last provenance entry; everything else is kept as it was; a row a reviewer marked carries the mark as
+``review_flag`` (``wrong`` or ``unsure``). Beside ``streams.json`` the folder can hold the episode's ELAN file
+(:func:`write_corrected_eaf`, the marks on ``STREAM:review`` tiers), the tables of every corrected episode
+(:func:`write_corrected_tables`, the marks in their ``review_flag`` column) and a LeRobot copy of the dataset with
+the corrected rows (:func:`write_back_corrected`).
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ __all__ = [
     "HUMAN_PREFIX",
     "corrected_document",
     "human_provenance",
+    "review_marks",
     "write_back_corrected",
     "write_corrected_eaf",
     "write_corrected_streams",
@@ -97,6 +99,9 @@ def write_corrected_tables(
 ) -> tuple[Path, Path]:
     """``labels.jsonl`` and ``labels.csv`` of the corrected folder (the same tables ``label`` writes).
 
+    A marked row's ``review_flag`` is a key of its JSON Lines object and fills the CSV's ``review_flag`` column
+    (empty for an unmarked row, as in every table of ``label``).
+
     Args:
         out_dir: the corrected folder.
         documents: the corrected documents, in episode order.
@@ -128,6 +133,19 @@ def _phases(doc: PhasesFile | None) -> list[Phase]:
     return out
 
 
+def review_marks(document: StreamsFile) -> dict[str, dict[int, str]]:
+    """The reviewers' marks of a corrected document: per stream (every stream, possibly empty), row index to the
+    row's ``review_flag``; rows without one (or with an empty one) are left out."""
+    out: dict[str, dict[int, str]] = {}
+    for name, rows in document.streams.items():
+        out[name] = {}
+        for k, row in enumerate(rows):
+            flag = (row.model_extra or {}).get("review_flag")
+            if flag:
+                out[name][k] = str(flag)
+    return out
+
+
 def write_corrected_eaf(
     out_dir: str | os.PathLike[str],
     document: Mapping[str, Any],
@@ -136,7 +154,9 @@ def write_corrected_eaf(
     references: Sequence[ReferenceAnnotation] = (),
     media: Sequence[EpisodeVideo | str | os.PathLike[str]] = (),
 ) -> Path:
-    """``OUT_DIR/episode_XXXXXX/labels.eaf`` of a corrected document (the ELAN file ``label`` writes).
+    """``OUT_DIR/episode_XXXXXX/labels.eaf`` of a corrected document: the ELAN file ``label`` writes, plus under
+    every stream tier a ``STREAM:review`` tier with the marked rows' marks (:func:`review_marks`; see
+    :func:`~phaselabel.export.eaf.eaf_element`).
 
     Args:
         out_dir: the corrected folder.
@@ -147,7 +167,14 @@ def write_corrected_eaf(
     """
     doc = StreamsFile.model_validate(document)
     target = episode_dir(Path(out_dir), doc.episode_index) / EAF_FILE
-    return write_eaf(target, rows_from_file(doc), phases=_phases(phases), references=references, media=media)
+    return write_eaf(
+        target,
+        rows_from_file(doc),
+        phases=_phases(phases),
+        references=references,
+        media=media,
+        marks=review_marks(doc),
+    )
 
 
 def write_back_corrected(

@@ -12,6 +12,9 @@ What ELAN shows when the file is opened:
   the base ``base:direction``: Symbolic_Association tiers whose
   annotations each refer to their row's annotation (a row without a value, e.g. no object, has no child
   annotation there);
+* in the ELAN file of corrected labels, under each stream tier also ``STREAM:review``: the reviewers' marks
+  (a row's ``review_flag``, controlled vocabulary ``review``: ``wrong`` or ``unsure``), one annotation per
+  marked row referring to the row's annotation; unmarked rows have none there;
 * the ``phases`` tier and one ``reference:LEVEL`` tier per level of the dataset's own annotation.
 """
 
@@ -36,6 +39,8 @@ __all__ = [
     "EAF_CONSTRAINTS",
     "EVENTS",
     "PHASES_TIER",
+    "REVIEW_FIELD",
+    "REVIEW_MARKS",
     "MediaLink",
     "child_tier_id",
     "child_values",
@@ -69,6 +74,11 @@ BASE_KINDS: tuple[str, ...] = ("navigate", "turn", "idle")
 EVENTS: tuple[str, ...] = ("ACQUIRE", "RELEASE", "OTHERS", "STABLE")
 #: The child tiers of every stream tier, in order (``direction`` only under ``base``).
 CHILD_FIELDS: tuple[str, ...] = ("verb", "object", "event", "direction", "provenance", "confidence")
+#: The child tier of a stream's review marks (``STREAM:review``, after the :data:`CHILD_FIELDS`), its linguistic
+#: type and its vocabulary; only in the ELAN file of corrected labels.
+REVIEW_FIELD = "review"
+#: Values of a row's review mark (``review_flag``), as the review page's ``mark`` sets them.
+REVIEW_MARKS: tuple[str, ...] = ("wrong", "unsure")
 
 _XSI = "http://www.w3.org/2001/XMLSchema-instance"
 _SCHEMA = "http://www.mpi.nl/tools/elan/EAFv3.0.xsd"
@@ -80,6 +90,7 @@ _CV_DESCRIPTIONS = {
     "base-kind": "what the mobile base does (design §4)",
     "arm-kind": "what an arm does (design §4)",
     "event": "the gripper event of a row: ACQUIRE, RELEASE, OTHERS or STABLE",
+    REVIEW_FIELD: "a reviewer's mark of a row: wrong or unsure",
 }
 
 
@@ -173,20 +184,41 @@ def _kind_type(stream: str) -> str:
     return "base-kind" if stream == "base" else "arm-kind"
 
 
-def _vocabularies(streams: Mapping[str, Sequence[StreamRow]], names: Sequence[str]) -> dict[str, list[str]]:
-    """The three vocabularies: the design's values, then any other value the rows use (so every annotation is in
-    its vocabulary)."""
+def _vocabularies(
+    streams: Mapping[str, Sequence[StreamRow]], names: Sequence[str], marks: Mapping[str, Mapping[int, str]] | None
+) -> dict[str, list[str]]:
+    """The vocabularies (``review`` only with ``marks``): the design's values, then any other value the rows use
+    (so every annotation is in its vocabulary)."""
     cvs = {"base-kind": list(BASE_KINDS), "arm-kind": list(ARM_KINDS), "event": list(EVENTS)}
     for name in names:
         for row in streams.get(name, ()):
             for cv, value in ((_kind_type(name), row.kind), ("event", row.event)):
                 if value and value not in cvs[cv]:
                     cvs[cv].append(value)
+    if marks is not None:
+        cvs[REVIEW_FIELD] = list(REVIEW_MARKS)
+        for name in names:
+            for _, mark in sorted(marks.get(name, {}).items()):
+                if mark not in cvs[REVIEW_FIELD]:
+                    cvs[REVIEW_FIELD].append(mark)
     return cvs
 
 
+def _check_marks(streams: Mapping[str, Sequence[StreamRow]], marks: Mapping[str, Mapping[int, str]]) -> None:
+    for name, by_row in marks.items():
+        n = len(streams.get(name, ()))
+        for k, mark in by_row.items():
+            if not 0 <= k < n:
+                raise ValueError(f"a review mark for {name} row {k}, which does not exist (the stream has {n} rows)")
+            if not mark:
+                raise ValueError(f"the review mark of {name} row {k} is empty")
+
+
 def _tiers(
-    streams: Mapping[str, Sequence[StreamRow]], phases: Sequence[Phase], references: Sequence[ReferenceAnnotation]
+    streams: Mapping[str, Sequence[StreamRow]],
+    phases: Sequence[Phase],
+    references: Sequence[ReferenceAnnotation],
+    marks: Mapping[str, Mapping[int, str]] | None,
 ) -> list[_Tier]:
     tiers: list[_Tier] = []
     for name in list(STREAMS) + [n for n in streams if n not in STREAMS]:
@@ -202,6 +234,10 @@ def _tiers(
                 if value:
                     child.refs.append((k, value))
             tiers.append(child)
+        if marks is not None:
+            review = _Tier(child_tier_id(name, REVIEW_FIELD), REVIEW_FIELD, parent=name)
+            review.refs = sorted(marks.get(name, {}).items())
+            tiers.append(review)
     tiers.append(_Tier(PHASES_TIER, "phase", intervals=[_interval(p.start_s, p.end_s, phase_value(p)) for p in phases]))
     by_level: dict[str, _Tier] = {}
     for ref in references:
@@ -223,6 +259,7 @@ _LINGUISTIC_TYPES: dict[str, tuple[bool, str | None, str | None]] = {
     "direction": (False, "Symbolic_Association", None),
     "provenance": (False, "Symbolic_Association", None),
     "confidence": (False, "Symbolic_Association", None),
+    REVIEW_FIELD: (False, "Symbolic_Association", REVIEW_FIELD),  # only with review marks
     "phase": (True, None, None),
     "reference": (True, None, None),
 }
@@ -240,30 +277,41 @@ def eaf_element(
     phases: Sequence[Phase] = (),
     references: Sequence[ReferenceAnnotation] = (),
     media: Sequence[MediaLink] = (),
+    marks: Mapping[str, Mapping[int, str]] | None = None,
     author: str = "phaselabel",
     date: datetime | None = None,
 ) -> ET.Element:
     """Build the ``ANNOTATION_DOCUMENT`` element.
 
     Tiers, in order: for each of ``base``, ``left``, ``right`` (always, possibly empty) and any further stream,
-    the stream tier and its child tiers (:data:`CHILD_FIELDS`); then ``phases`` (always) and one
-    ``reference:LEVEL`` tier per reference level in order of first appearance. Annotation ids run ``a1, a2, …``
-    tier by tier; every time-aligned annotation has its own pair of time slots, numbered in time order.
+    the stream tier and its child tiers (:data:`CHILD_FIELDS`, then ``STREAM:review`` when ``marks`` is given);
+    then ``phases`` (always) and one ``reference:LEVEL`` tier per reference level in order of first appearance.
+    Annotation ids run ``a1, a2, …`` tier by tier; every time-aligned annotation has its own pair of time slots,
+    numbered in time order.
 
     Args:
         streams: rows per stream name.
         phases: the episode's phases.
         references: the dataset's own annotation, if any.
         media: the videos, the main one first; none: no ``MEDIA_DESCRIPTOR``.
+        marks: the review marks of corrected labels: per stream, row index to mark (:data:`REVIEW_MARKS`; another
+            value joins the ``review`` vocabulary after them). Given, even empty, every stream tier gets its
+            ``STREAM:review`` tier (linguistic type and vocabulary ``review``), one annotation per marked row;
+            None (labels nobody reviewed): no review tier, type or vocabulary.
         author: the document's ``AUTHOR``.
         date: the document's ``DATE`` (now, UTC, when None).
 
     Returns:
         The root element.
+
+    Raises:
+        ValueError: a mark names a row its stream does not have, or is empty.
     """
     names = list(STREAMS) + [n for n in streams if n not in STREAMS]
-    tiers = _tiers(streams, phases, references)
-    vocabularies = _vocabularies(streams, names)
+    if marks is not None:
+        _check_marks(streams, marks)
+    tiers = _tiers(streams, phases, references, marks)
+    vocabularies = _vocabularies(streams, names, marks)
 
     # time slots: two per time-aligned annotation, ids in time order (ties: tier order, then annotation order)
     slots: list[tuple[int, int]] = []  # (time, sequence)
@@ -322,6 +370,8 @@ def eaf_element(
             ET.SubElement(ref, "ANNOTATION_VALUE").text = value
 
     for lt_id, (time_alignable, constraint, cv) in _LINGUISTIC_TYPES.items():
+        if lt_id == REVIEW_FIELD and marks is None:
+            continue
         lt = {"GRAPHIC_REFERENCES": "false", "LINGUISTIC_TYPE_ID": lt_id, "TIME_ALIGNABLE": str(time_alignable).lower()}
         if constraint is not None:
             lt["CONSTRAINTS"] = constraint
@@ -374,6 +424,7 @@ def write_eaf(
     phases: Sequence[Phase] = (),
     references: Sequence[ReferenceAnnotation] = (),
     media: Sequence[EpisodeVideo | str | os.PathLike[str]] = (),
+    marks: Mapping[str, Mapping[int, str]] | None = None,
     author: str = "phaselabel",
     date: datetime | None = None,
 ) -> Path:
@@ -386,6 +437,7 @@ def write_eaf(
         references: the dataset's own annotation, if any.
         media: the episode's videos, the main one (head camera) first, e.g. from
             :func:`~phaselabel.export.media.episode_videos`; each linked by :func:`media_link`.
+        marks: the review marks of corrected labels, per stream row index to mark (see :func:`eaf_element`).
         author: the document's ``AUTHOR``.
         date: the document's ``DATE`` (now, UTC, when None).
     """
@@ -395,6 +447,7 @@ def write_eaf(
         phases=phases,
         references=references,
         media=[media_link(v, target) for v in media],
+        marks=marks,
         author=author,
         date=date,
     )

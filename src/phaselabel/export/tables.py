@@ -16,7 +16,9 @@ from phaselabel.export.streams import StreamsFile
 __all__ = ["CSV_COLUMNS", "append_jsonl", "csv_cell", "format_table", "table_rows", "write_csv", "write_jsonl"]
 
 #: Column order of :func:`write_csv`: every key a table row can have (:func:`table_rows`), so the CSV has the
-#: columns of the JSON Lines; new columns go at the end.
+#: columns of the JSON Lines; new columns go at the end. ``review_flag`` is a reviewer's mark of the row
+#: (``wrong`` or ``unsure``), set only in corrected labels (:mod:`phaselabel.export.corrected`); every other table
+#: has the column empty, so the corrected tables and those of ``label`` share one layout.
 CSV_COLUMNS: tuple[str, ...] = (
     "episode_index",
     "episode_id",
@@ -43,6 +45,7 @@ CSV_COLUMNS: tuple[str, ...] = (
     "flags",
     "confidence",
     "confidence_reasons",
+    "review_flag",
 )
 
 #: Keys that identify a row's episode and stream; they come first in every table line.

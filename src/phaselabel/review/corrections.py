@@ -44,7 +44,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from phaselabel.aggregate.lexicon import BASE_KINDS
+from phaselabel.aggregate.lexicon import BASE_KINDS, normalise_verb
 from phaselabel.aggregate.rows import ARM_KINDS
 from phaselabel.errors import PhaselabelError
 from phaselabel.export.corrected import human_provenance
@@ -408,10 +408,25 @@ def _applied(state: Mapping[str, list[Row]], e: CorrectionEntry, fps: float) -> 
     return new
 
 
-def _window(rows: Sequence[Mapping[str, Any]], start_s: float, end_s: float) -> tuple[list[float], list[Any]]:
+def _window(
+    rows: Sequence[Mapping[str, Any]], start_s: float, end_s: float
+) -> tuple[list[float], list[Mapping[str, Any]]]:
     inside = [r for r in rows if r["start_s"] < end_s and r["end_s"] > start_s]
     cuts = [float(r["start_s"]) for r in inside if start_s < r["start_s"] < end_s]
-    return cuts, [(r["kind"], r.get("object")) for r in inside]
+    return cuts, inside
+
+
+def _verb(row: Mapping[str, Any]) -> str:
+    verb = row.get("verb")
+    return verb if isinstance(verb, str) else ""
+
+
+def _shown_verb(verb: str) -> str:
+    return repr(verb) if verb.strip() else "no verb"
+
+
+def _shown_mark(flag: Any) -> str:
+    return f"marked {flag}" if flag else "not marked"
 
 
 def disagreement(
@@ -425,8 +440,12 @@ def disagreement(
     """Why two reviewers' corrected rows of one stream disagree inside ``[start_s, end_s)``, or None.
 
     They disagree when the row boundaries inside the window differ in number or one pair (in time order)
-    lies more than ``tolerance_s`` apart, or when the rows in the window, in order, differ in kind or
-    object. Verbs, descriptions and marks are not compared.
+    lies more than ``tolerance_s`` apart, or when the rows in the window, paired in order, differ in kind or
+    object, in verb after :func:`~phaselabel.aggregate.lexicon.normalise_verb` (``picks up`` and ``pick up``
+    agree), or in a ``wrong`` mark (one reviewer marked the row ``wrong``, the other did not: marked it
+    ``unsure`` or left it unmarked). ``unsure`` against no mark is agreement; descriptions are not compared.
+    The first difference found is reported: boundaries first, then row by row its kind and object, its verb,
+    its mark.
 
     Args:
         rows_a: one reviewer's rows of the stream (time order).
@@ -434,15 +453,28 @@ def disagreement(
         start_s: window start, seconds.
         end_s: window end, seconds.
         tolerance_s: largest boundary difference still counted as agreement, seconds.
+
+    Returns:
+        None when they agree, else the reason, ``a``'s value first: ``3 against 4 row boundaries``,
+        ``a boundary at 3.00 s against 4.00 s (more than 0.5 s apart)``, ``hold (cup) against hold (bowl)``,
+        ``hold (cup): verb 'lift' against 'put down'`` (``no verb`` for an empty one), ``hold (cup): marked
+        wrong against not marked`` (or ``marked unsure``).
     """
-    cuts_a, labels_a = _window(rows_a, start_s, end_s)
-    cuts_b, labels_b = _window(rows_b, start_s, end_s)
+    cuts_a, inside_a = _window(rows_a, start_s, end_s)
+    cuts_b, inside_b = _window(rows_b, start_s, end_s)
     if len(cuts_a) != len(cuts_b):
         return f"{len(cuts_a)} against {len(cuts_b)} row boundaries"
     for a, b in zip(cuts_a, cuts_b, strict=True):
         if abs(a - b) > tolerance_s + 1e-9:
             return f"a boundary at {a:.2f} s against {b:.2f} s (more than {tolerance_s:g} s apart)"
-    for (ka, oa), (kb, ob) in zip(labels_a, labels_b, strict=True):
+    for ra, rb in zip(inside_a, inside_b, strict=True):
+        (ka, oa), (kb, ob) = (ra["kind"], ra.get("object")), (rb["kind"], rb.get("object"))
         if (ka, oa) != (kb, ob):
             return f"{ka} ({oa}) against {kb} ({ob})"
+        va, vb = _verb(ra), _verb(rb)
+        if normalise_verb(va) != normalise_verb(vb):
+            return f"{ka} ({oa}): verb {_shown_verb(va)} against {_shown_verb(vb)}"
+        fa, fb = ra.get("review_flag"), rb.get("review_flag")
+        if (fa == "wrong") != (fb == "wrong"):
+            return f"{ka} ({oa}): {_shown_mark(fa)} against {_shown_mark(fb)}"
     return None

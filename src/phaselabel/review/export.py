@@ -190,9 +190,10 @@ def export_corrected(
 
     Per corrected episode ``OUT/episode_XXXXXX/streams.json`` (a changed row ends its provenance with
     ``human:REVIEWER``, a marked row has ``review_flag``; a ``correction`` record says, per stream, whose rows
-    were taken by which rule and which rows changed) and ``labels.eaf``; ``OUT/labels.jsonl`` and
-    ``labels.csv`` of those episodes; with ``write_back`` a LeRobot copy of ``source`` with every labelled
-    episode's rows (corrected ones where corrected).
+    were taken by which rule and which rows changed) and ``labels.eaf`` (the marks on ``STREAM:review`` tiers);
+    ``OUT/labels.jsonl`` and ``labels.csv`` of those episodes (the marks in ``review_flag``); with
+    ``write_back`` a LeRobot copy of ``source`` with every labelled episode's rows (corrected ones where
+    corrected).
 
     Args:
         study: the study, opened on its labels folder.
