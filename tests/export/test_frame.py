@@ -50,6 +50,7 @@ def test_dtypes_and_every_value(labels_dir: Path) -> None:
     kinds = ["approach", "grasp", "hold", "release", "retract", "contact", "tool-use", "idle", "navigate", "turn"]
     assert list(df["kind"].cat.categories) == kinds
     assert list(df["event"].cat.categories) == ["ACQUIRE", "RELEASE", "OTHERS", "STABLE"]
+    assert list(df["review_flag"].cat.categories) == ["wrong", "unsure"] and df["review_flag"].isna().all()
     assert list(df["dataset"].cat.categories) == [DATASET] and set(df["dataset"]) == {DATASET}
     expected = _expected(labels_dir)
     assert len(df) == len(expected) > 3
@@ -84,9 +85,7 @@ def test_a_run_over_several_datasets_gives_each_its_rows(labels_dir: Path, tmp_p
 
 
 def test_every_table_column_has_a_dtype() -> None:
-    # review_flag (a reviewer's mark, only in corrected tables) is read back as a further ``object`` column, the
-    # rows' own values (see test_marks_corrected.py), until FRAME_DTYPES gives it a dtype
-    assert set(CSV_COLUMNS) - set(FRAME_DTYPES) <= {"review_flag"}
+    assert set(CSV_COLUMNS) <= set(FRAME_DTYPES)
 
 
 def test_a_missing_or_empty_folder_is_a_clear_error(tmp_path: Path) -> None:

@@ -92,11 +92,11 @@ def test_marks_corrected_csv_has_the_review_flag_column_and_the_jsonl_the_key(tm
 
 
 def test_marks_read_labels_reads_the_marks_of_the_corrected_tables_back(tmp_path: Path) -> None:
-    pytest.importorskip("pandas")
+    pd = pytest.importorskip("pandas")
     write_corrected_tables(tmp_path, [_corrected(0, {1: "wrong", 2: "unsure"})])
     df = phaselabel.read_labels(tmp_path)
-    assert list(df.columns)[-1] == "review_flag"
-    assert [(s, f) for s, f in zip(df["stream"], df["review_flag"], strict=True)] == [
+    assert str(df["review_flag"].dtype) == "category" and list(df["review_flag"].cat.categories) == ["wrong", "unsure"]
+    assert [(s, None if pd.isna(f) else f) for s, f in zip(df["stream"], df["review_flag"], strict=True)] == [
         ("base", None),
         ("left", None),
         ("right", None),

@@ -121,7 +121,7 @@ def serve_review(labelled: Labelled, labels_copy: Path, tmp_path: Path) -> Itera
 
     from phaselabel.datasets.lerobot import open_lerobot
     from phaselabel.review.server import create_app, open_review
-    from phaselabel.review.study import ClipConfig, Study, StudyConfig
+    from phaselabel.review.study import ClipConfig, PlaybackConfig, Study, StudyConfig
 
     stack = ExitStack()
 
@@ -132,6 +132,7 @@ def serve_review(labelled: Labelled, labels_copy: Path, tmp_path: Path) -> Itera
         reviewers: tuple[str, ...] = ("r1",),
         study_config: StudyConfig | None = None,
         clip_config: ClipConfig | None = None,
+        playback: PlaybackConfig | None = None,
         db_name: str = "review.sqlite",
     ) -> Served:
         db = tmp_path / db_name
@@ -144,6 +145,7 @@ def serve_review(labelled: Labelled, labels_copy: Path, tmp_path: Path) -> Itera
             study=study,
             reviewers=reviewers,
             clip_config=clip_config or ClipConfig(clip_s=8.0, min_clip_s=4.0, max_clip_s=16.0),
+            playback=playback,
         )
         url = stack.enter_context(running(create_app(review, token=token, loopback=loopback)))
         return Served(url=url, review=review, db=db)

@@ -7,17 +7,9 @@ from typing import Any
 
 import pytest
 
+from support.review_page import open_page, wait_saved
+
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
-
-
-def _open(page: Any, url: str, reviewer: str) -> None:
-    page.goto(f"{url}/?reviewer={reviewer}")
-    page.wait_for_selector("#profile:not([hidden])")
-    page.click("fieldset[data-field=robotics_experience] label:nth-of-type(3)")
-    page.click("fieldset[data-field=annotation_experience] label:nth-of-type(2)")
-    page.click("fieldset[data-field=dataset_familiarity] label:nth-of-type(1)")
-    page.click("#profile button[type=submit]")
-    page.wait_for_selector("body[data-ready='1']")
 
 
 def _state(page: Any) -> dict[str, Any]:
@@ -35,13 +27,9 @@ def _state(page: Any) -> dict[str, Any]:
     )
 
 
-def _wait_saved(page: Any) -> None:
-    page.wait_for_selector("#save-status[data-state='saved']")
-
-
 def test_the_page_plays_seeks_answers_and_keeps_answers(serve_review, page: Any, artifacts: Path) -> None:  # type: ignore[no-untyped-def]
     served = serve_review(reviewers=())
-    _open(page, served.url, "br1")
+    open_page(page, served.url, "br1", profile=(3, 2, 1))
     study = served.review.study
     assert study.reviewer("br1")["profile"] == {
         "robotics_experience": "regular",
@@ -104,7 +92,7 @@ def test_the_page_plays_seeks_answers_and_keeps_answers(serve_review, page: Any,
     page.click(".question[data-question=time] .choice-fair")
     page.keyboard.press(str(("time", "left", "right", "base").index(visible[1]) + 1))
     page.keyboard.press("n")
-    _wait_saved(page)
+    wait_saved(page)
     expected = {"time": "fair", visible[1]: "not_fair", **dict.fromkeys(clip.to_dict()["hidden"], "not_applicable")}
     assert study.answers("br1", clip_id) == expected
     page.screenshot(path=str(artifacts / "review_page.png"))
@@ -128,7 +116,7 @@ def test_the_page_plays_seeks_answers_and_keeps_answers(serve_review, page: Any,
     pending = page.evaluate("JSON.parse(localStorage.getItem('phaselabel.review.pending.br1'))")
     assert pending[second]["answers"]["time"] == "cannot_judge"
     page.unroute("**/api/answers")
-    _wait_saved(page)
+    wait_saved(page)
     assert study.answers("br1", second)["time"] == "cannot_judge"
     pips = page.locator("#clip-strip .pip")
     assert set(pips.nth(0).get_attribute("class").split()) == {"pip", "done" if len(visible) == 2 else "partial"}
@@ -139,7 +127,7 @@ def test_the_page_plays_seeks_answers_and_keeps_answers(serve_review, page: Any,
 
 def test_without_camera_video_the_timeline_plays_on_its_own_clock(serve_synthetic, page: Any) -> None:  # type: ignore[no-untyped-def]
     served = serve_synthetic
-    _open(page, served.url, "s1")
+    open_page(page, served.url, "s1", profile=(3, 2, 1))
     assert page.locator("#novideo").is_visible() and page.locator("#wrists video").count() == 0
     page.keyboard.press("Space")
     page.wait_for_function("window.review.player.time > 0.8")

@@ -10,22 +10,9 @@ from typing import Any
 import httpx
 import pytest
 
+from support.review_page import clip_with_inner_row, open_page, seek_frame, wait_saved
+
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
-
-
-def _open(page: Any, url: str, reviewer: str, *, profile: bool = True) -> None:
-    page.goto(f"{url}/?reviewer={reviewer}")
-    if profile:
-        page.wait_for_selector("#profile:not([hidden])")
-        page.click("fieldset[data-field=robotics_experience] label:nth-of-type(2)")
-        page.click("fieldset[data-field=annotation_experience] label:nth-of-type(2)")
-        page.click("fieldset[data-field=dataset_familiarity] label:nth-of-type(1)")
-        page.click("#profile button[type=submit]")
-    page.wait_for_selector("body[data-ready='1']")
-
-
-def _saved(page: Any) -> None:
-    page.wait_for_selector("#save-status[data-state='saved']")
 
 
 def _rows(page: Any, stream: str) -> list[dict[str, Any]]:
@@ -54,31 +41,6 @@ def _view(streams: dict[str, list[dict[str, Any]]]) -> dict[str, list[dict[str, 
     }
 
 
-def _seek_frame(page: Any, frame: int) -> None:
-    """Put the playhead on ``frame`` (the video's time of that frame, plus a third of a frame)."""
-    page.evaluate(f"window.review.player.seek(({frame} + 0.3) / window.review.episode.fps)")
-    page.wait_for_function(
-        f"Math.round(window.review.player.time * window.review.episode.fps) === {frame}", timeout=5000
-    )
-
-
-def _clip_with_inner_row(
-    page: Any, study: Any, reviewer: str, stream: str = "left", want: str | None = None
-) -> tuple[str, int]:
-    """Open the reviewer's first clip (or clip ``want``) holding a whole row of ``stream`` longer than 12 frames
-    that is not the stream's first or last row; returns the clip id and the row's index."""
-    for pos, c in enumerate(study.assignments(reviewer)):
-        if want is not None and c["clip_id"] != want:
-            continue
-        rows = study.original(c["episode_index"]).streams[stream]
-        for k, r in enumerate(rows[1:-1], start=1):
-            if c["start_s"] <= r["start_s"] and r["end_s"] <= c["end_s"] and r["end_frame"] - r["start_frame"] > 12:
-                page.evaluate(f"document.querySelector('#clip-strip').children[{pos}].click()")
-                page.wait_for_function(f"window.review.clip.clip_id === '{c['clip_id']}'")
-                return c["clip_id"], k
-    raise AssertionError("no clip with a whole inner row")
-
-
 def _server_rows(url: str, reviewer: str, episode: int) -> dict[str, Any]:
     return httpx.get(f"{url}/api/corrections/{reviewer}/{episode}").json()
 
@@ -87,21 +49,21 @@ def test_every_correction_by_key_is_stored_once_and_the_page_equals_the_servers_
     serve_review, page: Any, artifacts: Path
 ) -> None:  # type: ignore[no-untyped-def]
     served = serve_review(reviewers=())
-    _open(page, served.url, "ed1")
+    open_page(page, served.url, "ed1")
     study = served.review.study
-    clip_id, k = _clip_with_inner_row(page, study, "ed1")
+    clip_id, k = clip_with_inner_row(page, study, "ed1")
     ep = study.clip(clip_id).episode_index
     orig = study.original(ep).streams["left"]
     r = orig[k]
     page.keyboard.press("Escape")
-    _seek_frame(page, r["start_frame"] + 5)
+    seek_frame(page, r["start_frame"] + 5)
     page.keyboard.press("s")
     assert page.evaluate("window.review.selected") == {"stream": "left", "row": k}
     assert page.locator(f"#lane-left .seg.selected[data-row='{k}']").count() == 1
 
     page.keyboard.press(".")  # start one frame later
     page.keyboard.press("<")  # end one frame earlier
-    _saved(page)
+    wait_saved(page)
     got = study.corrected("ed1", ep).streams["left"]
     assert (got[k - 1]["end_frame"], got[k]["start_frame"], got[k]["end_frame"], got[k + 1]["start_frame"]) == (
         r["start_frame"] + 1,
@@ -111,18 +73,18 @@ def test_every_correction_by_key_is_stored_once_and_the_page_equals_the_servers_
     )
     page.keyboard.press(",")  # and back
     page.keyboard.press(">")
-    _seek_frame(page, r["start_frame"] + 3)
+    seek_frame(page, r["start_frame"] + 3)
     page.keyboard.press("b")  # begins at the playhead
-    _seek_frame(page, r["end_frame"] - 2)
+    seek_frame(page, r["end_frame"] - 2)
     page.keyboard.press("e")  # ends at the playhead
-    _saved(page)
+    wait_saved(page)
     got = study.corrected("ed1", ep).streams["left"]
     assert (got[k]["start_frame"], got[k]["end_frame"]) == (r["start_frame"] + 3, r["end_frame"] - 2)
     assert got[k]["start_s"] == round((r["start_frame"] + 3) / study.original(ep).fps, 6)
 
     # split at the playhead: the part after it is selected; change its kind, verb and object by keys
     cut = (r["start_frame"] + r["end_frame"]) // 2
-    _seek_frame(page, cut)
+    seek_frame(page, cut)
     page.keyboard.press("x")
     assert page.evaluate("window.review.selected") == {"stream": "left", "row": k + 1}
     page.keyboard.press("k")
@@ -139,7 +101,7 @@ def test_every_correction_by_key_is_stored_once_and_the_page_equals_the_servers_
     page.wait_for_selector("#editor", state="hidden")
     page.keyboard.press("w")  # marked wrong
     page.keyboard.press("u")  # now unsure instead
-    _saved(page)
+    wait_saved(page)
     got = study.corrected("ed1", ep)
     left = got.streams["left"]
     assert _spans(left[k : k + 2]) == [
@@ -160,7 +122,7 @@ def test_every_correction_by_key_is_stored_once_and_the_page_equals_the_servers_
     page.keyboard.press("Shift+Z")
     assert _spans(_rows(page, "left"))[k] == merged
     page.keyboard.press("Control+z")
-    _saved(page)
+    wait_saved(page)
 
     server = _server_rows(served.url, "ed1", ep)
     assert _view(server["streams"]) == _view(page.evaluate("JSON.parse(JSON.stringify(window.review.episode.streams))"))
@@ -196,7 +158,7 @@ def test_every_correction_by_key_is_stored_once_and_the_page_equals_the_servers_
     assert page.evaluate("JSON.parse(JSON.stringify(window.review.episode.streams))") == before
     assert page.locator("#lane-left .seg.corrected").count() >= 2
     page.keyboard.press("Shift+Z")  # the undone merge can still be redone after the reload
-    _saved(page)
+    wait_saved(page)
     assert _spans(study.corrected("ed1", ep).streams["left"])[k] == merged
     assert study.check() == []
 
@@ -205,11 +167,11 @@ def test_help_lists_a_key_for_every_correction_and_the_page_answers_a_key_within
     serve_review, page: Any
 ) -> None:  # type: ignore[no-untyped-def]
     served = serve_review(reviewers=())
-    _open(page, served.url, "h1")
+    open_page(page, served.url, "h1")
     study = served.review.study
-    _, k = _clip_with_inner_row(page, study, "h1")
+    _, k = clip_with_inner_row(page, study, "h1")
     r = study.original(study.clip(page.evaluate("window.review.clip.clip_id")).episode_index).streams["left"][k]
-    _seek_frame(page, r["start_frame"] + 5)
+    seek_frame(page, r["start_frame"] + 5)
     page.keyboard.press("s")
     # the time from a key to the timeline redrawn with the change (the page's own work, in the page)
     times = page.evaluate(
@@ -225,7 +187,7 @@ def test_help_lists_a_key_for_every_correction_and_the_page_answers_a_key_within
     )
     times.sort()
     assert times[int(0.95 * len(times))] < 100.0, times
-    _saved(page)
+    wait_saved(page)
     assert len(study.corrections("h1")) == 40
     page.keyboard.press("?")
     text = page.locator("#help").inner_text()
@@ -245,9 +207,9 @@ def test_help_lists_a_key_for_every_correction_and_the_page_answers_a_key_within
 
 def test_a_boundary_dragged_with_the_mouse_moves_both_rows(serve_review, page: Any) -> None:  # type: ignore[no-untyped-def]
     served = serve_review(reviewers=())
-    _open(page, served.url, "dr1")
+    open_page(page, served.url, "dr1")
     study = served.review.study
-    clip_id, k = _clip_with_inner_row(page, study, "dr1")
+    clip_id, k = clip_with_inner_row(page, study, "dr1")
     clip = study.clip(clip_id)
     ep = study.original(clip.episode_index)
     r = ep.streams["left"][k]
@@ -261,7 +223,7 @@ def test_a_boundary_dragged_with_the_mouse_moves_both_rows(serve_review, page: A
     page.mouse.move((box["x"] + x) / 2, box["y"] + 5, steps=4)
     page.mouse.move(x, box["y"] + 5, steps=4)
     page.mouse.up()
-    _saved(page)
+    wait_saved(page)
     got = study.corrected("dr1", clip.episode_index).streams["left"]
     expected = round((clip.start_s + (x - lane["x"]) / lane["width"] * (clip.end_s - clip.start_s)) * ep.fps)
     assert abs(got[k]["end_frame"] - expected) <= 1
@@ -271,11 +233,11 @@ def test_a_boundary_dragged_with_the_mouse_moves_both_rows(serve_review, page: A
 
 def test_a_correction_made_offline_is_resent_and_stored_once(serve_review, page: Any) -> None:  # type: ignore[no-untyped-def]
     served = serve_review(reviewers=())
-    _open(page, served.url, "off1")
+    open_page(page, served.url, "off1")
     study = served.review.study
-    clip_id, k = _clip_with_inner_row(page, study, "off1")
+    clip_id, k = clip_with_inner_row(page, study, "off1")
     r = study.original(study.clip(clip_id).episode_index).streams["left"][k]
-    _seek_frame(page, r["start_frame"] + 4)
+    seek_frame(page, r["start_frame"] + 4)
     page.keyboard.press("s")
     reached: list[str] = []
 
@@ -298,7 +260,7 @@ def test_a_correction_made_offline_is_resent_and_stored_once(serve_review, page:
     assert page.locator(f"#lane-left .seg.flag-wrong[data-row='{k}']").count() == 1
     page.unroute("**/api/corrections")
     page.evaluate("window.dispatchEvent(new Event('online'))")
-    _saved(page)
+    wait_saved(page)
     stored = study.corrections("off1")
     assert [(e.action, e.client_id) for e in stored] == [("mark", queue[0]["body"]["client_id"])]
     assert page.evaluate("localStorage.getItem('phaselabel.review.corrections.off1')") == "[]"
@@ -318,7 +280,7 @@ def test_low_confidence_rows_are_marked_with_their_reasons_and_served_first(
         row["confidence_reasons"] = ["samples disagree on the verb", "short row"] if i == k else []
     path.write_text(json.dumps(doc))
     served = serve_review(reviewers=(), study_config=StudyConfig(seed=5, order="confidence", low_confidence=0.5))
-    _open(page, served.url, "lc1")
+    open_page(page, served.url, "lc1")
     study = served.review.study
     first = study.assignments("lc1")[0]
     target = rows[k]
@@ -329,7 +291,7 @@ def test_low_confidence_rows_are_marked_with_their_reasons_and_served_first(
     seg = page.locator(f"#lane-right .seg.low-conf[data-row='{k}']")
     assert seg.count() == 1 and page.locator(".seg.low-conf").count() == 1
     assert "confidence 0.20: samples disagree on the verb; short row" in seg.get_attribute("title")
-    _seek_frame(page, (target["start_frame"] + target["end_frame"]) // 2)
+    seek_frame(page, (target["start_frame"] + target["end_frame"]) // 2)
     page.wait_for_function(
         "document.querySelector('.now-row[data-stream=right] .now-conf').textContent.includes('short row')"
     )
@@ -341,43 +303,43 @@ def test_two_reviewers_in_conflict_hand_the_clip_to_a_third(serve_review, browse
     study = served.review.study
     study.register("third")
     a, b, c = browser_pages(3)
-    _open(a, served.url, "ann")
-    clip_id, k = _clip_with_inner_row(a, study, "ann")
+    open_page(a, served.url, "ann")
+    clip_id, k = clip_with_inner_row(a, study, "ann")
     r = study.original(study.clip(clip_id).episode_index).streams["left"][k]
-    _seek_frame(a, r["start_frame"] + 4)
+    seek_frame(a, r["start_frame"] + 4)
     a.keyboard.press("s")
     a.keyboard.press("o")
     a.keyboard.press("Control+a")
     a.keyboard.type("mug")
     a.keyboard.press("Enter")
-    _saved(a)
+    wait_saved(a)
     assert study.conflicts() == []  # one reviewer alone disagrees with nobody
-    _open(b, served.url, "bob")
-    assert _clip_with_inner_row(b, study, "bob", want=clip_id) == (clip_id, k)
-    _seek_frame(b, r["start_frame"] + 4)
+    open_page(b, served.url, "bob")
+    assert clip_with_inner_row(b, study, "bob", want=clip_id) == (clip_id, k)
+    seek_frame(b, r["start_frame"] + 4)
     b.keyboard.press("s")
     b.keyboard.press("o")
     b.keyboard.press("Control+a")
     b.keyboard.type("bowl")
     b.keyboard.press("Enter")
-    _saved(b)
+    wait_saved(b)
     conflicts = [x for x in study.conflicts() if x["clip_id"] == clip_id]
     assert [(x["stream"], x["reviewers"], x["assigned_to"]) for x in conflicts] == [("left", ["ann", "bob"], "third")]
     assert study.assignments("third")[0]["clip_id"] == clip_id
     assert study.assignments("third")[0]["disputed"] == ["left"]
-    _open(c, served.url, "third")
+    open_page(c, served.url, "third")
     assert c.evaluate("window.review.clip.clip_id") == clip_id
     assert "corrected Left arm differently here" in c.locator("#clip-info .disputed").inner_text()
 
 
 def test_a_words_start_completes_it_in_the_editor_and_speed_has_keys(serve_review, page: Any) -> None:  # type: ignore[no-untyped-def]
     served = serve_review(reviewers=())
-    _open(page, served.url, "ac1")
+    open_page(page, served.url, "ac1")
     study = served.review.study
-    clip_id, k = _clip_with_inner_row(page, study, "ac1")
+    clip_id, k = clip_with_inner_row(page, study, "ac1")
     ep = study.clip(clip_id).episode_index
     r = study.original(ep).streams["left"][k]
-    _seek_frame(page, r["start_frame"] + 4)
+    seek_frame(page, r["start_frame"] + 4)
     page.keyboard.press("s")
     page.keyboard.press("k")
     page.wait_for_selector("#editor:not([hidden])")
@@ -406,7 +368,7 @@ def test_a_words_start_completes_it_in_the_editor_and_speed_has_keys(serve_revie
     assert page.evaluate("document.getElementById('edit-object').value") == obj
     page.keyboard.press("Enter")
     page.wait_for_selector("#editor", state="hidden")
-    _saved(page)
+    wait_saved(page)
     row = study.corrected("ac1", ep).streams["left"][k]
     assert (row["kind"], row["verb"], row["object"]) == ("retract", "pull back", obj)
     # a typed word that is a prefix of a longer one: Delete drops the filled-in rest

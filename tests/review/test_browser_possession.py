@@ -13,6 +13,8 @@ from typing import Any
 
 import pytest
 
+from support.review_page import open_page
+
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 EPISODE = 1  # the handover episode of the ``labelled`` fixture
@@ -49,16 +51,6 @@ def _compose(labels: Path) -> dict[str, Any]:
     ]
     path.write_text(json.dumps(doc))
     return doc
-
-
-def _open(page: Any, url: str, reviewer: str, clip_id: str) -> None:
-    page.goto(f"{url}/?reviewer={reviewer}&clip={clip_id}")
-    page.wait_for_selector("#profile:not([hidden])")
-    for field in ("robotics_experience", "annotation_experience", "dataset_familiarity"):
-        page.click(f"fieldset[data-field={field}] label:nth-of-type(1)")
-    page.click("#profile button[type=submit]")
-    page.wait_for_selector("body[data-ready='1']")
-    assert page.evaluate("window.review.clip.clip_id") == clip_id
 
 
 def _rail(page: Any) -> dict[str, Any]:
@@ -107,7 +99,7 @@ def test_possession_rail_and_composition_marks_follow_the_playhead(  # type: ign
     )
     shown = [h for h in cup if min(clip.end_s, h["end_s"]) - max(clip.start_s, h["start_s"]) > 0.5]
     assert len(shown) >= 2, (clip, cup)
-    _open(page, served.url, "p1", clip.clip_id)
+    open_page(page, served.url, "p1", clip=clip.clip_id, profile=(1, 1, 1))
 
     # the rail: one lane per object held in the clip, its spans coloured (classed) by holder
     rail = _rail(page)
@@ -190,7 +182,8 @@ def test_no_rail_without_holders(labels_copy: Path, serve_review, page: Any) -> 
                 row.update(composition=None, role=None, partner=None)
         path.write_text(json.dumps(doc))
     served = serve_review(reviewers=("p2",))
-    _open(page, served.url, "p2", served.review.study.assignments("p2")[0]["clip_id"])
+    first = served.review.study.assignments("p2")[0]["clip_id"]
+    open_page(page, served.url, "p2", clip=first, profile=(1, 1, 1))
     assert page.evaluate("window.review.episode.holders") == []
     assert page.locator(".track-possession").count() == 0
     assert page.locator(".lane .seg[data-composition]").count() == 0
@@ -203,7 +196,7 @@ def test_a_labelled_handover_episode_shows_its_possession_graph(serve_synthetic,
     # what streams.json says, end to end
     served = serve_synthetic
     clip = served.review.study.clip(served.review.study.assignments("s1")[0]["clip_id"])
-    _open(page, served.url, "s1", clip.clip_id)
+    open_page(page, served.url, "s1", clip=clip.clip_id, profile=(1, 1, 1))
     ep = page.evaluate("window.review.episode")
     held = [h for h in ep["holders"] if h["start_s"] < clip.end_s and h["end_s"] > clip.start_s]
     assert {h["holder"] for h in held} == {"left", "right", "both"}  # a handover: each arm, and both between

@@ -27,6 +27,7 @@ def test_the_api_serves_study_reviewer_episode_and_upserts_answers(serve_review)
         assert client.get("/static/app.js").status_code == 200
         study = client.get("/api/study").json()
         assert study["questions"] == ["time", "left", "right", "base"] and study["n_episodes"] == 2
+        assert study["playback"] == {"still_speed": 4.0, "still_min_s": 1.0, "still_margin_s": 0.5}
         me = client.get("/api/reviewers/r1").json()
         assert me["n_clips"] == study["n_clips"] == len(me["clips"]) and me["profile"] is None
         ep = client.get("/api/episodes/0").json()
@@ -189,9 +190,12 @@ def test_a_killed_server_loses_no_acknowledged_answer(
         proc.send_signal(signal.SIGKILL)
     finally:
         _stop(proc)
-    proc = _start(args, free_port, env)  # the same database: the study is kept, not rebuilt
+    # the same database: the study is kept, not rebuilt (and the page's playback set from the command line)
+    proc = _start([*args, "--still-speed", "2", "--still-min-s", "1.5", "--still-margin-s", "0.25"], free_port, env)
     try:
         with httpx.Client(base_url=f"http://127.0.0.1:{free_port}", timeout=5) as client:
+            playback = client.get("/api/study").json()["playback"]
+            assert playback == {"still_speed": 2.0, "still_min_s": 1.5, "still_margin_s": 0.25}
             rows = client.get("/api/export.json").json()["answers"]
             stored = {(r["clip_id"], r["question"]): r["answer"] for r in rows if r["question"] == "time"}
             assert stored == acked

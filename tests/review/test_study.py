@@ -12,6 +12,7 @@ from phaselabel.errors import ConfigError
 from phaselabel.review.study import (
     ClipConfig,
     ClipRecord,
+    PlaybackConfig,
     ReviewError,
     Study,
     StudyConfig,
@@ -48,6 +49,25 @@ def test_clip_windows_cut_inside_a_row_without_a_boundary_and_merge_a_short_tail
 def test_clip_config_rejects_bad_lengths(kwargs: dict[str, float], message: str) -> None:
     with pytest.raises(ConfigError, match=message):
         ClipConfig(**kwargs)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"still_speed": 0.5}, r"still_speed must be a factor in \[1, 8\], got 0.5"),
+        ({"still_speed": 10}, r"still_speed must be a factor in \[1, 8\], got 10"),
+        ({"still_min_s": 0}, "still_min_s must be a positive number of seconds, got 0"),
+        ({"still_margin_s": -0.1}, r"still_margin_s must be seconds >= 0, got -0.1"),
+        ({"still_margin_s": True}, "still_margin_s must be seconds >= 0, got True"),
+    ],
+)
+def test_playback_config_rejects_bad_values(kwargs: dict[str, float], message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        PlaybackConfig(**kwargs)
+
+
+def test_playback_config_defaults_are_what_the_page_gets() -> None:
+    assert PlaybackConfig().to_dict() == {"still_speed": 4.0, "still_min_s": 1.0, "still_margin_s": 0.5}
 
 
 def _clip(idle: tuple[bool, bool, bool]) -> ClipRecord:

@@ -53,6 +53,7 @@ FRAME_DTYPES: dict[str, str] = {
     "flags": "object",
     "confidence": "float64",
     "confidence_reasons": "object",
+    "review_flag": "category",
 }
 
 _FIRST_CATEGORIES: dict[str, Sequence[str]] = {
@@ -61,6 +62,7 @@ _FIRST_CATEGORIES: dict[str, Sequence[str]] = {
     "event": EVENTS,
     "composition": ("handover", "bimanual"),
     "role": ("give", "receive"),
+    "review_flag": ("wrong", "unsure"),
 }
 
 

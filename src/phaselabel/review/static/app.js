@@ -728,11 +728,18 @@
   const playheadFrame = () => Math.round(state.player.time * state.episode.fps);
 
   async function loadCorrections(ep, force) {
-    if (!force && state.corr && state.corr.episode === ep.episode_index) return;
+    applyCorrections(ep, await fetchCorrections(ep, force));
+  }
+  // the server's corrections of an episode (null: the page holds them already)
+  async function fetchCorrections(ep, force) {
+    if (!force && state.corr && state.corr.episode === ep.episode_index) return null;
+    return force
+      ? api("GET", correctionsPath(ep.episode_index))
+      : take(prefetched.corrections, ep.episode_index, correctionsPath(ep.episode_index));
+  }
+  function applyCorrections(ep, server) {
+    if (!server) return;
     if (!ep.original) ep.original = JSON.parse(JSON.stringify(ep.streams));
-    const server = force
-      ? await api("GET", correctionsPath(ep.episode_index))
-      : await take(prefetched.corrections, ep.episode_index, correctionsPath(ep.episode_index));
     const entries = server.entries.map((e) => ({
       client_id: e.client_id, stream: e.stream, row_index: e.row_index, action: e.action, payload: e.payload,
     }));
@@ -1098,26 +1105,32 @@
     state.player.rate = Number($("speed").value);
   }
 
+  let openSeq = 0;
   async function openClip(i) {
     if (i < 0 || i >= state.clips.length) {
       if (i >= state.clips.length) toast("That was the last clip. Thank you!", "info");
       return;
     }
+    // everything the clip needs is fetched first; then the page switches to it in one go, so that a key pressed
+    // meanwhile still acts on the clip on screen (and of two opens in flight the later one wins)
+    const token = ++openSeq;
     if (state.player) state.player.pause();
-    state.pos = i;
     const clip = state.clips[i];
-    const url = new URL(location.href);
-    url.searchParams.set("clip", clip.clip_id);
-    history.replaceState(null, "", url);
     const [ep, stored] = await Promise.all([
       loadEpisode(clip.episode_index),
       take(prefetched.answers, clip.clip_id, answersPath(clip.clip_id)),
     ]);
+    const server = await fetchCorrections(ep, false);
+    if (token !== openSeq) return;
+    state.pos = i;
+    const url = new URL(location.href);
+    url.searchParams.set("clip", clip.clip_id);
+    history.replaceState(null, "", url);
     const switching = !state.episode || state.episode.episode_index !== ep.episode_index;
     state.clip = clip;
     state.episode = ep;
     if (switching) state.selected = null;
-    await loadCorrections(ep, false);
+    applyCorrections(ep, server);
     state.loop = null;
     state.answers = {};
     for (const [q, a] of Object.entries(stored.answers)) if (a !== "not_applicable") state.answers[q] = a;
