@@ -8,7 +8,6 @@ import csv
 import json
 import xml.etree.ElementTree as ET
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pyarrow as pa
@@ -16,60 +15,31 @@ import pyarrow.parquet as pq
 import pytest
 
 from phaselabel.cli import main
-from phaselabel.review.study import ClipConfig, Study, StudyConfig, build_clips, meta_for
-
-_N = iter(range(10_000))
-
-
-def _study(labels: Path, db: Path) -> Study:
-    study = Study(db, config=StudyConfig(seed=1), labels_dir=labels)
-    clips = build_clips(labels, dataset="ds", tasks={}, config=ClipConfig(clip_s=8.0, min_clip_s=4.0, max_clip_s=16.0))
-    study.set_up(clips, meta_for(labels_dir=labels, dataset="ds", clip_config=ClipConfig()))
-    for rid in ("ann", "bob", "cat"):
-        study.register(rid)
-    return study
-
-
-def _inner(study: Study, episode: int, stream: str) -> tuple[str, int, dict[str, Any]]:
-    """A clip of the episode holding a whole inner row of the stream longer than 12 frames."""
-    rows = study.original(episode).streams[stream]
-    for c in study.clips.values():
-        if c.episode_index != episode:
-            continue
-        for k, r in enumerate(rows[1:-1], start=1):
-            if c.start_s <= r["start_s"] and r["end_s"] <= c.end_s and r["end_frame"] - r["start_frame"] > 12:
-                return c.clip_id, k, r
-    raise AssertionError("no inner row")
-
-
-def _do(study: Study, who: str, clip: str, stream: str, row: int | None, action: str, **payload: Any) -> dict[str, Any]:
-    return study.append_correction(
-        who, clip, stream=stream, row_index=row, action=action, payload=payload, client_id=f"{who}-{next(_N)}"
-    )
+from support.review_study import correct, inner_row, make_study
 
 
 def test_corrected_labels_have_exact_rows_provenance_and_the_winning_reviewer(
     labelled, labels_copy: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:  # type: ignore[no-untyped-def]
     db = tmp_path / "review.sqlite"
-    study = _study(labels_copy, db)
+    study = make_study(labels_copy, db)
     fps0 = study.original(0).fps
     # episode 0: ann moves the end of a left row and renames its object; bob never touches episode 0
-    clip0, k0, r0 = _inner(study, 0, "left")
+    clip0, k0, r0 = inner_row(study, 0, "left", min_frames=12)
     new_end = r0["end_frame"] - 4
-    _do(study, "ann", clip0, "left", k0, "move_end", frame=new_end)
-    _do(study, "ann", clip0, "left", k0, "set", object="red cup")
-    _do(study, "ann", clip0, "left", k0, "split", frame=r0["start_frame"] + 6)
-    _do(study, "ann", clip0, "left", None, "undo", target=study.corrected("ann", 0).done[-1])
+    correct(study, "ann", clip0, "left", k0, "move_end", frame=new_end)
+    correct(study, "ann", clip0, "left", k0, "set", object="red cup")
+    correct(study, "ann", clip0, "left", k0, "split", frame=r0["start_frame"] + 6)
+    correct(study, "ann", clip0, "left", None, "undo", target=study.corrected("ann", 0).done[-1])
     # episode 1: ann and bob disagree on a left row's object -> cat (the third) decides; bob marks a right row
-    clip1, k1, r1 = _inner(study, 1, "left")
-    _do(study, "ann", clip1, "left", k1, "set", object="mug")
+    clip1, k1, r1 = inner_row(study, 1, "left", min_frames=12)
+    correct(study, "ann", clip1, "left", k1, "set", object="mug")
     assert study.conflicts() == []
-    out = _do(study, "bob", clip1, "left", k1, "set", object="bowl")
+    out = correct(study, "bob", clip1, "left", k1, "set", object="bowl")
     assert [(c["clip_id"], c["stream"], c["assigned_to"]) for c in out["conflicts"]] == [(clip1, "left", "cat")]
     study.save_answers("cat", clip1, {}, client_id="seen")  # cat has opened the clip: cat's rows decide
-    _do(study, "cat", clip1, "left", k1, "set", kind="hold", verb="hold", object="plate")
-    _do(study, "bob", clip1, "right", 0, "mark", flag="wrong")
+    correct(study, "cat", clip1, "left", k1, "set", kind="hold", verb="hold", object="plate")
+    correct(study, "bob", clip1, "right", 0, "mark", flag="wrong")
     study.close()
 
     out_dir = tmp_path / "corrected"
@@ -200,7 +170,7 @@ def test_corrected_labels_have_exact_rows_provenance_and_the_winning_reviewer(
 
 def test_review_export_checks_its_flags_before_reading(labels_copy: Path, tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
     db = tmp_path / "r.sqlite"
-    _study(labels_copy, db).close()
+    make_study(labels_copy, db).close()
     cases = [
         ([str(db)], "nothing to export"),
         ([str(db), "--corrected", str(tmp_path / "o")], "--labels and --corrected go together"),
