@@ -18,8 +18,10 @@ from phaselabel import label, plots
 from phaselabel.aggregate.graph import Holder, HolderSpan, ObjectName, PossessionGraph
 from phaselabel.aggregate.rows import Stream, StreamRow
 from phaselabel.aggregate.streams import raw_class
+from phaselabel.datasets.source import open_source
 from phaselabel.datasets.synthetic import generate
 from phaselabel.episode import Episode
+from phaselabel.pipeline import Labels
 from phaselabel.plots import CLASS_COLORS, LABEL_COLORS
 from phaselabel.reason.schema import PhaseAnswer
 from phaselabel.segment.pipeline import Phase
@@ -612,3 +614,58 @@ def test_connectors_without_a_graph_stand_at_the_rows_overlap_or_gap() -> None:
     streams["right"][1] = replace(streams["right"][1], start_s=4.6, end_s=5.0)  # the receiver starts after a gap
     assert connectors(plots.build_streams([], [], streams))[0].start[1][0] == 4.55
     assert figure_legend(fig) == [*CLASS_COLORS, "aggregated row", "handover", "bimanual"]
+
+
+# --------------------------------------------------------------------------- streams the robot does not have
+SO101 = Path(__file__).parent / "fixtures" / "lerobot-v3-so101-record-test"
+SO101_RAILS = ["phases", "right arm\nraw per phase", "right arm\naggregated", "unnamed object\nheld by"]
+
+
+@pytest.fixture(scope="module")
+def so101() -> Labels:
+    """The real SO-101 recording labelled offline: one right arm, no left arm, no base."""
+    source = open_source(str(SO101))
+    return label(source.load(source.indices()[0]))
+
+
+def test_a_one_armed_robot_without_a_base_draws_no_rails_for_what_it_lacks(so101: Labels) -> None:
+    assert so101.absent == ("base", "left")
+    phases, answers = so101.segmentation.phases, [p.answer for p in so101.reasoning.phases]
+    fig = plots.build_streams(phases, answers, so101.streams, graph=so101.graph, absent=so101.absent)
+    r = _by_name(fig)
+    assert list(r) == SO101_RAILS  # no "left arm" rails, no "base" rails
+    right = so101.streams["right"]
+    assert [row.kind for row in right] == ["grasp", "hold", "release", "idle"]
+    assert r["right arm\naggregated"].spans() == _spans(right)
+    assert r["right arm\naggregated"].bar_colors() == [CLASS_COLORS[row.kind] for row in right]
+    assert r["right arm\naggregated"].texts == [
+        "grasp: reach (unnamed object)",
+        "hold: carry (unnamed object)",
+        "release",
+        "idle",
+    ]
+    (hold,) = so101.graph.spans
+    assert r["unnamed object\nheld by"].bars == [(hold.start_s, hold.end_s, plots.HOLDER_COLORS["right"])]
+    assert title(fig) == "Phase-localised descriptions and within-stream aggregation — 5 phases, 4 stream rows, 12.4 s"
+    assert figure_legend(fig) == [*CLASS_COLORS, "aggregated row", "right close", "right open", "right holds"]
+    # without ``absent`` the same labels draw the missing streams' rails, which only repeat that they are missing
+    every = _by_name(plots.build_streams(phases, answers, so101.streams, graph=so101.graph))
+    assert list(every) == [*RAILS[:5], "unnamed object\nheld by", *RAILS[5:]]
+    assert every["left arm\naggregated"].texts == ["idle"] and every["base\naggregated"].texts == ["idle"]
+    # wrapped: every block has the same rails
+    wrapped = plots.build_streams(phases, answers, so101.streams, graph=so101.graph, absent=so101.absent, wrap_s=5.0)
+    assert len(wrapped.subfigs) == 3
+    assert [[r.name for r in rails(sub)] for sub in wrapped.subfigs] == [SO101_RAILS] * 3
+
+
+def test_an_absent_arm_takes_its_possession_spans_and_composition_marks_with_it() -> None:
+    fig = plots.build_streams([], [], _handover_streams(), graph=_handover_graph(), absent=("left",))
+    r = _by_name(fig)
+    # the cup's left and both-arms spans and the box lane (held by both) go; the right arm's own hold stays
+    assert list(r) == ["phases", "right arm\nraw per phase", "right arm\naggregated", "cup\nheld by", *RAILS[5:]]
+    assert r["cup\nheld by"].bars == [(4.5, 7.0, plots.HOLDER_COLORS["right"])]
+    assert connectors(fig) == [] and r["right arm\naggregated"].outlines == []  # their partner is the left arm
+    assert figure_legend(fig) == [*CLASS_COLORS, "aggregated row", "right holds"]
+    base_only = _by_name(plots.build_streams([], [], _handover_streams(), absent=("left", "right")))
+    assert list(base_only) == ["phases", *RAILS[5:]]
+    assert base_only["base\naggregated"].texts == ["idle"]

@@ -19,7 +19,7 @@ from typing import Literal
 
 from phaselabel.aggregate.confidence import score_labels
 from phaselabel.aggregate.graph import PossessionGraph
-from phaselabel.aggregate.rows import StreamRow
+from phaselabel.aggregate.rows import STREAMS, Stream, StreamRow
 from phaselabel.aggregate.streams import AggregationReport, AnsweredPhase, aggregate
 from phaselabel.config import LabelConfig
 from phaselabel.episode import Episode
@@ -48,6 +48,9 @@ class Labels:
         report: the aggregation's counts of rule applications and unknown verbs.
         graph: the possession graph across the arms: canonical object names, who holds what when, and the
             contradictions repaired or flagged (design §4.1).
+        absent: the streams the robot does not have (``left``/``right`` arm, ``base``), in :data:`STREAMS`
+            order: their rows only say so; ``streams.json`` lists them as ``absent`` and ``streams.png``
+            draws no rails for them.
     """
 
     segmentation: Segmentation
@@ -55,6 +58,7 @@ class Labels:
     streams: Mapping[str, list[StreamRow]]
     report: AggregationReport
     graph: PossessionGraph = field(default_factory=PossessionGraph)
+    absent: tuple[Stream, ...] = ()
 
     @property
     def episode_index(self) -> int:
@@ -137,6 +141,8 @@ def label(
         repeat=repeat,
         on_phase=None if on_stage is None else (lambda _record: on_stage("phase", 1)),
     )
+    missing = {arm for arm in ("left", "right") if arm not in seg.arms} | ({"base"} if seg.base is None else set())
+    absent = tuple(stream for stream in STREAMS if stream in missing)
     answered = [AnsweredPhase(p, r.answer, r.provenance) for p, r in zip(seg.phases, reasoning.phases, strict=True)]
     result = aggregate(
         answered,
@@ -149,11 +155,13 @@ def label(
         inventory=reasoning.inventory,
         inventory_source=reasoning.inventory_source,
         base=seg.base,
-        absent=[arm for arm in ("left", "right") if arm not in seg.arms] + (["base"] if seg.base is None else []),
+        absent=absent,
     )
     # after every rule and the consistency check's flags: how sure each row is (design §5.1)
     streams = score_labels(result.streams, seg, reasoning, cfg.confidence)
-    labels = Labels(segmentation=seg, reasoning=reasoning, streams=streams, report=result.report, graph=result.graph)
+    labels = Labels(
+        segmentation=seg, reasoning=reasoning, streams=streams, report=result.report, graph=result.graph, absent=absent
+    )
     if on_stage is not None:
         on_stage("aggregate", sum(labels.rows.values()))
     return labels

@@ -16,7 +16,7 @@ from __future__ import annotations
 import io
 import math
 import re
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Collection, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -1376,16 +1376,21 @@ def _composition_tag(row: StreamRow) -> str:
     return "bimanual" if row.composition == "bimanual" else ""
 
 
-def _possession_lanes(graph: PossessionGraph | None) -> list[tuple[str, list[HolderSpan]]]:
+def _possession_lanes(
+    graph: PossessionGraph | None, arms: Collection[str] = ("left", "right")
+) -> list[tuple[str, list[HolderSpan]]]:
     """One lane per held object of ``graph``: its canonical name (objects in the graph's order, then names the
     spans use that are not among its objects, then what was held unnamed) and its holder spans by start time.
 
-    Objects that are never held get no lane; nothing held, no lane at all.
+    Only spans of the robot's ``arms`` count (``both`` needs the two): objects that are never held get no lane;
+    nothing held, no lane at all.
     """
     if graph is None:
         return []
     by_object: dict[str | None, list[HolderSpan]] = {}
     for span in graph.spans:
+        if not set(("left", "right") if span.holder == "both" else (span.holder,)) <= set(arms):
+            continue
         by_object.setdefault(span.object, []).append(span)
     names = [o.name for o in graph.objects if o.name in by_object]
     names += [n for n in by_object if n is not None and n not in names]
@@ -1426,6 +1431,11 @@ def _connector_x(left: StreamRow, right: StreamRow, both: Sequence[HolderSpan]) 
     return (max(left.start_s, right.start_s) + min(left.end_s, right.end_s)) / 2.0
 
 
+def _composed(row: StreamRow, arms: Collection[str]) -> bool:
+    """Whether ``row`` is composed with a row of one of the drawn ``arms`` (a partner the robot has, or none named)."""
+    return row.composition is not None and (row.partner is None or row.partner[0] in arms)
+
+
 def _composition_marks(
     agg_axes: Mapping[str, Axes],
     streams: Mapping[str, Sequence[StreamRow]],
@@ -1444,7 +1454,7 @@ def _composition_marks(
     for stream in ("left", "right"):
         ax = agg_axes.get(stream)
         for row in streams.get(stream, ()):
-            if ax is None or row.composition is None or row.end_s <= lo or row.start_s >= hi:
+            if ax is None or not _composed(row, agg_axes) or row.end_s <= lo or row.start_s >= hi:
                 continue
             if row.composition == "handover":
                 style: dict[str, Any] = {"edgecolor": _HANDOVER_EDGE, "linewidth": _HANDOVER_LW}
@@ -1523,6 +1533,14 @@ def _stream_events(ax: Axes, phases: Sequence[Phase], arm: str, window: tuple[fl
             )
 
 
+def _stream_plan(drawn: Sequence[Stream]) -> list[Stream | None]:
+    """The order of the streams' rails: the drawn arms, the possession rail (None), then the base if drawn."""
+    plan: list[Stream | None] = [s for s in drawn if s != "base"]
+    plan.append(None)
+    plan += [s for s in drawn if s == "base"]
+    return plan
+
+
 def _stream_block(
     axes: Sequence[Axes],
     window: tuple[float, float],
@@ -1537,11 +1555,13 @@ def _stream_block(
     *,
     lanes: Sequence[tuple[str, Sequence[HolderSpan]]] = (),
     legend: bool = True,
+    drawn: Sequence[Stream] = _STREAM_ORDER,
 ) -> bool:
     """Draw the rails of :func:`plot_streams` for the time ``window`` (s); returns whether a repair mark shows.
 
-    ``raw`` holds, per stream, each phase's raw class and text (:func:`_raw_stream`, computed once);
-    ``lanes`` the possession rail's lanes (:func:`_possession_lanes`), drawn under the arms' rails.
+    ``raw`` holds, per drawn stream, each phase's raw class and text (:func:`_raw_stream`, computed once);
+    ``lanes`` the possession rail's lanes (:func:`_possession_lanes`), drawn under the arms' rails;
+    ``drawn`` the streams the robot has, in :data:`_STREAM_ORDER` (:func:`_stream_plan`).
     """
     lo, hi = window
 
@@ -1584,8 +1604,8 @@ def _stream_block(
 
     repaired = False
     agg_axes: dict[str, Axes] = {}
-    for stream in _STREAM_ORDER:
-        if stream == "base":
+    for stream in _stream_plan(drawn):
+        if stream is None:
             for obj, spans in lanes:
                 ax = next(rows)
                 _bars(
@@ -1598,6 +1618,7 @@ def _stream_block(
                     linewidth=0.5,
                 )
                 _rail(ax, f"{obj}\nheld by")
+            continue
         name = f"{stream} arm" if stream != "base" else "base"
         ax = next(rows)
         texts = [cands if kind != "idle" else () for kind, cands in raw[stream]]
@@ -1666,6 +1687,7 @@ def build_streams(
     title: str | None = None,
     wrap_s: float = STREAM_WRAP_S,
     graph: PossessionGraph | None = None,
+    absent: Collection[str] = (),
 ) -> Figure:
     """Phase-localised descriptions and within-stream aggregation (the paper's aggregation figure).
 
@@ -1683,6 +1705,10 @@ def build_streams(
     receiving arm's; a bimanual row hatched, with a bracket joining the two arms' rows; the row text
     ends with ``gives``, ``receives`` or ``bimanual`` where it fits. Nothing held, no rail.
 
+    A stream the robot does not have (``absent``: a one-armed SO-101 has no left arm and no base) gets no
+    rails at all, nor possession spans, event markers, legend entries or rows in the title's count; its rows
+    (which only say it is missing) are not drawn. A stream that is not absent but has no rows gets a note.
+
     Args:
         phases: the phases (:attr:`Segmentation.phases`).
         answers: one answer per phase, in phase order.
@@ -1694,6 +1720,7 @@ def build_streams(
             stacked blocks of equal length (all rails each), so a 10-minute episode stays legible.
         graph: the episode's possession graph (:attr:`phaselabel.pipeline.Labels.graph`): draws the
             possession rail; None or a graph with no holder spans draws none.
+        absent: the streams the robot does not have (:attr:`phaselabel.pipeline.Labels.absent`).
 
     Returns:
         The laid-out figure (Agg canvas, bar texts fitted) that :func:`plot_streams` writes.
@@ -1717,11 +1744,14 @@ def build_streams(
     width = figure_width_in(duration) if n_blocks == 1 else _WRAPPED_WIDTH_IN
     # thin separators where phases are only a few pixels wide
     sep = 0.6 if width * DPI / block_s >= 8.0 else 0.25
-    lanes = _possession_lanes(graph)
-    heights = [_RAIL_H] + [_RAIL_H * 0.8, _RAIL_H] * len(_STREAM_ORDER) + [_RAIL_H * 0.8] * len(levels)
-    heights[5:5] = [_RAIL_H * 0.65] * len(lanes)  # the possession lanes, after the right arm's aggregated rail
+    drawn = tuple(s for s in _STREAM_ORDER if s not in absent)
+    lanes = _possession_lanes(graph, arms=[s for s in drawn if s != "base"])
+    heights = [_RAIL_H]
+    for stream in _stream_plan(drawn):  # the possession lanes after the arms' rails, before the base's
+        heights += [_RAIL_H * 0.65] * len(lanes) if stream is None else [_RAIL_H * 0.8, _RAIL_H]
+    heights += [_RAIL_H * 0.8] * len(levels)
     if title is None:
-        n_rows = sum(len(streams.get(s, ())) for s in _STREAM_ORDER)
+        n_rows = sum(len(streams.get(s, ())) for s in drawn)
         title = (
             f"Phase-localised descriptions and within-stream aggregation — {len(phases)} phases, "
             f"{n_rows} stream rows, {x1 - x0:.1f} s"
@@ -1732,27 +1762,40 @@ def build_streams(
     subfigures: Any = fig.subfigures(n_blocks, 1) if n_blocks > 1 else None
     containers: list[Any] = [fig] if subfigures is None else list(subfigures)
     fitter = _TextFitter()
-    raw = {stream: _raw_stream(phases, answers, stream) for stream in _STREAM_ORDER}
+    raw = {stream: _raw_stream(phases, answers, stream) for stream in drawn}
     used = {kind for per_phase in raw.values() for kind, _ in per_phase}
-    used |= {r.kind for stream in _STREAM_ORDER for r in streams.get(stream, ())}
+    used |= {r.kind for stream in drawn for r in streams.get(stream, ())}
     repaired = False
     for i, container in enumerate(containers):
         window = (x0 + i * block_s, x0 + (i + 1) * block_s)
         axes = _rails(container, window[0], window[1], heights, width)
         repaired |= _stream_block(
-            axes, window, phases, answers, raw, streams, reference, levels, fitter, sep, lanes=lanes, legend=i == 0
+            axes,
+            window,
+            phases,
+            answers,
+            raw,
+            streams,
+            reference,
+            levels,
+            fitter,
+            sep,
+            lanes=lanes,
+            legend=i == 0,
+            drawn=drawn,
         )
 
     handles: list[Artist] = [_patch(CLASS_COLORS[k], k, edgecolor="#999999", linewidth=0.4) for k in CLASS_COLORS]
     handles += [_patch(_UNKNOWN_COLOR, "other")] if used - set(CLASS_COLORS) else []
     handles.append(_patch("none", "aggregated row", edgecolor="black", linewidth=0.5))
-    event_arms = [a for a in ("left", "right") if any(e.arm == a for p in phases for e in p.events)]
+    event_arms = [a for a in drawn if a != "base" and any(e.arm == a for p in phases for e in p.events)]
     handles += _event_handles(event_arms)
     if repaired:
         handles.append(_marker("black", "D", "repaired (R1–R4)"))
     holders = {sp.holder for _, spans in lanes for sp in spans}
     handles += [_patch(HOLDER_COLORS[h], _HOLDER_NAMES[h]) for h in ("left", "right", "both") if h in holders]
-    compositions = {r.composition for stream in ("left", "right") for r in streams.get(stream, ())}
+    arms = [s for s in drawn if s != "base"]
+    compositions = {r.composition for stream in arms for r in streams.get(stream, ()) if _composed(r, arms)}
     if "handover" in compositions:
         handles.append(_patch("none", "handover", edgecolor=_HANDOVER_EDGE, linewidth=_HANDOVER_LW))
     if "bimanual" in compositions:
@@ -1771,6 +1814,7 @@ def plot_streams(
     title: str | None = None,
     wrap_s: float = STREAM_WRAP_S,
     graph: PossessionGraph | None = None,
+    absent: Collection[str] = (),
 ) -> Path:
     """Write :func:`build_streams` (same arguments) to the PNG file ``path`` (folders are created).
 
@@ -1781,5 +1825,7 @@ def plot_streams(
         ValueError: ``answers`` does not have one answer per phase.
         MissingExtraError: matplotlib is not installed.
     """
-    fig = build_streams(phases, answers, streams, reference=reference, title=title, wrap_s=wrap_s, graph=graph)
+    fig = build_streams(
+        phases, answers, streams, reference=reference, title=title, wrap_s=wrap_s, graph=graph, absent=absent
+    )
     return save_figure(fig, path)

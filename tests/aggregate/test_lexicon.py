@@ -9,6 +9,7 @@ from phaselabel.aggregate.lexicon import (
     PLACE,
     base_class,
     canonical_class,
+    lemma,
     normalise_verb,
 )
 from phaselabel.aggregate.rows import ARM_KINDS
@@ -184,3 +185,31 @@ def test_unknown_verb_defaults() -> None:
 )
 def test_base_class(target: str | None, moving: bool, motion: str | None, expected: tuple[str, str | None]) -> None:
     assert base_class(target, moving, motion) == expected
+
+
+@pytest.mark.parametrize(
+    ("word", "expected"),
+    [
+        ("picking", "pick"),  # -ing
+        ("placed", "place"),  # -ed, stem + e
+        ("grabbing", "grab"),  # doubled consonant undone
+        ("carries", "carry"),  # -ies as -y
+        ("reaches", "reach"),  # irregular table
+        ("held", "hold"),
+        ("towards", "toward"),  # spelling variant
+        ("lifts", "lift"),
+        ("lift", "lift"),  # a lexicon word is its own lemma
+        ("table", "table"),  # nothing found: the word as it is
+        ("cups", "cups"),  # "cup" is no lexicon word
+    ],
+)
+def test_lemma_of_one_word(word: str, expected: str) -> None:
+    assert lemma(word) == expected
+
+
+def test_lemma_over_another_vocabulary() -> None:
+    assert lemma("stacking", frozenset({"stack"})) == "stack"
+    assert lemma("stacking") == "stacking"  # not a lexicon word
+    assert lemma("cups", {"cup"}) == "cup"
+    assert lemma("picking", {"stack"}) == "picking"  # a stem the vocabulary does not know is no lemma
+    assert lemma("held", {"stack"}) == "hold"  # irregular forms whatever the vocabulary

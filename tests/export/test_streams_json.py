@@ -8,6 +8,7 @@ import pytest
 
 import phaselabel
 from phaselabel.aggregate.rows import MISSED_GRASP_RULE, StreamRow
+from phaselabel.datasets.synthetic import generate
 from phaselabel.errors import PhaselabelError
 from phaselabel.export.episode import streams_model
 from phaselabel.export.streams import (
@@ -349,3 +350,46 @@ def test_version_2_composition_fields_round_trip(tmp_path: Path) -> None:
     assert (back.composition, back.role, back.partner) == ("handover", "receive", ("left", 0))
     assert back.flags == ("name-change",)
     assert (back.confidence, back.confidence_reasons) == (0.6123, ("samples:verb 2/3",))
+
+
+def test_absent_streams_are_listed_in_stream_order_and_read_back(tmp_path: Path) -> None:
+    doc = streams_document(4, "ep-4", 30.0, 75, _streams(), absent=["left", "base"])
+    assert doc["absent"] == ["base", "left"]
+    assert list(doc).index("absent") == list(doc).index("consistency") + 1
+    assert streams_document(4, "ep-4", 30.0, 75, _streams())["absent"] == []
+    path = write_streams(tmp_path / "streams.json", 4, "ep-4", 30.0, 75, _streams(), absent=("left",))
+    assert json.loads(path.read_text(encoding="utf-8"))["absent"] == ["left"]
+    assert read_streams(path).absent == ["left"]
+    with pytest.raises(ValueError, match=r"^absent names no stream: 'torso' \(streams: base, left, right\)$"):
+        streams_document(0, "e", 10.0, 5, _streams(), absent=["left", "torso"])
+    with pytest.raises(ValueError, match=r"^extra may not replace absent$"):
+        streams_document(0, "e", 10.0, 5, _streams(), extra={"absent": ["left"]})
+
+
+def test_a_file_without_absent_reads_as_every_stream_present(tmp_path: Path) -> None:
+    doc = json.loads(json.dumps(streams_document(4, "ep-4", 30.0, 75, _streams(), absent=["base"])))
+    del doc["absent"]
+    path = tmp_path / "streams.json"
+    path.write_text(json.dumps(doc), encoding="utf-8")
+    read = read_streams(path)
+    assert read.absent == [] and "absent" not in read.model_dump(exclude_unset=True)
+    doc["schema_version"] = 1
+    path.write_text(json.dumps(doc), encoding="utf-8")
+    assert read_streams(path).absent == []
+    doc["absent"] = ["torso"]
+    path.write_text(json.dumps(doc), encoding="utf-8")
+    with pytest.raises(PhaselabelError, match="absent"):
+        read_streams(path)
+
+
+def test_labels_know_the_streams_a_one_armed_robot_lacks() -> None:
+    fixture = Path(__file__).parents[1] / "fixtures" / "lerobot-v3-so101-record-test"
+    source = phaselabel.open_source(str(fixture))
+    labels = phaselabel.label(source.load(source.indices()[0]))
+    assert labels.absent == ("base", "left")
+    doc = streams_document(
+        labels.episode_index, labels.episode_id, labels.fps, labels.n_frames, labels.streams, absent=labels.absent
+    )
+    assert doc["absent"] == ["base", "left"]
+    assert phaselabel.label(hand_pick_episode()).absent == ("base",)  # two hands, no base
+    assert phaselabel.label(generate("pick_place", seed=0, fps=15.0).episode).absent == ()

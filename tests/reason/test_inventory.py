@@ -25,6 +25,7 @@ from phaselabel.datasets.source import SyntheticSource
 from phaselabel.episode import Episode
 from phaselabel.errors import ConfigError, VideoError
 from phaselabel.export.reasoning import read_reasoning, reasoning_document
+from phaselabel.reason.backends.base import BackendError
 from phaselabel.reason.backends.kinematic import KinematicBackend
 from phaselabel.reason.backends.openai_compat import OpenAICompatBackend
 from phaselabel.reason.cache import ResponseCache
@@ -124,6 +125,19 @@ def test_task_nouns_of_every_synthetic_task_text(scenario: str, nouns: tuple[str
     ],
 )
 def test_task_nouns_of_real_task_sentences(task: str, nouns: tuple[str, ...]) -> None:
+    assert task_nouns(task) == nouns
+
+
+@pytest.mark.parametrize(
+    ("task", "nouns"),
+    [
+        # irregular forms the arm lexicon's lemmatiser knows: verbs, not nouns ("goe", "doe", "going")
+        ("The robot goes to the shelf and takes the cup", ("shelf", "cup")),
+        ("the robot does the dishes", ("dish",)),
+        ("going to the kitchen, pick the mug", ("mug",)),
+    ],
+)
+def test_task_nouns_read_the_lexicon_verbs_irregular_forms(task: str, nouns: tuple[str, ...]) -> None:
     assert task_nouns(task) == nouns
 
 
@@ -563,3 +577,87 @@ def test_the_inventory_call_finds_the_structured_mode_a_server_takes(pick_place:
     assert all(r.structured == "json_object" for r in requests[2:])  # the phases keep what worked
     assert result.inventory == DEFAULT_OBJECTS and result.inventory_source == "model"
     assert result.inventory_call is not None and result.inventory_call.attempts == 1  # a rejected mode is no call
+
+
+# ---------------------------------------------------------------------------------------------- samples and errors
+def _run_config(
+    srv: OpenAITestServer, ep: Episode, seg: Segmentation, config: ReasonConfig, cache: ResponseCache
+) -> EpisodeReasoning:
+    with OpenAICompatBackend(model="test-vl", base_url=srv.url, api_key="k", config=config) as backend:
+        return reason_episode(ep, seg, backend, config=config, frames=FRAMES, cache=cache, limiter=RequestLimiter(2))
+
+
+def test_with_samples_the_inventory_is_one_call_at_the_ordinary_temperature_and_keeps_its_cache_key(
+    tmp_path: Path, pick_place: tuple[Episode, Segmentation]
+) -> None:
+    ep, seg = pick_place
+    episode = _unlisted(ep, cameras=_cameras())
+    n = len(seg.phases)
+    one = dataclasses.replace(CONFIG, temperature=0.1, seed=7)
+    three = dataclasses.replace(one, samples=3, sample_temperature=0.9)
+    with ResponseCache(tmp_path / "cache.sqlite") as cache:
+        with OpenAITestServer() as srv:
+            sampled = _run_config(srv, episode, seg, three, cache)
+            first = list(srv.requests)
+        with OpenAITestServer() as srv:  # one answer per phase: new phase keys, the inventory's is the same
+            single = _run_config(srv, episode, seg, one, cache)
+            second = list(srv.requests)
+        with OpenAITestServer() as srv:  # other sample settings: the inventory is still cached
+            other = _run_config(srv, episode, seg, dataclasses.replace(three, samples=2, sample_temperature=0.5), cache)
+            third = list(srv.requests)
+    assert [r.kind for r in first] == ["inventory"] + ["phase"] * (3 * n)
+    inventory, phases = first[0], first[1:]
+    assert (inventory.body["temperature"], inventory.body["seed"]) == (0.1, 7)  # one call, as with one answer
+    assert [r.body["temperature"] for r in phases] == [0.9] * (3 * n)
+    assert [sorted(r.body["seed"] for r in phases[3 * i : 3 * i + 3]) for i in range(n)] == [[7, 8, 9]] * n
+    assert sampled.params == {
+        "temperature": 0.1,
+        "seed": 7,
+        "max_tokens": 700,
+        "structured": "auto",
+        "sample_temperature": 0.9,
+    }
+    inv = sampled.inventory_call
+    assert inv is not None and (inv.attempts, inv.cached) == (1, False) and inv.request_hash is not None
+
+    assert [r.kind for r in second] == ["phase"] * n  # the inventory came from the cache
+    assert [(r.body["temperature"], r.body["seed"]) for r in second] == [(0.1, 7)] * n
+    assert single.params == {"temperature": 0.1, "seed": 7, "max_tokens": 700, "structured": "auto"}
+    assert single.inventory_call is not None and single.inventory_call.cached
+    assert single.inventory_call.request_hash == inv.request_hash
+    assert [r.kind for r in third] == ["phase"] * (2 * n) and {r.body["temperature"] for r in third} == {0.5}
+    assert other.inventory_call is not None and other.inventory_call.cached
+    assert other.inventory_call.request_hash == inv.request_hash
+    assert sampled.inventory == single.inventory == other.inventory == DEFAULT_OBJECTS
+
+
+def test_backend_errors_name_the_inventory_request_and_phases_as_before(
+    pick_place: tuple[Episode, Segmentation],
+) -> None:
+    ep, seg = pick_place
+    episode = _unlisted(ep, cameras=_cameras(), task=TASK)
+    request = inventory_request(episode, config=CONFIG.inventory, frames=FRAMES)
+    phase = build_request(episode, build_evidence(episode, seg)[3], images=request.images[:1], image_times_s=(0.0,))
+    with OpenAITestServer(faults=[("400", "no such thing")] * 2) as srv:
+        with OpenAICompatBackend(model="test-vl", base_url=srv.url, api_key="k", config=CONFIG) as backend:
+            with pytest.raises(BackendError) as inventory_error:
+                backend.complete(request)
+            with pytest.raises(BackendError) as phase_error:
+                backend.complete(phase)
+        where = f"model 'test-vl' at {srv.url}"
+    assert str(inventory_error.value) == (
+        f"{where}: the object-inventory request of episode 'synthetic:pick_place:0@15Hz': "
+        "Error code: 400 - no such thing"
+    )
+    assert (
+        str(phase_error.value)
+        == f"{where}: episode 'synthetic:pick_place:0@15Hz' phase 3: Error code: 400 - no such thing"
+    )
+    with OpenAITestServer(faults=[("400", "no such thing")]) as srv:  # what a failed inventory call records
+        result = _run(srv, episode, seg)
+        where = f"model 'test-vl' at {srv.url}"
+    assert result.inventory_call is not None and result.inventory_call.fallback == "backend_error"
+    assert result.inventory_call.error == (
+        f"{where}: the object-inventory request of episode 'synthetic:pick_place:0@15Hz': "
+        "Error code: 400 - no such thing"
+    )

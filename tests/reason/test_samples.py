@@ -22,7 +22,7 @@ from phaselabel.reason.backends.kinematic import KinematicBackend
 from phaselabel.reason.backends.openai_compat import OpenAICompatBackend
 from phaselabel.reason.cache import ResponseCache
 from phaselabel.reason.limits import RequestLimiter
-from phaselabel.reason.run import EpisodeReasoning, reason_episode
+from phaselabel.reason.run import EpisodeReasoning, reason_episode, sample_requests
 from phaselabel.reason.vote import Share
 from phaselabel.segment.pipeline import Segmentation, segment_episode
 from support.oai_server import OpenAITestServer, RecordedRequest, default_answer
@@ -148,6 +148,24 @@ def test_sample_and_repeat_indices_are_distinct_cache_keys_and_sample_0_keeps_th
     assert len(set(keys.values())) == 9
     assert keys[0, 0] == _legacy_key(req, params)
     assert keys[1, 0] == _legacy_key(dataclasses.replace(req, repeat=1), params)
+
+
+def test_sampled_requests_carry_the_sample_temperature_and_keep_the_keys_of_before(
+    pick_place: tuple[Episode, Segmentation],
+) -> None:
+    from phaselabel.reason.evidence import build_evidence
+    from phaselabel.reason.prompt import build_request
+
+    ep, seg = pick_place
+    req = build_request(ep, build_evidence(ep, seg, config=CONFIG.evidence)[0], images=(b"jpeg",), image_times_s=(0.0,))
+    params = {"temperature": 0.0, "seed": 0, "max_tokens": 700, "structured": "auto"}
+    three = sample_requests(req, CONFIG)
+    assert [(r.sample, r.temperature) for r in three] == [(0, 0.7), (1, 0.7), (2, 0.7)]
+    assert three[1].sent_params(params) == {**params, "temperature": 0.7} and req.sent_params(params) == params
+    # sample 0 of K > 1 hashes as it did when the backend sent the sample temperature with every request
+    assert three[0].cache_key("openai", "m", params) == _legacy_key(req, {**params, "temperature": 0.7})
+    assert req.cache_key("openai", "m", params) == _legacy_key(req, params)
+    assert sample_requests(req, dataclasses.replace(CONFIG, samples=1)) == (req,)
 
 
 def _breaks(seeds: set[int]) -> Any:

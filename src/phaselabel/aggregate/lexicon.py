@@ -24,6 +24,7 @@ gripper touches something, else ``idle``, and is reported as unknown.
 from __future__ import annotations
 
 import re
+from collections.abc import Collection
 from typing import Literal
 
 __all__ = [
@@ -35,6 +36,7 @@ __all__ = [
     "BaseKind",
     "base_class",
     "canonical_class",
+    "lemma",
     "normalise_verb",
 ]
 
@@ -351,12 +353,26 @@ _VOCAB = frozenset(w for phrase in LEXICON for w in phrase.split()) | frozenset(
 )
 
 
-def _lemma(word: str) -> str:
-    """The lemma of one lowercase word (small rule set; the first candidate the lexicon knows wins)."""
+def lemma(word: str, vocabulary: Collection[str] | None = None) -> str:
+    """The lemma of one lowercase word, by the small rule set of step 3 (module docstring).
+
+    A few spelling variants (``towards`` → ``toward``) and irregular forms (``held`` → ``hold``, ``took`` →
+    ``take``) first; then a word the vocabulary knows is its own lemma; otherwise ``-ing``/``-ed``/``-es``/``-s``
+    are stripped, trying the bare stem, the stem plus ``e``, the stem with a doubled final consonant undone
+    and ``-i`` as ``-y``, and the first candidate the vocabulary knows wins (``picking`` → ``pick``,
+    ``placed`` → ``place``, ``grabbing`` → ``grab``, ``carries`` → ``carry``). A word none of this finds is
+    returned as it is.
+
+    Args:
+        word: one lowercase word.
+        vocabulary: the words a stem must be to count; None: every word of the :data:`LEXICON` phrases and
+            the particles they go with (``up``, ``of``, ``away`` …).
+    """
+    known = _VOCAB if vocabulary is None else vocabulary
     word = _SYNONYM.get(word, word)
     if word in _IRREGULAR:
         return _IRREGULAR[word]
-    if word in _VOCAB:
+    if word in known:
         return word
     candidates: list[str] = []
     for suffix in ("ing", "ed", "es", "s"):
@@ -370,14 +386,14 @@ def _lemma(word: str) -> str:
             if suffix in ("ed", "es") and stem.endswith("i"):
                 candidates.append(stem[:-1] + "y")
     for cand in candidates:
-        if cand in _VOCAB:
+        if cand in known:
             return cand
     return word
 
 
 def _words(verb: str) -> list[str]:
     """Lemmatised content words of a verb phrase (articles, auxiliaries and fillers dropped)."""
-    return [lem for w in _WORD_RE.findall(verb.lower()) if (lem := _lemma(w)) not in _DROP]
+    return [lem for w in _WORD_RE.findall(verb.lower()) if (lem := lemma(w)) not in _DROP]
 
 
 def _lookup(words: list[str]) -> str | None:

@@ -8,12 +8,16 @@ who holds which object when) and ``consistency`` (contradictions repaired or fla
 ``description`` is one sentence about that arm alone. Version 1 files are still read: their rows get
 the version 2 defaults (no composition, no partner, no flags, confidence unknown) and the top-level
 lists are empty.
+
+The top-level ``absent`` lists the streams the robot does not have (``left``/``right`` arm, ``base``: a
+one-armed SO-101 without a base has ``["base", "left"]``); their rows are still written, covering the
+episode and saying so. It came later within version 2: a file without it reads as ``[]``.
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Literal
 
@@ -22,7 +26,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from phaselabel._shared.atomic import atomic_write_json
 from phaselabel._version import __version__
 from phaselabel.aggregate.graph import PossessionGraph
-from phaselabel.aggregate.rows import STREAMS, StreamRow
+from phaselabel.aggregate.rows import STREAMS, Stream, StreamRow
 from phaselabel.export.document import read_document
 from phaselabel.export.phases import EventRecord, HoldRecord, PossessionSourceRecord, hold_records, possession_sources
 from phaselabel.reason.schema import UNNAMED_OBJECT
@@ -119,6 +123,9 @@ class StreamsFile(BaseModel):
     fallback_phases: list[int] = Field(
         default_factory=list, description="phases whose model answer failed and the offline answer stands in"
     )
+    absent: list[Stream] = Field(
+        default_factory=list, description="the streams the robot does not have (none in files without the field)"
+    )
 
     @model_validator(mode="after")
     def _has_every_stream(self) -> StreamsFile:
@@ -193,6 +200,7 @@ def streams_document(
     extra: Mapping[str, object] | None = None,
     possession: Mapping[str, PossessionTrack] | None = None,
     graph: PossessionGraph | None = None,
+    absent: Collection[str] = (),
 ) -> dict[str, object]:
     """The JSON document for one labelled episode (design §7 keys plus provenance).
 
@@ -208,13 +216,19 @@ def streams_document(
             evidence and :func:`held_object`) and ``possession_sources``.
         graph: the episode's possession graph (design §4.1); written as ``objects``, ``holders`` and
             ``consistency`` (empty lists without one).
+        absent: the streams the robot does not have (:attr:`phaselabel.pipeline.Labels.absent`); written as
+            ``absent``, in :data:`~phaselabel.aggregate.rows.STREAMS` order.
 
     Returns:
         The document, ready for :func:`json.dumps`.
 
     Raises:
-        ValueError: a row sits under another stream's name, or ``extra`` names a contract key.
+        ValueError: a row sits under another stream's name, ``absent`` names no stream (``base``, ``left``,
+            ``right``), or ``extra`` names a contract key.
     """
+    unknown = sorted(set(absent) - set(STREAMS))
+    if unknown:
+        raise ValueError(f"absent names no stream: {', '.join(map(repr, unknown))} (streams: {', '.join(STREAMS)})")
     names = list(STREAMS) + [name for name in streams if name not in STREAMS]
     out_streams: dict[str, list[dict[str, Any]]] = {}
     for name in names:
@@ -233,6 +247,7 @@ def streams_document(
         "objects": [] if graph is None else [o.to_dict() for o in graph.objects],
         "holders": [] if graph is None else [h.to_dict() for h in graph.spans],
         "consistency": {} if graph is None else dict(sorted(graph.consistency.items())),
+        "absent": [name for name in STREAMS if name in absent],
         "generator": f"phaselabel {__version__}",
     }
     if graph is not None:
@@ -245,7 +260,7 @@ def streams_document(
         doc["possession_sources"] = possession_sources(possession)
     if extra:
         reserved = {"schema_version", "episode_index", "streams", "possession", "possession_sources"}
-        clash = sorted((reserved | {"objects", "holders", "consistency"}) & set(extra))
+        clash = sorted((reserved | {"objects", "holders", "consistency", "absent"}) & set(extra))
         if clash:
             raise ValueError(f"extra may not replace {', '.join(clash)}")
         doc.update(extra)
@@ -263,10 +278,19 @@ def write_streams(
     extra: Mapping[str, object] | None = None,
     possession: Mapping[str, PossessionTrack] | None = None,
     graph: PossessionGraph | None = None,
+    absent: Collection[str] = (),
 ) -> Path:
     """Write ``streams.json`` atomically (see :func:`streams_document`) and return its path."""
     doc = streams_document(
-        episode_index, episode_id, fps, n_frames, streams, extra=extra, possession=possession, graph=graph
+        episode_index,
+        episode_id,
+        fps,
+        n_frames,
+        streams,
+        extra=extra,
+        possession=possession,
+        graph=graph,
+        absent=absent,
     )
     return atomic_write_json(path, doc)
 
@@ -274,7 +298,8 @@ def write_streams(
 def read_streams(path: str | os.PathLike[str]) -> StreamsFile:
     """Read and validate a ``streams.json`` of any readable version (:data:`STREAMS_READABLE_VERSIONS`).
 
-    A version 1 file reads as it was written; the version 2 fields take their defaults.
+    A version 1 file reads as it was written; the version 2 fields take their defaults (``absent``: ``[]``, also
+    for a version 2 file written before the field).
 
     Args:
         path: the file.

@@ -46,6 +46,7 @@ from phaselabel.reason.evidence import build_evidence
 from phaselabel.reason.images import phase_time_points, phase_triptychs
 from phaselabel.reason.inventory import inventory_request, known_inventory, task_nouns
 from phaselabel.reason.prompt import build_request
+from phaselabel.reason.run import sample_requests
 from phaselabel.reason.schema import AnswerError, PhaseAnswer, parse_answer
 from phaselabel.reason.vote import vote
 from phaselabel.segment.pipeline import Segmentation, segment_episode
@@ -150,14 +151,15 @@ def _text_chars(request: PhaseRequest, schema_in_prompt: bool) -> int:
     return len(request.system) + len(request.prompt) + labels + schema
 
 
-def _cached_answers(cache: ResponseCache, request: PhaseRequest, backend: Backend, k: int) -> list[PhaseAnswer]:
-    """The valid cached answers of samples 0 … k-1 of ``request`` (a sample whose reply is missing or invalid: none)."""
+def _cached_answers(
+    cache: ResponseCache, request: PhaseRequest, backend: Backend, config: ReasonConfig
+) -> list[PhaseAnswer]:
+    """The valid cached answers of the samples of ``request`` (:func:`~phaselabel.reason.run.sample_requests`;
+    a sample whose reply is missing or invalid: none)."""
     out = []
     params = dict(backend.generation_params())
-    for sample in range(k):
-        key = (request if sample == 0 else replace(request, sample=sample)).cache_key(
-            backend.name, backend.model, params
-        )
+    for sample in sample_requests(request, config):
+        key = sample.cache_key(backend.name, backend.model, params)
         if key not in cache:
             continue
         hit = cache.get(key)
@@ -245,7 +247,7 @@ def estimate_episode(
             request = build_request(
                 episode, ev, images=[b for _, b in shots], image_times_s=[t for t, _ in shots], inventory=names
             )
-            answers = _cached_answers(cache, request, backend, k)
+            answers = _cached_answers(cache, request, backend, config)
         else:
             request = build_request(episode, ev, images=[b""] * len(times), image_times_s=times, inventory=names)
         calls = k - len(answers)

@@ -10,7 +10,9 @@
   :func:`normalise_name`, at most :attr:`~phaselabel.config.InventoryConfig.max_objects`). The call goes
   through the same backend, request limiter, retries, re-asks with the validation error and response cache
   as a phase call; its system prompt and schema are its own, so its cache key never meets a phase's, and a
-  rerun takes it from the cache.
+  rerun takes it from the cache. It is one answer whatever ``ReasonConfig.samples``: sent at the ordinary
+  ``temperature`` and seed (never the sample temperature), so its cache key does not depend on the sample
+  settings.
 * ``task-text``: the offline (non-visual) backend, an episode without a head camera, or a model call that
   still failed after its retries and re-asks: the nouns of the task text (:func:`task_nouns`).
 * ``none``: no list and no noun in the task text (or no task text).
@@ -34,11 +36,11 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator, model_validator
 
-from phaselabel.aggregate.lexicon import LEXICON
+from phaselabel.aggregate.lexicon import LEXICON, lemma
 from phaselabel.config import FramesConfig, InventoryConfig, ReasonConfig
 from phaselabel.episode import Episode
 from phaselabel.errors import VideoError
-from phaselabel.reason.backends.base import Backend, BackendError, BackendReply, PhaseRequest
+from phaselabel.reason.backends.base import INVENTORY_PHASE_INDEX, Backend, BackendError, BackendReply, PhaseRequest
 from phaselabel.reason.cache import ResponseCache
 from phaselabel.reason.evidence import PhaseEvidence
 from phaselabel.reason.images import Camera, encode_jpeg, phase_time_points, triptych
@@ -76,8 +78,6 @@ InventorySource = Literal["dataset", "model", "task-text", "none"]
 INVENTORY_SOURCES: tuple[InventorySource, ...] = ("dataset", "model", "task-text", "none")
 #: Why a model inventory fell back to the task text (the phase fallback reasons of :mod:`phaselabel.reason.run`).
 InventoryFallback = Literal["invalid_answer", "retries_exhausted", "backend_error", "images"]
-#: ``phase_index`` of the inventory request (no phase has a negative index); backends name it in their errors.
-INVENTORY_PHASE_INDEX = -1
 _HEAD: Camera = "head"
 
 
@@ -238,25 +238,15 @@ def singular(word: str) -> str:
 
 
 def _verb(word: str) -> str | None:
-    """The verb ``word`` is a form of (``picking`` → ``pick``, ``placed`` → ``place``), or None."""
+    """The verb ``word`` is a form of (``picking`` → ``pick``, ``placed`` → ``place``), or None.
+
+    The task verbs' irregular forms first, then the arm lexicon's lemmatiser
+    (:func:`phaselabel.aggregate.lexicon.lemma`) over the verbs; a lemma that is no verb is None.
+    """
     if word in _IRREGULAR_VERBS:
         return _IRREGULAR_VERBS[word]
-    if word in _VERBS:
-        return word
-    for suffix in ("ing", "ed", "es", "s"):
-        if word.endswith(suffix) and len(word) > len(suffix) + 2:
-            stem = word[: -len(suffix)]
-            candidates = [stem]
-            if suffix in ("ing", "ed"):
-                candidates.append(stem + "e")
-                if len(stem) > 2 and stem[-1] == stem[-2]:
-                    candidates.append(stem[:-1])
-            if suffix in ("ed", "es") and stem.endswith("i"):
-                candidates.append(stem[:-1] + "y")
-            for candidate in candidates:
-                if candidate in _VERBS:
-                    return candidate
-    return None
+    stem = lemma(word, _VERBS)
+    return stem if stem in _VERBS else None
 
 
 def _is_modifier(word: str) -> bool:

@@ -7,14 +7,15 @@
   asked again with its validation error, and a phase that still fails gets the kinematic answer
   (provenance ``vl_failed``) while the run goes on. Only valid answers are cached, so an interrupted
   episode resumes without repeating a paid call.
-* With ``ReasonConfig.samples`` K > 1 a visual backend is asked each phase K times (sample k: its own
-  cache entry, seed ``seed + k``, temperature ``sample_temperature``) and the valid answers are
+* With ``ReasonConfig.samples`` K > 1 a visual backend is asked each phase K times (:func:`sample_requests`;
+  sample k: its own cache entry, seed ``seed + k``, temperature ``sample_temperature``) and the valid answers are
   majority-voted per field (:func:`phaselabel.reason.vote.vote`); the next phase's prompt carries the voted
   answer, and the record keeps the samples and the per-field shares. A phase falls back only when every
   sample failed. The offline kinematic reasoner is deterministic and answers once whatever K.
 * Before the first phase the episode's object inventory is settled (:mod:`phaselabel.reason.inventory`: the
   dataset's list, one model call, or the task text's nouns); every phase request lists it and its schema
-  limits object names to it.
+  limits object names to it. The inventory call is one answer whatever K: sent at ``temperature``, with a
+  cache key that does not depend on ``samples`` or ``sample_temperature``.
 
 Whole datasets are reasoned by the batch runner's ``reason`` stage (:func:`phaselabel.run.reason_dataset`),
 which writes the files; nothing here touches the disk.
@@ -55,6 +56,7 @@ __all__ = [
     "ReasonTotals",
     "SampleRecord",
     "reason_episode",
+    "sample_requests",
 ]
 
 log = logging.getLogger(__name__)
@@ -304,7 +306,9 @@ class EpisodeReasoning:
         model: the model name.
         visual: whether any answer came from images.
         repeat: the repeat index the requests carried.
-        params: the backend's generation parameters.
+        params: the backend's generation parameters (those of a single answer: the inventory call and, with
+            one answer per phase, every phase), with ``sample_temperature`` added when a visual backend was
+            asked K > 1 samples per phase (the temperature they were sent at).
         phases: one record per phase, in order.
         inventory: the object names every phase answer could use (empty: names were free).
         inventory_source: where they came from: ``dataset``, ``model``, ``task-text`` or ``none``
@@ -379,6 +383,15 @@ def _phase_fields(evidence: PhaseEvidence) -> dict[str, Any]:
         "end_s": p.end_s,
         "label": p.label,
     }
+
+
+def sample_requests(request: PhaseRequest, config: ReasonConfig) -> tuple[PhaseRequest, ...]:
+    """The requests one phase is asked with: ``request`` itself for one answer (``config.samples`` 1); for K > 1
+    its K samples, sample k with index k and the temperature ``config.sample_temperature`` (a backend that
+    samples sends seed ``seed + k``). Each has its own cache key; sample 0's is that of the K > 1 runs before."""
+    if config.samples == 1:
+        return (request,)
+    return tuple(replace(request, sample=k, temperature=config.sample_temperature) for k in range(config.samples))
 
 
 def _offline_phase(episode: Episode, evidence: PhaseEvidence, backend: Backend, repeat: int) -> PhaseReasoning:
@@ -485,7 +498,7 @@ def _reason_phase(
     )
     # the K samples share the pictures and the prompt (it carries the previous phase's voted answer)
     ask = partial(_ask_sample, episode, backend=backend, params=params, config=config, cache=cache, limiter=limiter)
-    requests = [request if k == 0 else replace(request, sample=k) for k in range(config.samples)]
+    requests = sample_requests(request, config)
     if len(requests) == 1 or config.max_in_flight == 1:
         samples = [ask(r) for r in requests]
     else:  # the K samples are independent: asked at once, within the limiter's slots
@@ -624,6 +637,9 @@ def reason_episode(
         previous = record.answer
         if on_phase is not None:
             on_phase(record)
+    recorded = dict(params)
+    if backend.visual and config.samples > 1:  # the phases' samples went at their own temperature
+        recorded["sample_temperature"] = config.sample_temperature
     return EpisodeReasoning(
         episode_index=episode.episode_index,
         episode_id=episode.episode_id,
@@ -631,7 +647,7 @@ def reason_episode(
         model=backend.model,
         visual=any(r.visual for r in records),
         repeat=repeat,
-        params=params,
+        params=recorded,
         phases=tuple(records),
         inventory=inventory.names,
         inventory_source=inventory.source,

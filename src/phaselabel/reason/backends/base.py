@@ -10,7 +10,11 @@ from typing import Any, Protocol
 from phaselabel.errors import PhaselabelError
 from phaselabel.reason.evidence import PhaseEvidence
 
-__all__ = ["Backend", "BackendError", "BackendReply", "PhaseRequest", "Usage"]
+__all__ = ["INVENTORY_PHASE_INDEX", "Backend", "BackendError", "BackendReply", "PhaseRequest", "Usage"]
+
+#: ``phase_index`` of an episode's object-inventory request (:mod:`phaselabel.reason.inventory`); no phase has
+#: a negative index, and backends name this request as the inventory request, not as a phase, in their errors.
+INVENTORY_PHASE_INDEX = -1
 
 
 class BackendError(PhaselabelError):
@@ -34,12 +38,12 @@ class BackendError(PhaselabelError):
 
 @dataclass(frozen=True, kw_only=True)
 class PhaseRequest:
-    """One phase to describe.
+    """One phase to describe (or an episode's object-inventory request, :attr:`is_inventory`).
 
     Attributes:
         episode_id: the episode (for messages and logs).
         episode_index: its index in the dataset.
-        phase_index: the phase's index in the episode.
+        phase_index: the phase's index in the episode; :data:`INVENTORY_PHASE_INDEX` for the inventory request.
         system: the system prompt.
         prompt: the user prompt text (task, inventory, phase facts, previous answer, instructions).
         images: JPEG triptychs [left wrist | head | right wrist], one per time point.
@@ -50,6 +54,11 @@ class PhaseRequest:
         repeat: repeat index: 0 normally; stability runs ask the same request again with 1, 2, …
         sample: sample index k of ``ReasonConfig.samples`` K answers per phase (0, 1, …, K - 1); a backend
             that samples sends seed ``seed + k``, so the K answers differ.
+        temperature: the sampling temperature of one of K > 1 sampled answers (``ReasonConfig.sample_temperature``,
+            set by :func:`phaselabel.reason.run.sample_requests`); it replaces the backend's own ``temperature``
+            in what is sent and in the cache key. None: a single answer at the backend's ordinary temperature
+            (``ReasonConfig.temperature``), as for every phase of a one-answer run and for the inventory request
+            whatever K.
     """
 
     episode_id: str
@@ -64,12 +73,25 @@ class PhaseRequest:
     evidence: PhaseEvidence
     repeat: int = 0
     sample: int = 0
+    temperature: float | None = None
+
+    @property
+    def is_inventory(self) -> bool:
+        """Whether this is an episode's object-inventory request rather than a phase's."""
+        return self.phase_index == INVENTORY_PHASE_INDEX
+
+    def sent_params(self, params: dict[str, Any]) -> dict[str, Any]:
+        """The generation parameters this request is answered with: the backend's ``params``, with this request's
+        own :attr:`temperature` in place of ``temperature`` when it has one (a sampled answer)."""
+        return dict(params) if self.temperature is None else {**params, "temperature": self.temperature}
 
     def cache_key(self, backend: str, model: str, params: dict[str, Any]) -> str:
         """SHA-256 of everything that determines the answer: backend, model, prompts, images, parameters, repeat
         and sample index.
 
-        Sample 0 hashes exactly as before samples existed (the cache entries of one-answer runs stay valid);
+        ``params`` are the backend's generation parameters; they are hashed as this request is sent with them
+        (:meth:`sent_params`: a sampled answer's own temperature in place of the backend's). Sample 0 hashes
+        exactly as before samples existed (the cache entries of one-answer runs stay valid);
         sample k > 0 adds ``sample=k``, a part no repeat index can spell, so sample k of repeat r and sample
         0 of repeat k never share a key.
         """
@@ -79,7 +101,7 @@ class PhaseRequest:
             model,
             self.system,
             self.prompt,
-            json.dumps(params, sort_keys=True),
+            json.dumps(self.sent_params(params), sort_keys=True),
             json.dumps(self.schema, sort_keys=True),
             str(self.repeat),
         ]
@@ -129,7 +151,8 @@ class Backend(Protocol):
     visual: bool
 
     def generation_params(self) -> dict[str, Any]:
-        """The generation parameters that change answers (part of the cache key)."""
+        """The generation parameters that change answers (part of the cache key), those of a single answer: a
+        sampled request's own temperature takes the place of ``temperature`` (:meth:`PhaseRequest.sent_params`)."""
         ...
 
     def complete(self, request: PhaseRequest, *, feedback: str | None = None) -> BackendReply:

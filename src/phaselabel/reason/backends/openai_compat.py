@@ -194,11 +194,13 @@ class OpenAICompatBackend:
     def generation_params(self) -> dict[str, Any]:
         """Temperature, seed, max_tokens and the configured structured mode (part of the cache key).
 
-        The temperature is ``config.answer_temperature`` (``sample_temperature`` when K > 1 samples are
-        asked); the seed is the base seed (sample k sends ``seed + k``, and its cache key holds k).
+        They are those of a single answer, whatever ``config.samples``: the temperature is ``config.temperature``
+        and the seed the base seed. What a request is sent with is :meth:`PhaseRequest.sent_params` of these: one
+        of K > 1 sampled answers carries its own temperature (``sample_temperature``) and sample k sends seed
+        ``seed + k`` (its cache key holds k); the inventory request, one answer whatever K, is sent as they are.
         """
         return {
-            "temperature": self.config.answer_temperature,
+            "temperature": self.config.temperature,
             "seed": self.config.seed,
             "max_tokens": self.config.max_tokens,
             "structured": self.structured,
@@ -365,14 +367,15 @@ class OpenAICompatBackend:
         return [{"role": "system", "content": request.system}, {"role": "user", "content": content}]
 
     def _request(self, request: PhaseRequest, feedback: str | None, mode: str) -> BackendReply:
+        params = request.sent_params(self.generation_params())
         kwargs: dict[str, Any] = {
             "model": self.model,
             "messages": self._messages(request, feedback, mode),
-            "temperature": self.config.answer_temperature,
-            "max_tokens": self.config.max_tokens,
+            "temperature": params["temperature"],
+            "max_tokens": params["max_tokens"],
         }
-        if self.config.seed is not None:
-            kwargs["seed"] = self.config.seed + request.sample
+        if params["seed"] is not None:
+            kwargs["seed"] = params["seed"] + request.sample
         if mode == "json_schema":
             kwargs["response_format"] = {
                 "type": "json_schema",
@@ -412,6 +415,9 @@ class OpenAICompatBackend:
 
     @staticmethod
     def _phase(request: PhaseRequest) -> str:
+        """What the request is, for error texts: a phase of an episode, or an episode's inventory request."""
+        if request.is_inventory:
+            return f"the object-inventory request of episode {request.episode_id!r}"
         return f"episode {request.episode_id!r} phase {request.phase_index}"
 
     def _backend_error(self, exc: Exception, request: PhaseRequest | None) -> BackendError:
