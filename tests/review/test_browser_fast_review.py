@@ -10,6 +10,7 @@ from typing import Any
 import pytest
 
 from support.review_page import open_clip_at, open_page, seek_frame, wait_saved
+from support.review_study import correct
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -208,3 +209,34 @@ def test_the_next_clip_opens_without_a_request_to_the_server(serve_review, page:
     assert page.evaluate("window.review.episode.episode_index") == nxt["episode_index"]
     assert page.evaluate("window.review.answers") == {q: "cannot_judge"}
     assert page.locator(f".question[data-question={q}] .choice-cannot_judge.selected").count() == 1
+
+
+def test_a_clip_handed_over_while_the_page_is_open_comes_next(serve_review, page: Any) -> None:  # type: ignore[no-untyped-def]
+    served = serve_review(reviewers=("third", "ann", "bob"))
+    study = served.review.study
+    open_page(page, served.url, "third")
+    mine = study.assignments("third")
+    start = page.evaluate("window.review.pos")
+    # a clip well after the one on screen, with a whole inner left row, that ann and bob then label differently
+    for pos in range(start + 3, len(mine)):
+        clip = mine[pos]
+        rows = study.original(clip["episode_index"]).streams["left"]
+        inner = [
+            k for k, r in enumerate(rows[1:-1], 1) if clip["start_s"] <= r["start_s"] and r["end_s"] <= clip["end_s"]
+        ]
+        if inner:
+            break
+    else:
+        raise AssertionError("no later clip with a whole inner left row")
+    correct(study, "ann", clip["clip_id"], "left", inner[0], "set", object="mug")
+    correct(study, "bob", clip["clip_id"], "left", inner[0], "set", object="bowl")
+    assert [x["assigned_to"] for x in study.conflicts() if x["clip_id"] == clip["clip_id"]] == ["third"]
+    page.keyboard.press("Enter")  # the next clip opens, and the page learns of the handed clip
+    page.wait_for_function(
+        f"window.review.clips[window.review.pos + 1].clip_id === '{clip['clip_id']}'", timeout=10_000
+    )
+    assert "disagreed on come next" in page.locator("#toast").inner_text()
+    assert page.locator("#clip-strip .pip").count() == len(mine)
+    page.keyboard.press("Enter")
+    page.wait_for_function(f"window.review.clip.clip_id === '{clip['clip_id']}'")
+    assert "corrected Left arm differently here" in page.locator("#clip-info .disputed").inner_text()

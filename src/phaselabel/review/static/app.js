@@ -27,6 +27,7 @@
   };
   const SYNC_TOLERANCE_S = 0.2;
   const RETRY_MAX_MS = 10000;
+  const HANDED_CHECK_MS = 30000;  // how often the page asks for clips handed to this reviewer, ms
 
   const $ = (id) => document.getElementById(id);
   const el = (tag, cls, text) => {
@@ -1058,7 +1059,39 @@
     if (p) { try { return await p; } catch (_) { /* asked again below */ } }
     return api("GET", path);
   }
+  // a clip handed to this reviewer while the page is open (two others disagreed on it) comes next: the reviewer's
+  // clip list is asked again with each prefetch, and a disputed clip not answered yet that the page has elsewhere
+  // moves to right after the one on screen
+  async function takeHandedClips() {
+    const rid = state.reviewer.reviewer_id;
+    const full = await api("GET", `/api/reviewers/${encodeURIComponent(rid)}`);
+    let moved = 0;
+    for (const c of full.clips) {
+      if (!c.disputed || !c.disputed.length || c.answered) continue;
+      const at = state.clips.findIndex((x) => x.clip_id === c.clip_id);
+      if (at < 0 || at === state.pos) continue;
+      const known = state.clips[at];
+      const isNew = !known.disputed || known.disputed.join() !== c.disputed.join();
+      known.disputed = c.disputed;
+      if (!isNew || at === state.pos + 1) continue;
+      state.clips.splice(at, 1);
+      const here = state.clips.findIndex((x) => x.clip_id === state.clip.clip_id);
+      state.pos = here;
+      state.clips.splice(here + 1, 0, known);
+      moved += 1;
+    }
+    if (moved) {
+      $("clip-strip").textContent = "";  // drawn again in the new order
+      renderProgress();
+      toast(`${moved} clip(s) two reviewers disagreed on come next: your review decides`, "info");
+    }
+    return moved;
+  }
+
   function prefetch(i) {
+    if (state.reviewer && state.clip) {
+      takeHandedClips().then((moved) => { if (moved) prefetch(state.pos + 1); }).catch(() => {});
+    }
     const clip = state.clips[i];
     if (!clip || !state.reviewer) return;
     const quiet = (p) => { p.catch(() => {}); return p; };
@@ -1309,5 +1342,7 @@
     if (b && !b.closest("form")) setTimeout(() => b.blur(), 0);
   }, true);
   requestAnimationFrame(tick);
+  // and now and then while the page is open (not only when a clip opens)
+  setInterval(() => { if (state.clip && !document.hidden) takeHandedClips().catch(() => {}); }, HANDED_CHECK_MS);
   start().catch((err) => toast(`could not start: ${err.message}`, "error"));
 })();
