@@ -12,7 +12,6 @@ import itertools
 from collections.abc import Sequence
 
 import hypothesis
-import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -31,15 +30,12 @@ from phaselabel.aggregate.graph import ObjectName, PossessionGraph
 from phaselabel.aggregate.possession import HOLD_OF_NOTHING_RULE, RELEASE_OF_NOTHING_RULE
 from phaselabel.aggregate.rows import MISSED_GRASP_RULE, StreamRow
 from phaselabel.aggregate.split import SPLIT_RULE
-from phaselabel.aggregate.streams import Aggregation, aggregate, check_cover
+from phaselabel.aggregate.streams import Aggregation, check_cover
 from phaselabel.config import AggregateConfig
 from phaselabel.reason.schema import UNNAMED_OBJECT, ArmAnswer, Holding, PhaseAnswer
 from phaselabel.segment.gripper import GripperEvent
-from phaselabel.segment.pipeline import Phase
-from phaselabel.segment.possession import PossessionTrack, holds_from_events
-from support.answered import answered
+from support.aggregate_builders import FPS, aggregate_spans, track
 
-FPS = 10.0
 N = 100
 SUMMARY = "The left arm does one thing; the right arm does another."
 MERGE = "merge:compatible"
@@ -79,52 +75,14 @@ def _answer(
     )
 
 
-def _track(arm: str, events: Sequence[GripperEvent], n: int) -> PossessionTrack:
-    mine = tuple(e for e in events if e.arm == arm)
-    return PossessionTrack(
-        arm=arm,  # type: ignore[arg-type]
-        effector="gripper",
-        sources="command+state",
-        n_frames=n,
-        events=mine,
-        holds=holds_from_events(mine, np.arange(n) / FPS, FPS),
-    )
-
-
-def _phases(spans: Sequence[tuple[int, int, str]], events: Sequence[GripperEvent]) -> list[Phase]:
-    return [
-        Phase(
-            index=i,
-            start_frame=lo,
-            end_frame=hi,
-            start_s=lo / FPS,
-            end_s=hi / FPS,
-            label=state,  # type: ignore[arg-type]
-            arm_state=state,  # type: ignore[arg-type]
-            base_label="STABLE",
-            torso_label="STABLE",
-            context=(),
-            events=tuple(e for e in events if lo <= e.frame < hi),
-        )
-        for i, (lo, hi, state) in enumerate(spans)
-    ]
-
-
 def _label(
     spans: Sequence[tuple[int, int, str]],
     answers: Sequence[PhaseAnswer],
     events: Sequence[GripperEvent],
     config: AggregateConfig | None = None,
 ) -> Aggregation:
-    n = spans[-1][1]
-    return aggregate(
-        answered(_phases(spans, events), answers, [["vl"]] * len(spans)),
-        events,
-        timestamps=np.arange(n) / FPS,
-        fps=FPS,
-        config=config,
-        possession={arm: _track(arm, events, n) for arm in ("left", "right")},
-    )
+    possession = {arm: track(arm, events, spans[-1][1]) for arm in ("left", "right")}
+    return aggregate_spans(spans, answers, events, possession=possession, config=config)
 
 
 def _rows(agg: Aggregation, stream: str) -> list[Row]:
@@ -636,7 +594,7 @@ def test_composition_keeps_the_streams_whole_and_one_name_per_hold(
     canonical = {o.name for o in graph.objects}
     synonyms = {s for o in graph.objects for s in o.synonyms}
     for arm in ("left", "right"):
-        for hold in _track(arm, events, N).holds:
+        for hold in track(arm, events, N).holds:
             covering = [
                 s
                 for s in graph.spans

@@ -10,7 +10,6 @@ from __future__ import annotations
 from collections import Counter
 from collections.abc import Sequence
 
-import numpy as np
 import pytest
 
 import phaselabel
@@ -24,16 +23,13 @@ from phaselabel.aggregate.possession import (
 )
 from phaselabel.aggregate.rows import MISSED_GRASP_RULE, StreamRow
 from phaselabel.aggregate.split import SPLIT_RULE
-from phaselabel.aggregate.streams import aggregate
 from phaselabel.config import AggregateConfig
 from phaselabel.reason.schema import ArmAnswer, Holding, PhaseAnswer
 from phaselabel.segment.gripper import GripperEvent
-from phaselabel.segment.pipeline import Phase
-from phaselabel.segment.possession import PossessionTrack, holds_from_events
-from support.answered import answered
+from phaselabel.segment.possession import PossessionTrack
+from support.aggregate_builders import FPS, aggregate_spans, track
 from support.hands import hand_pick_episode
 
-FPS = 10.0
 #: Still phases left whole: the tests of a rule on one phase's row, not of the gripper-event cut.
 WHOLE_STILL = AggregateConfig(split_still_phases=False)
 Row = tuple[str, int, int, str, str | None, tuple[str, ...]]
@@ -61,19 +57,6 @@ def _answer(verb: str, event: str = "OTHERS", obj: str | None = "cup") -> PhaseA
     )
 
 
-def _track(
-    events: Sequence[GripperEvent], n: int, *, effector: str = "hand", sources: str = "command+state"
-) -> PossessionTrack:
-    return PossessionTrack(
-        arm="left",
-        effector=effector,  # type: ignore[arg-type]
-        sources=sources,  # type: ignore[arg-type]
-        n_frames=n,
-        events=tuple(events),
-        holds=holds_from_events(events, np.arange(n) / FPS, FPS),
-    )
-
-
 def _rows(
     spans: Sequence[tuple[int, int, str]],
     answers: Sequence[PhaseAnswer],
@@ -84,32 +67,8 @@ def _rows(
     config: AggregateConfig | None = None,
 ) -> tuple[list[Row], list[StreamRow], Counter[str]]:
     """The left rows as (kind, start, end, event, object, provenance without the answer's ``vl``)."""
-    phases = [
-        Phase(
-            index=i,
-            start_frame=lo,
-            end_frame=hi,
-            start_s=lo / FPS,
-            end_s=hi / FPS,
-            label=state,  # type: ignore[arg-type]
-            arm_state=state,  # type: ignore[arg-type]
-            base_label="STABLE",
-            torso_label="STABLE",
-            context=(),
-            events=tuple(e for e in events if lo <= e.frame < hi),
-        )
-        for i, (lo, hi, state) in enumerate(spans)
-    ]
-    n = spans[-1][1]
-    track = _track(events, n, effector=effector, sources=sources)
-    agg = aggregate(
-        answered(phases, answers, [["vl"]] * len(phases)),
-        events,
-        timestamps=np.arange(n) / FPS,
-        fps=FPS,
-        possession={"left": track},
-        config=config,
-    )
+    left = track("left", events, spans[-1][1], effector=effector, sources=sources)
+    agg = aggregate_spans(spans, answers, events, possession={"left": left}, config=config)
     rows = agg.streams["left"]
     summary = [(r.kind, r.start_frame, r.end_frame, r.event, r.object, r.provenance[1:]) for r in rows]
     return summary, rows, agg.report.rules
@@ -148,23 +107,7 @@ def test_a_pre_grasp_opening_the_model_calls_a_release_is_repaired_to_approach()
     assert rules[RELEASE_OF_NOTHING_RULE] == 1
     # without the track's roles the opening is a release of nothing held, as the issue reports
     legacy = [GripperEvent(arm="left", kind=e.kind, frame=e.frame, t_s=e.t_s) for e in events]
-    phases = [
-        Phase(
-            index=i,
-            start_frame=lo,
-            end_frame=hi,
-            start_s=lo / FPS,
-            end_s=hi / FPS,
-            label=state,  # type: ignore[arg-type]
-            arm_state=state,  # type: ignore[arg-type]
-            base_label="STABLE",
-            torso_label="STABLE",
-            context=(),
-            events=tuple(e for e in legacy if lo <= e.frame < hi),
-        )
-        for i, (lo, hi, state) in enumerate(spans)
-    ]
-    old = aggregate(answered(phases, answers, [["vl"]] * 4), legacy, timestamps=np.arange(100) / FPS, fps=FPS)
+    old = aggregate_spans(spans, answers, legacy)
     assert [(r.kind, r.start_frame) for r in old.streams["left"][:2]] == [("hold", 0), ("release", 10)]
 
 
