@@ -92,3 +92,31 @@ def test_a_one_armed_robot_without_a_base_says_so_in_its_descriptions() -> None:
     assert {r.description for r in labels.streams["base"]} == {"The robot has no mobile base."}
     assert [r.kind for r in labels.streams["right"]] == ["grasp", "hold", "release", "idle"]
     assert all(r.description.startswith("Right arm: ") for r in labels.streams["right"])
+
+
+def test_label_writes_the_streams_a_robot_lacks_and_draws_no_rails_for_them(tmp_path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """``label`` on the SO-101 recording: streams.json lists the missing base and left arm, and the streams
+    figure is asked to leave them out (the figure's own test pins which rails that draws)."""
+    from pathlib import Path
+
+    from phaselabel import plots
+    from phaselabel.export.streams import read_streams
+    from phaselabel.layout import STREAMS_FILE, episode_dir
+    from phaselabel.reason.backends.kinematic import KinematicBackend
+    from phaselabel.run import label_dataset
+
+    drawn: list[object] = []
+    real = plots.plot_streams
+
+    def spy(*args, **kwargs):  # type: ignore[no-untyped-def]
+        drawn.append(kwargs.get("absent"))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(plots, "plot_streams", spy)
+    fixture = Path(__file__).parent / "fixtures" / "lerobot-v3-so101-record-test"
+    source = phaselabel.open_source(str(fixture))
+    index = source.indices()[0]
+    label_dataset(source, tmp_path, indices=[index], backend=KinematicBackend(), figures=True)
+    folder = episode_dir(tmp_path, index)
+    assert read_streams(folder / STREAMS_FILE).absent == ["base", "left"]
+    assert drawn == [("base", "left")] and (folder / "streams.png").stat().st_size > 0

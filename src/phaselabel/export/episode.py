@@ -110,6 +110,7 @@ def _streams_doc(labels: Labels, aggregate_config: AggregateConfig | None) -> di
         extra=extra,
         possession=labels.segmentation.possession,
         graph=labels.graph,
+        absent=labels.absent,
     )
 
 
@@ -165,6 +166,7 @@ def write_labels(
                 reference=episode.reference,
                 title=f"Episode {episode.episode_id}: phases and label streams",
                 graph=labels.graph,
+                absent=labels.absent,
             )
         )
     written.append(atomic_write_json(folder / STREAMS_FILE, _streams_doc(labels, aggregate_config)))
