@@ -154,6 +154,12 @@ def _vector(table: pa.Table, key: str) -> NDArray[np.float64]:
     return np.asarray(column.values.to_numpy(), dtype=np.float64).reshape(-1, width)
 
 
+def _state_action(root: Path, episode: int = 0) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """One episode's ``observation.state`` and ``action`` rows."""
+    table = _table(root, episode)
+    return _vector(table, "observation.state"), _vector(table, "action")
+
+
 # ---------------------------------------------------------------- info.json and parquet schema
 @pytest.mark.parametrize(
     ("name", "names", "style", "robot_type", "fps", "cameras"),
@@ -163,17 +169,7 @@ def _vector(table: pa.Table, key: str) -> NDArray[np.float64]:
         ("arm7_hand10", ARM7_HAND10_NAMES, "flat", "arm7_dexhand10", 30, ["head", "left_wrist", "right_wrist"]),
         ("aloha-v2.1", ALOHA_NAMES, "motors", "aloha", 50, ["cam_high", "cam_left_wrist", "cam_right_wrist"]),
         ("aloha-v3.0", ALOHA_NAMES, "motors", "aloha", 50, ["cam_high", "cam_left_wrist", "cam_right_wrist"]),
-        (
-            "so101",
-            [
-                f"{j}.pos"
-                for j in ("shoulder_pan", "shoulder_lift", "elbow_flex", "wrist_flex", "wrist_roll", "gripper")
-            ],
-            "flat",
-            "so101_follower",
-            30,
-            ["front", "top"],
-        ),
+        ("so101", SO101_NAMES, "flat", "so101_follower", 30, ["front", "top"]),
     ],
 )
 def test_info_names_shapes_dtypes(
@@ -231,8 +227,7 @@ def test_so101_follows_the_real_recording(written: dict[str, Path]) -> None:
 
 # ---------------------------------------------------------------- units and ranges
 def test_g1_units_and_ranges(written: dict[str, Path], items: dict[str, list[SyntheticEpisode]]) -> None:
-    state = _vector(_table(written["g1_inspire"]), "observation.state")
-    action = _vector(_table(written["g1_inspire"]), "action")
+    state, action = _state_action(written["g1_inspire"])
     arms = state[:, :14]
     assert np.abs(arms).max() < math.pi and np.ptp(arms, axis=0).max() > 0.3  # rad, moving
     for values in (state[:, 14:], action[:, 14:]):
@@ -249,7 +244,7 @@ def test_g1_units_and_ranges(written: dict[str, Path], items: dict[str, list[Syn
 
 
 def test_dex3_units_and_directions(written: dict[str, Path]) -> None:
-    action = _vector(_table(written["g1_dex3"]), "action")
+    _, action = _state_action(written["g1_dex3"])
     left, right = action[:, 14:21], action[:, 21:28]
     for hand, values in ((DEX3_LEFT_HAND, left), (DEX3_RIGHT_HAND, right)):
         for j, finger in enumerate(hand.fingers):
@@ -261,8 +256,7 @@ def test_dex3_units_and_directions(written: dict[str, Path]) -> None:
 
 
 def test_arm7_hand10_degrees_and_device_units(written: dict[str, Path]) -> None:
-    state = _vector(_table(written["arm7_hand10"]), "observation.state")
-    action = _vector(_table(written["arm7_hand10"]), "action")
+    state, action = _state_action(written["arm7_hand10"])
     arms = state[:, :14]
     assert np.abs(arms).max() < 180.0 and np.ptp(arms, axis=0).max() > 20.0  # degrees
     hands = np.concatenate([state[:, 14:], action[:, 14:]])
@@ -279,15 +273,13 @@ def test_arm7_hand10_degrees_and_device_units(written: dict[str, Path]) -> None:
 
 def test_aloha_and_so101_units(written: dict[str, Path]) -> None:
     for name in ("aloha-v2.1", "aloha-v3.0"):
-        state = _vector(_table(written[name]), "observation.state")
-        action = _vector(_table(written[name]), "action")
+        state, action = _state_action(written[name])
         grippers = [6, 13]
         assert 0.0 <= action[:, grippers].min() and action[:, grippers].max() == 1.0
         assert 0.0 <= state[:, grippers].min() and state[:, grippers].max() <= 1.0
         joints = np.delete(state, grippers, axis=1)
         assert np.abs(joints).max() < math.pi  # rad
-    state = _vector(_table(written["so101"]), "observation.state")
-    action = _vector(_table(written["so101"]), "action")
+    state, action = _state_action(written["so101"])
     assert action[:, 5].max() == pytest.approx(100.0) and action[:, 5].min() >= 0.0  # 0 closed ... 100 open
     assert 0.0 <= state[:, 5].min() and state[:, 5].max() <= 100.0
     assert np.abs(state[:, :5]).max() < 180.0 and np.ptp(state[:, :5], axis=0).max() > 20.0  # degrees
@@ -298,8 +290,7 @@ def test_inspire_hand_pre_shapes_stops_short_and_relaxes(
     written: dict[str, Path], items: dict[str, list[SyntheticEpisode]]
 ) -> None:
     """missed_grasp seed 2: the left hand pre-shapes, misses, reopens, grasps, releases; both relax."""
-    table = _table(written["g1_inspire"], 0)
-    state, action = _vector(table, "observation.state"), _vector(table, "action")
+    state, action = _state_action(written["g1_inspire"], 0)
     truth = items["g1_inspire"][0].truth
     left_cmd, left_meas = action[:, 14:19], state[:, 14:19]
     rotation_cmd = action[:, 19]
@@ -332,8 +323,7 @@ def test_regrasp_is_visible_while_the_hold_goes_on(
     written: dict[str, Path], items: dict[str, list[SyntheticEpisode]]
 ) -> None:
     """regrasp seed 10: the right hand loosens on the bottle and closes on it again; the hold goes on."""
-    table = _table(written["g1_inspire"], 1)
-    state, action = _vector(table, "observation.state"), _vector(table, "action")
+    state, action = _state_action(written["g1_inspire"], 1)
     truth = items["g1_inspire"][1].truth
     (held,) = truth.possession["right"]
     opening, closing = (e for e in truth.events if e.role == "regrasp")
@@ -516,109 +506,77 @@ def test_v30_missing_videos_must_cover_whole_files(tmp_path: Path, items: dict[s
 
 
 # ---------------------------------------------------------------- read back with an explicit mapping
+STATE, ACTION = "observation.state", "action"
+
+
+def _joints(column: str, lo: int, hi: int, **fields: object) -> dict[str, object]:
+    """A mapping table reading ``column[lo:hi]``, with the table's other fields."""
+    return {"column": column, "slice": [lo, hi], **fields}
+
+
+def _cameras(**features: str) -> dict[str, object]:
+    """The ``[cameras]`` table: each role read from its ``observation.images.*`` feature."""
+    return {role: f"observation.images.{feature}" for role, feature in features.items()}
+
+
+def _toml_value(value: object) -> str:
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    return json.dumps(value)  # strings, ints and floats read the same in TOML
+
+
+def _mapping_toml(name: str, tables: dict[str, dict[str, object]]) -> str:
+    """A mapping file: its ``name``, then one TOML table per entry."""
+    lines = [f"name = {_toml_value(name)}"]
+    for table, fields in tables.items():
+        lines += [f"[{table}]", *(f"{key} = {_toml_value(value)}" for key, value in fields.items())]
+    return "\n".join(lines) + "\n"
+
+
 MAPPINGS = {
-    "g1_inspire": """
-name = "g1-inspire-test"
-[left_arm_q]
-column = "observation.state"
-slice = [0, 7]
-unit = "rad"
-[right_arm_q]
-column = "observation.state"
-slice = [7, 14]
-unit = "rad"
-[left_gripper]          # the five flexing joints; the thumb rotation (19) left out
-column = "action"
-slice = [14, 19]
-reduce = "mean"
-closed = 0.0
-open = 1.0
-[right_gripper]
-column = "action"
-slice = [20, 25]
-reduce = "mean"
-closed = 0.0
-open = 1.0
-[left_gripper_state]
-column = "observation.state"
-slice = [14, 19]
-reduce = "mean"
-[right_gripper_state]
-column = "observation.state"
-slice = [20, 25]
-reduce = "mean"
-[cameras]
-head = "observation.images.cam_high"
-""",
-    "arm7_hand10": """
-name = "arm7-hand10-test"
-[left_arm_q]
-column = "observation.state"
-slice = [0, 7]
-unit = "deg"
-[right_arm_q]
-column = "observation.state"
-slice = [7, 14]
-unit = "deg"
-[left_gripper]          # joints 4-8 flex the same way (0 open ... 250 closed)
-column = "action"
-slice = [17, 22]
-reduce = "mean"
-closed = 250.0
-open = 0.0
-[right_gripper]
-column = "action"
-slice = [27, 32]
-reduce = "mean"
-closed = 250.0
-open = 0.0
-[cameras]
-head = "observation.images.head"
-left_wrist = "observation.images.left_wrist"
-right_wrist = "observation.images.right_wrist"
-""",
-    "aloha": """
-name = "aloha-test"
-[left_arm_q]
-column = "observation.state"
-slice = [0, 6]
-unit = "rad"
-[left_gripper]
-column = "action"
-slice = [6, 7]
-closed = 0.0
-open = 1.0
-[left_gripper_state]
-column = "observation.state"
-slice = [6, 7]
-[right_arm_q]
-column = "observation.state"
-slice = [7, 13]
-unit = "rad"
-[right_gripper]
-column = "action"
-slice = [13, 14]
-closed = 0.0
-open = 1.0
-[cameras]
-head = "observation.images.cam_high"
-left_wrist = "observation.images.cam_left_wrist"
-right_wrist = "observation.images.cam_right_wrist"
-""",
-    "so101": """
-name = "so101-test"
-[right_arm_q]
-column = "observation.state"
-slice = [0, 5]
-unit = "deg"
-[right_gripper]
-column = "action"
-slice = [5, 6]
-closed = 0.0
-open = 100.0
-[cameras]
-head = "observation.images.front"
-""",
+    "g1_inspire": _mapping_toml(
+        "g1-inspire-test",
+        {
+            "left_arm_q": _joints(STATE, 0, 7, unit="rad"),
+            "right_arm_q": _joints(STATE, 7, 14, unit="rad"),
+            # the five flexing joints; the thumb rotation (19) left out
+            "left_gripper": _joints(ACTION, 14, 19, reduce="mean", closed=0.0, open=1.0),
+            "right_gripper": _joints(ACTION, 20, 25, reduce="mean", closed=0.0, open=1.0),
+            "left_gripper_state": _joints(STATE, 14, 19, reduce="mean"),
+            "right_gripper_state": _joints(STATE, 20, 25, reduce="mean"),
+            "cameras": _cameras(head="cam_high"),
+        },
+    ),
+    "arm7_hand10": _mapping_toml(
+        "arm7-hand10-test",
+        {
+            "left_arm_q": _joints(STATE, 0, 7, unit="deg"),
+            "right_arm_q": _joints(STATE, 7, 14, unit="deg"),
+            # joints 4-8 flex the same way (0 open ... 250 closed)
+            "left_gripper": _joints(ACTION, 17, 22, reduce="mean", closed=250.0, open=0.0),
+            "right_gripper": _joints(ACTION, 27, 32, reduce="mean", closed=250.0, open=0.0),
+            "cameras": _cameras(head="head", left_wrist="left_wrist", right_wrist="right_wrist"),
+        },
+    ),
+    "aloha": _mapping_toml(
+        "aloha-test",
+        {
+            "left_arm_q": _joints(STATE, 0, 6, unit="rad"),
+            "left_gripper": _joints(ACTION, 6, 7, closed=0.0, open=1.0),
+            "left_gripper_state": _joints(STATE, 6, 7),
+            "right_arm_q": _joints(STATE, 7, 13, unit="rad"),
+            "right_gripper": _joints(ACTION, 13, 14, closed=0.0, open=1.0),
+            "cameras": _cameras(head="cam_high", left_wrist="cam_left_wrist", right_wrist="cam_right_wrist"),
+        },
+    ),
+    "so101": _mapping_toml(
+        "so101-test",
+        {
+            "right_arm_q": _joints(STATE, 0, 5, unit="deg"),
+            "right_gripper": _joints(ACTION, 5, 6, closed=0.0, open=100.0),
+            "cameras": _cameras(head="front"),
+        },
+    ),
 }
 
 
