@@ -73,18 +73,8 @@ from phaselabel.datasets.synthetic import (
 )
 from phaselabel.episode import ARMS, Arm
 from phaselabel.errors import ConfigError, DatasetError
-from phaselabel.testing.lerobot_files import (
-    Camera,
-    EpisodeData,
-    Feature,
-    Plan,
-    Version,
-    VideoOptions,
-    check_write_options,
-    common_fps,
-    new_dataset_root,
-    write_plan,
-)
+from phaselabel.testing.lerobot_files import Camera, EpisodeData, Feature, Plan, Version
+from phaselabel.testing.lerobot_writer import write_layout
 
 __all__ = [
     "JOINT_LAYOUTS",
@@ -184,33 +174,28 @@ def _k(arm: Arm) -> str:
 
 _HEAD, _WRIST = (160, 120), (96, 96)
 _G1_BLOCKS: tuple[Block, ...] = (("arm", "left"), ("arm", "right"), ("hand", "left"), ("hand", "right"))
+
+
+def _g1_spec(robot_type: str, hands: Mapping[Arm, HandModel]) -> _Spec:
+    """A Unitree G1 layout: both 7-joint arms (rad), then ``hands``; camera ``cam_high``."""
+    return _Spec(
+        robot_type=robot_type,
+        versions=("v2.1", "v3.0"),
+        fps=30.0,
+        blocks=_G1_BLOCKS,
+        arm_names=lambda arm: [_k(arm) + j for j in _UNITREE_ARM],
+        q0_rad=(0.25, 0.2, 0.0, 0.9, 0.0, 0.0, 0.0),
+        degrees=False,
+        names_style="list_of_lists",
+        cameras=(("observation.images.cam_high", "head", _HEAD),),
+        hands=hands,
+        hand_name=lambda arm, finger: f"{_k(arm)}Hand{_camel(finger)}",
+    )
+
+
 _SPECS: dict[str, _Spec] = {
-    "g1_inspire": _Spec(
-        robot_type="Unitree_G1_Inspire",
-        versions=("v2.1", "v3.0"),
-        fps=30.0,
-        blocks=_G1_BLOCKS,
-        arm_names=lambda arm: [_k(arm) + j for j in _UNITREE_ARM],
-        q0_rad=(0.25, 0.2, 0.0, 0.9, 0.0, 0.0, 0.0),
-        degrees=False,
-        names_style="list_of_lists",
-        cameras=(("observation.images.cam_high", "head", _HEAD),),
-        hands={"left": INSPIRE_HAND, "right": INSPIRE_HAND},
-        hand_name=lambda arm, finger: f"{_k(arm)}Hand{_camel(finger)}",
-    ),
-    "g1_dex3": _Spec(
-        robot_type="Unitree_G1_Dex3",
-        versions=("v2.1", "v3.0"),
-        fps=30.0,
-        blocks=_G1_BLOCKS,
-        arm_names=lambda arm: [_k(arm) + j for j in _UNITREE_ARM],
-        q0_rad=(0.25, 0.2, 0.0, 0.9, 0.0, 0.0, 0.0),
-        degrees=False,
-        names_style="list_of_lists",
-        cameras=(("observation.images.cam_high", "head", _HEAD),),
-        hands={"left": DEX3_LEFT_HAND, "right": DEX3_RIGHT_HAND},
-        hand_name=lambda arm, finger: f"{_k(arm)}Hand{_camel(finger)}",
-    ),
+    "g1_inspire": _g1_spec("Unitree_G1_Inspire", {"left": INSPIRE_HAND, "right": INSPIRE_HAND}),
+    "g1_dex3": _g1_spec("Unitree_G1_Dex3", {"left": DEX3_LEFT_HAND, "right": DEX3_RIGHT_HAND}),
     "arm7_hand10": _Spec(
         robot_type="arm7_dexhand10",
         versions=("v3.0", "v2.1"),
@@ -400,46 +385,45 @@ def write_joint_dataset(
         VideoError: the encoder failed or is missing.
     """
     spec = _spec(layout)
-    version = spec.versions[0] if version is None else version
-    check_write_options(
-        "write_joint_dataset",
-        version=version,
+    single = len(spec.arms) == 1
+    source_arm: Arm = arm or "right"
+
+    def check_arm() -> None:
+        if arm is not None and (not single or arm not in ARMS):
+            raise ConfigError(
+                f"write_joint_dataset arm must be None for the two-arm layout {layout!r}, got {arm!r}"
+                if not single
+                else f"write_joint_dataset arm must be 'left' or 'right', got {arm!r}"
+            )
+
+    def check_effectors() -> None:
+        for i, item in enumerate(items):
+            _check_effectors(spec, layout, item, i, source_arm if single else None)
+
+    def plan(fps: float) -> Plan:
+        return _plan(spec, layout, items, fps, video_size, chunks_size or DEFAULT_CHUNKS_SIZE, joint_map, source_arm)
+
+    return write_layout(
+        items,
+        root,
+        plan,
+        who="write_joint_dataset",
+        layout=layout,
+        version=spec.versions[0] if version is None else version,
         codec=codec,
         video_size=video_size,
+        videos=videos,
+        crf=crf,
         gop_s=gop_s,
         chunks_size=chunks_size,
         episodes_per_file=episodes_per_file,
         episodes_per_video_file=episodes_per_video_file,
         data_files_size_in_mb=data_files_size_in_mb,
-    )
-    single = len(spec.arms) == 1
-    if arm is not None and (not single or arm not in ARMS):
-        raise ConfigError(
-            f"write_joint_dataset arm must be None for the two-arm layout {layout!r}, got {arm!r}"
-            if not single
-            else f"write_joint_dataset arm must be 'left' or 'right', got {arm!r}"
-        )
-    source_arm: Arm = arm or "right"
-    fps = common_fps(items, who="write_joint_dataset")
-    for i, item in enumerate(items):
-        _check_effectors(spec, layout, item, i, source_arm if single else None)
-    target = new_dataset_root(root)
-    plan = _plan(spec, layout, items, fps, video_size, chunks_size or DEFAULT_CHUNKS_SIZE, joint_map, source_arm)
-    if not videos:
-        plan.cameras = []
-    write_plan(
-        plan,
-        target,
-        version=version,
-        options=VideoOptions(codec=codec, crf=crf, gop_s=gop_s),
-        chunks_size=chunks_size or DEFAULT_CHUNKS_SIZE,
-        episodes_per_file=episodes_per_file,
-        episodes_per_video_file=episodes_per_video_file,
-        data_files_size_in_mb=data_files_size_in_mb,
         missing_videos=missing_videos,
+        check_arguments=check_arm,
+        check_items=check_effectors,
+        logger=log,
     )
-    log.info("wrote %s %s dataset with %d episode(s) to %s", layout, version, len(plan.episodes), target)
-    return target
 
 
 # ---------------------------------------------------------------- plan

@@ -198,44 +198,38 @@ def write_lerobot(
         raise ConfigError(f"write_lerobot robot must be 'r1lite', 'r1pro' or None, got {robot!r}")
     if layout == "behavior1k" and robot == "r1lite":
         raise ConfigError("write_lerobot: the behavior1k layout only has the R1 Pro robot; use robot='r1pro' or None")
-    codec = codec if codec is not None else ("av1" if layout == "galaxea" else "hevc")
-    check_write_options(
-        "write_lerobot",
+
+    def check_chunks() -> None:
+        task_chunks = _behavior_chunks_size()
+        if layout == "behavior1k" and version == "v2.1" and chunks_size not in (None, task_chunks):
+            raise ConfigError(
+                f"write_lerobot: behavior1k v2.1 chunks are tasks (chunks_size {task_chunks}), got {chunks_size}"
+            )
+
+    def plan(fps: float) -> Plan:
+        if layout == "galaxea":
+            return _galaxea_plan(items, fps, robot or "r1lite", video_size, chunks_size or DEFAULT_CHUNKS_SIZE)
+        return _behavior_plan(items, fps, video_size, version, chunks_size)
+
+    return write_layout(
+        items,
+        root,
+        plan,
+        who="write_lerobot",
+        layout=layout,
         version=version,
-        codec=codec,
+        codec=codec if codec is not None else ("av1" if layout == "galaxea" else "hevc"),
         video_size=video_size,
+        videos=videos,
+        crf=crf,
         gop_s=gop_s,
         chunks_size=chunks_size,
         episodes_per_file=episodes_per_file,
         episodes_per_video_file=episodes_per_video_file,
         data_files_size_in_mb=data_files_size_in_mb,
-    )
-    task_chunks = _behavior_chunks_size()
-    if layout == "behavior1k" and version == "v2.1" and chunks_size not in (None, task_chunks):
-        raise ConfigError(
-            f"write_lerobot: behavior1k v2.1 chunks are tasks (chunks_size {task_chunks}), got {chunks_size}"
-        )
-    fps = common_fps(items, who="write_lerobot")
-    target = new_dataset_root(root)
-    if layout == "galaxea":
-        plan = _galaxea_plan(items, fps, robot or "r1lite", video_size, chunks_size or DEFAULT_CHUNKS_SIZE)
-    else:
-        plan = _behavior_plan(items, fps, video_size, version, chunks_size)
-    if not videos:
-        plan.cameras = []
-    write_plan(
-        plan,
-        target,
-        version=version,
-        options=VideoOptions(codec=codec, crf=crf, gop_s=gop_s),
-        chunks_size=chunks_size or DEFAULT_CHUNKS_SIZE,
-        episodes_per_file=episodes_per_file,
-        episodes_per_video_file=episodes_per_video_file,
-        data_files_size_in_mb=data_files_size_in_mb,
         missing_videos=missing_videos,
+        check_arguments=check_chunks,
     )
-    log.info("wrote %s %s dataset with %d episode(s) to %s", layout, version, len(plan.episodes), target)
-    return target
 
 
 def write_sample(root: str | Path) -> Path:
@@ -251,6 +245,81 @@ def write_sample(root: str | Path) -> Path:
         The dataset root.
     """
     return write_lerobot([generate("kitchen", seed=0, fps=15.0)], root, version="v2.1", layout="galaxea")
+
+
+def _no_check() -> None:
+    """A check that passes."""
+
+
+def write_layout(
+    items: Sequence[SyntheticEpisode],
+    root: str | Path,
+    make_plan: Callable[[float], Plan],
+    *,
+    who: str,
+    layout: str,
+    version: Version,
+    codec: str,
+    video_size: tuple[int, int] | None,
+    videos: bool,
+    crf: int | None,
+    gop_s: float | None,
+    chunks_size: int | None,
+    episodes_per_file: int | None,
+    episodes_per_video_file: int | None,
+    data_files_size_in_mb: float,
+    missing_videos: Collection[int],
+    check_arguments: Callable[[], None] = _no_check,
+    check_items: Callable[[], None] = _no_check,
+    logger: logging.Logger = log,
+) -> Path:
+    """Write a dataset as every layout writer does (:func:`write_lerobot`, ``joint_layouts.write_joint_dataset``).
+
+    In this order: check the write options every layout shares (naming the writer ``who``), run the
+    layout's ``check_arguments``, find the episodes' common frame rate, run ``check_items``, check that
+    ``root`` is new or empty, plan the dataset with ``make_plan(fps)``, drop its cameras when not
+    ``videos``, write it (:func:`~phaselabel.testing.lerobot_files.write_plan`) and log that to ``logger``.
+    The options are the writers' own (see :func:`write_lerobot`); ``chunks_size`` ``None`` = 1000.
+
+    Returns:
+        The dataset root.
+
+    Raises:
+        ConfigError: an invalid option, or what the checks raise.
+        DatasetError: ``root`` exists and is not empty, or what the checks or the plan raise.
+        VideoError: the encoder failed or is missing.
+    """
+    check_write_options(
+        who,
+        version=version,
+        codec=codec,
+        video_size=video_size,
+        gop_s=gop_s,
+        chunks_size=chunks_size,
+        episodes_per_file=episodes_per_file,
+        episodes_per_video_file=episodes_per_video_file,
+        data_files_size_in_mb=data_files_size_in_mb,
+    )
+    check_arguments()
+    fps = common_fps(items, who=who)
+    check_items()
+    target = new_dataset_root(root)
+    plan = make_plan(fps)
+    if not videos:
+        plan.cameras = []
+    write_plan(
+        plan,
+        target,
+        version=version,
+        options=VideoOptions(codec=codec, crf=crf, gop_s=gop_s),
+        chunks_size=chunks_size or DEFAULT_CHUNKS_SIZE,
+        episodes_per_file=episodes_per_file,
+        episodes_per_video_file=episodes_per_video_file,
+        data_files_size_in_mb=data_files_size_in_mb,
+        missing_videos=missing_videos,
+    )
+    logger.info("wrote %s %s dataset with %d episode(s) to %s", layout, version, len(plan.episodes), target)
+    return target
 
 
 # ---------------------------------------------------------------- validation helpers
