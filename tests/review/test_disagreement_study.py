@@ -25,6 +25,13 @@ def test_disagreement_another_verb_goes_to_the_third_reviewer_one_in_form_only_d
     out = correct(study, "bob", clip, "left", k, "set", verb="stir")
     assert _conflicts(out) == [(clip, "left", ["ann", "bob"], "cat", f"{what}: verb 'stir' against 'pushes'")]
     assert [(c["clip_id"], c["stream"], c["assigned_to"]) for c in study.conflicts()] == [(clip, "left", "cat")]
+    # what cat's open page polls for: the clip, first in cat's queue, not answered yet; nothing for the others
+    first = study.assignments("cat")[0]
+    assert first["clip_id"] == clip
+    assert study.handed("cat") == [
+        {"clip_id": clip, "position": first["position"], "disputed": ["left"], "answered": 0}
+    ]
+    assert study.handed("ann") == study.handed("bob") == []
     # cat opens the clip: cat's rows of that stream win the export
     study.save_answers("cat", clip, {}, client_id="seen")
     winners = stream_winners(study, 0)

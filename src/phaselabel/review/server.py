@@ -415,6 +415,10 @@ def create_app(
         record["clips"] = await run_in_threadpool(study.assignments, rid)
         return JSONResponse(record)
 
+    async def handed(request: Request) -> Response:
+        rid = request.path_params["reviewer_id"]
+        return JSONResponse({"clips": await run_in_threadpool(study.handed, rid)})
+
     async def profile(request: Request) -> Response:
         body = await _json_body(request, ProfileIn, max_body_bytes)
         rid = request.path_params["reviewer_id"]
@@ -514,6 +518,7 @@ def create_app(
         Route("/api/reviewers", register, methods=["POST"]),
         Route("/api/reviewers/{reviewer_id}", reviewer, methods=["GET"]),
         Route("/api/reviewers/{reviewer_id}/profile", profile, methods=["PUT"]),
+        Route("/api/reviewers/{reviewer_id}/handed", handed, methods=["GET"]),
         Route("/api/reviewers/{reviewer_id}/answers/{clip_id}", clip_answers, methods=["GET"]),
         Route("/api/answers", post_answers, methods=["POST"]),
         Route("/api/corrections/{reviewer_id}/{index:int}", corrections, methods=["GET"]),

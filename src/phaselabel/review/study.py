@@ -771,6 +771,33 @@ class Study:
             )
         return out
 
+    def handed(self, reviewer_id: str) -> list[dict[str, Any]]:
+        """The disputed clips handed to the reviewer, in their order: ``clip_id``, ``position``, ``disputed``
+        (the streams, in stream order) and ``answered`` (asked questions answered); what an open page polls
+        for, small whatever the study's size.
+
+        Raises:
+            ReviewError: 404, unknown reviewer.
+        """
+        self.reviewer(reviewer_id)
+        rows = self._read(
+            "SELECT c.clip_id, c.stream, a.position, (SELECT count(*) FROM answers ans WHERE ans.reviewer_id = "
+            "c.assigned_to AND ans.clip_id = c.clip_id AND ans.answer != 'not_applicable') AS answered "
+            "FROM conflicts c JOIN assignments a ON a.reviewer_id = c.assigned_to AND a.clip_id = c.clip_id "
+            "WHERE c.assigned_to = ? ORDER BY a.position",
+            (reviewer_id,),
+        )
+        out: dict[str, dict[str, Any]] = {}
+        for r in rows:
+            item = out.setdefault(
+                str(r["clip_id"]),
+                {"clip_id": str(r["clip_id"]), "position": r["position"], "disputed": [], "answered": r["answered"]},
+            )
+            item["disputed"].append(str(r["stream"]))
+        for item in out.values():
+            item["disputed"] = sorted(set(item["disputed"]), key=_STREAMS.index)
+        return list(out.values())
+
     # ------------------------------------------------------------------ answers
     def _assigned(self, con: sqlite3.Connection, reviewer_id: str, clip_id: str) -> None:
         if con.execute("SELECT 1 FROM reviewers WHERE reviewer_id = ?", (reviewer_id,)).fetchone() is None:

@@ -1064,9 +1064,9 @@
   // moves to right after the one on screen
   async function takeHandedClips() {
     const rid = state.reviewer.reviewer_id;
-    const full = await api("GET", `/api/reviewers/${encodeURIComponent(rid)}`);
+    const handed = await api("GET", `/api/reviewers/${encodeURIComponent(rid)}/handed`);
     let moved = 0;
-    for (const c of full.clips) {
+    for (const c of handed.clips) {
       if (!c.disputed || !c.disputed.length || c.answered) continue;
       const at = state.clips.findIndex((x) => x.clip_id === c.clip_id);
       if (at < 0 || at === state.pos) continue;
