@@ -56,6 +56,38 @@ def test_a_killed_worker_is_retried_on_a_fresh_pool(tmp_path: Path, reference_tr
     assert read_tree(out) == reference_tree
 
 
+def test_a_task_a_broken_pool_refuses_is_sent_again_without_spending_an_attempt(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # a worker that just died breaks the pool before any future says so: submit itself raises (the race CI met)
+    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures.process import BrokenProcessPool
+
+    from phaselabel.batch import executors
+
+    submitted: list[int] = []
+
+    class RefusingOnce(ProcessPoolExecutor):
+        def submit(self, fn, /, *args, **kwargs):  # type: ignore[no-untyped-def]
+            submitted.append(args[0].index)
+            if len(submitted) == 5:
+                raise BrokenProcessPool("A child process terminated abruptly")
+            return super().submit(fn, *args, **kwargs)
+
+    monkeypatch.setattr(executors, "ProcessPoolExecutor", RefusingOnce)
+    batch = run_batch(
+        [suite_job(tmp_path)], config=BatchTaskConfig(figures=False), executor=LocalExecutor(workers=2, max_attempts=1)
+    )
+    refused = submitted[4]
+    assert submitted.count(refused) == 2  # refused once, then taken by the new pool
+    done, failed = batch.datasets[0].done, sorted(i for _, i, _ in batch.failed)
+    # with one attempt each, the episodes in flight on the replaced pool are lost; the refused one never ran, so
+    # it keeps its attempt and is done
+    assert refused in done and refused not in failed and 1 <= len(failed) <= 4
+    assert sorted([*done, *failed]) == list(INDICES)
+    assert all("worker process died" in e for _, _, e in batch.failed)
+
+
 def test_a_killed_run_resumes_and_finishes_every_episode_exactly_once(
     tmp_path: Path, reference_tree: dict[str, bytes]
 ) -> None:

@@ -50,6 +50,51 @@ def test_a_foreign_database_is_refused(tmp_path: Path) -> None:
         ResponseCache(tmp_path / "junk.sqlite")
 
 
+def test_a_busy_journal_switch_is_tried_again_and_a_real_error_is_not(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # processes opening a new cache together can get SQLITE_BUSY from the WAL switch with no busy wait (CI met it)
+    real = ResponseCache._setup_once
+    calls: list[int] = []
+
+    def busy_twice(self: ResponseCache) -> None:
+        calls.append(1)
+        if len(calls) <= 2:
+            try:
+                raise sqlite3.OperationalError("database is locked")
+            except sqlite3.OperationalError as exc:
+                raise CacheError(f"cannot open the response cache {self.path}: {exc}") from exc
+        real(self)
+
+    monkeypatch.setattr(ResponseCache, "_setup_once", busy_twice)
+    with ResponseCache(tmp_path / "c.sqlite", busy_timeout_s=5) as cache:
+        cache.put("k", _reply(0))
+        assert cache.get("k") == _reply(0)
+    assert len(calls) == 3
+
+    def failing(message: str):  # type: ignore[no-untyped-def]
+        def setup(self: ResponseCache) -> None:
+            calls.append(1)
+            try:
+                raise sqlite3.OperationalError(message)
+            except sqlite3.OperationalError as exc:
+                raise CacheError(f"cannot open the response cache {self.path}: {exc}") from exc
+
+        return setup
+
+    calls.clear()
+    monkeypatch.setattr(ResponseCache, "_setup_once", failing("database is locked"))
+    with pytest.raises(CacheError, match="database is locked"):  # still busy when busy_timeout_s has passed
+        ResponseCache(tmp_path / "d.sqlite", busy_timeout_s=0.1)
+    assert 2 <= len(calls) <= 6  # pauses of 10, 20, 40 ms ... within the 0.1 s
+
+    calls.clear()
+    monkeypatch.setattr(ResponseCache, "_setup_once", failing("disk I/O error"))
+    with pytest.raises(CacheError, match="disk I/O error"):
+        ResponseCache(tmp_path / "e.sqlite", busy_timeout_s=5)
+    assert len(calls) == 1  # not a lock: no second try
+
+
 def test_concurrent_thread_writers_lose_nothing(tmp_path: Path) -> None:
     cache = ResponseCache(tmp_path / "c.sqlite")
     barrier = threading.Barrier(8)

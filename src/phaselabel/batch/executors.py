@@ -475,7 +475,14 @@ class LocalExecutor:
         pool = new_pool()
 
         def submit(task: EpisodeTask) -> Future[EpisodeResult]:
-            return pool.submit(_pool_task, task)  # the current pool: a broken one is replaced below
+            # the current pool; a pool a worker just died in may refuse the task before a future says so: the
+            # task then fails as not taken, and the pool is replaced below
+            try:
+                return pool.submit(_pool_task, task)
+            except BrokenProcessPool as exc:
+                refused: Future[EpisodeResult] = Future()
+                refused.set_exception(_NotTaken(str(exc) or type(exc).__name__))
+                return refused
 
         try:
             while True:
@@ -484,31 +491,38 @@ class LocalExecutor:
                     return
                 finished, _ = wait(pending, return_when=FIRST_COMPLETED)
                 broken: str | None = None
+                lost: deque[tuple[EpisodeTask, int]] = deque()  # in flight when the pool broke
+                not_taken: deque[tuple[EpisodeTask, int]] = deque()  # refused by the broken pool: never ran
                 for fut in finished:
                     task, attempt = pending.pop(fut)
                     try:
                         result = fut.result()
+                    except _NotTaken as exc:
+                        broken = str(exc)
+                        not_taken.append((task, attempt))
+                        continue
                     except BrokenProcessPool as exc:
                         broken = str(exc) or type(exc).__name__
-                        retry.append((task, attempt))
+                        lost.append((task, attempt))
                         continue
                     except Exception as exc:  # the task could not be sent or its result not returned
                         result = EpisodeResult.failure(task, f"{type(exc).__name__}: {exc}")
                     yield result if attempt == 1 else replace(result, attempts=attempt)
                 if broken is None:
                     continue
-                # every future of a broken pool fails: the episodes in flight each count one attempt
-                retry.extend(pending.values())
+                # every future of a broken pool fails: the episodes in flight each count one attempt; the ones it
+                # refused and the retries still queued are sent again as they are
+                lost.extend(pending.values())
                 pending.clear()
                 pool.shutdown(wait=True, cancel_futures=True)
-                log.warning("a worker process died (%s); %d episode(s) in flight are retried", broken, len(retry))
+                log.warning("a worker process died (%s); %d episode(s) in flight are retried", broken, len(lost))
                 survivors: deque[tuple[EpisodeTask, int]] = deque()
-                for task, attempt in retry:
+                for task, attempt in lost:
                     if attempt >= self.max_attempts:
                         yield _died(task, attempt, broken)
                     else:
                         survivors.append((task, attempt + 1))
-                retry = survivors
+                retry = survivors + not_taken + retry
                 pool = new_pool()
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
@@ -517,6 +531,10 @@ class LocalExecutor:
             if manager is not None:
                 self.limiter_stats = proxy.stats()
                 manager.shutdown()
+
+
+class _NotTaken(BrokenProcessPool):
+    """A task a broken process pool refused at submission (it never ran)."""
 
 
 # ---------------------------------------------------------------------------------------------- ray

@@ -85,6 +85,14 @@ class CacheStats:
         }
 
 
+def _is_busy(exc: sqlite3.OperationalError) -> bool:
+    """Whether SQLite refused because another connection holds the file (busy or locked), not a real error."""
+    name = str(getattr(exc, "sqlite_errorname", ""))
+    if name:
+        return name.startswith(("SQLITE_BUSY", "SQLITE_LOCKED"))
+    return "database is locked" in str(exc) or "database is busy" in str(exc)
+
+
 class ResponseCache:
     """A SQLite cache of backend replies, safe under concurrent writers (threads and processes).
 
@@ -144,6 +152,25 @@ class ResponseCache:
         return conn
 
     def _setup(self) -> None:
+        """Switch the file to WAL and create (or check) its table. Several processes opening a new cache at once
+        can get SQLITE_BUSY from the journal-mode switch without SQLite waiting on its busy handler: that is
+        tried again, with growing pauses, until ``busy_timeout_s`` has passed."""
+        deadline = time.monotonic() + self.busy_timeout_s
+        pause = 0.01
+        while True:
+            try:
+                self._setup_once()
+                return
+            except CacheError as exc:
+                cause = exc.__cause__
+                if not (isinstance(cause, sqlite3.OperationalError) and _is_busy(cause)):
+                    raise
+                if time.monotonic() + pause > deadline:
+                    raise
+                time.sleep(pause)
+                pause = min(1.0, pause * 2)
+
+    def _setup_once(self) -> None:
         conn = self._conn()
         try:
             mode = conn.execute("PRAGMA journal_mode = WAL").fetchone()
