@@ -1304,6 +1304,10 @@
       item.appendChild(document.createTextNode(text));
       box.appendChild(item);
     }
+    const still = el("span", "legend-item");
+    still.appendChild(el("span", "swatch still-swatch"));
+    still.appendChild(document.createTextNode("still: every stream idle, played faster"));
+    box.appendChild(still);
     box.appendChild(el("span", "legend-hint", "press ? for keyboard shortcuts"));
   }
 
