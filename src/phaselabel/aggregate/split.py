@@ -198,24 +198,41 @@ def end_grasp_at_settle(
         if row.end_frame - cut < min_len or not held[cut : row.end_frame].all():
             out.append(row)
             continue
-        out.append(replace(row, end_frame=cut, end_s=float(times[cut])))
-        out.append(
-            replace(
-                row,
-                start_frame=cut,
-                start_s=float(times[cut]),
-                kind="hold",
-                verbs=("hold",),
-                event="OTHERS",
-                gripper_events=tuple(e for e in row.gripper_events if e.frame >= cut),
-                provenance=(*row.provenance, SETTLE_RULE),
-                extra={**row.extra, "lemmas": ("hold",)},
-            )
-        )
-        out[-2] = replace(out[-2], gripper_events=tuple(e for e in row.gripper_events if e.frame < cut))
+        out += _cut_off_hold(row, cut, times, SETTLE_RULE, hold_first=False)
         if counts is not None:
             counts[SETTLE_RULE] += 1
     return out
+
+
+def _cut_off_hold(
+    row: StreamRow, cut: int, times: NDArray[np.float64], rule: str, *, hold_first: bool
+) -> tuple[StreamRow, StreamRow]:
+    """``row`` cut at frame ``cut`` into two rows, each with the gripper events on its side; the piece before
+    the cut (``hold_first``) or the one after it becomes a hold that carries ``rule``."""
+    before = replace(
+        row,
+        end_frame=cut,
+        end_s=float(times[cut]),
+        gripper_events=tuple(e for e in row.gripper_events if e.frame < cut),
+    )
+    after = replace(
+        row,
+        start_frame=cut,
+        start_s=float(times[cut]),
+        gripper_events=tuple(e for e in row.gripper_events if e.frame >= cut),
+    )
+
+    def hold(piece: StreamRow) -> StreamRow:
+        return replace(
+            piece,
+            kind="hold",
+            verbs=("hold",),
+            event="OTHERS",
+            provenance=(*row.provenance, rule),
+            extra={**row.extra, "lemmas": ("hold",)},
+        )
+
+    return (hold(before), after) if hold_first else (before, hold(after))
 
 
 def _release_at_open(
@@ -232,27 +249,7 @@ def _release_at_open(
         if cut - row.start_frame < min_len or not held[row.start_frame : cut].all():
             out.append(row)
             continue
-        out.append(
-            replace(
-                row,
-                end_frame=cut,
-                end_s=float(times[cut]),
-                kind="hold",
-                verbs=("hold",),
-                event="OTHERS",
-                gripper_events=tuple(e for e in row.gripper_events if e.frame < cut),
-                provenance=(*row.provenance, RELEASE_AT_OPEN_RULE),
-                extra={**row.extra, "lemmas": ("hold",)},
-            )
-        )
-        out.append(
-            replace(
-                row,
-                start_frame=cut,
-                start_s=float(times[cut]),
-                gripper_events=tuple(e for e in row.gripper_events if e.frame >= cut),
-            )
-        )
+        out += _cut_off_hold(row, cut, times, RELEASE_AT_OPEN_RULE, hold_first=True)
         if counts is not None:
             counts[RELEASE_AT_OPEN_RULE] += 1
     return out
