@@ -272,6 +272,14 @@ def is_excluded(clip: ReviewClip, question: str) -> bool:
     raise ValueError(f"unknown question {question!r}; expected one of {QUESTIONS}")
 
 
+def _open_review_db(path: Path) -> sqlite3.Connection:
+    """An existing review database, or a clear error."""
+    try:
+        return connect(path, create=False)
+    except (FileNotFoundError, sqlite3.DatabaseError) as exc:
+        raise PhaselabelError(f"{path}: cannot open the review database: {exc}") from exc
+
+
 def load_review(
     path: str | os.PathLike[str],
     *,
@@ -291,10 +299,7 @@ def load_review(
             ``labels_dir`` was given and holds no labels.
     """
     p = Path(path)
-    try:
-        con = connect(p, create=False)
-    except (FileNotFoundError, sqlite3.DatabaseError) as exc:
-        raise PhaselabelError(f"{p}: cannot open the review database: {exc}") from exc
+    con = _open_review_db(p)
     try:
         clips = tuple(
             ReviewClip(
@@ -383,10 +388,7 @@ def load_corrections(
     """
     cfg = config or CorrectionConfig()
     p = Path(path)
-    try:
-        con = connect(p, create=False)
-    except (FileNotFoundError, sqlite3.DatabaseError) as exc:
-        raise PhaselabelError(f"{p}: cannot open the review database: {exc}") from exc
+    con = _open_review_db(p)
     try:
         meta = dict(con.execute("SELECT key, value FROM meta").fetchall())
         cur = con.execute("SELECT * FROM corrections ORDER BY seq")
