@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import json
 import random
-import socket
 import subprocess
 import sys
 import tempfile
@@ -30,7 +29,10 @@ from typing import Any
 
 import httpx
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
 from phaselabel.review.schema import ANSWERS, QUESTIONS
+from support.review_process import free_port, wait_until_up
 
 CHOICES = tuple(a for a in ANSWERS if a != "not_applicable")
 
@@ -152,12 +154,6 @@ def _labelled(root: Path) -> tuple[Path, Path]:
     return ds, root / "labels"
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--reviewers", type=int, default=30, help="simulated reviewers (default 30)")
@@ -168,24 +164,16 @@ def main() -> int:
     with tempfile.TemporaryDirectory(prefix="review-load-") as tmp:
         root = Path(tmp)
         ds, labels = _labelled(root)
-        port = _free_port()
+        port = free_port()
         db = root / "review.sqlite"
         cmd = [sys.executable, "-m", "phaselabel", "review", str(labels), "--dataset", str(ds), "--profile", "galaxea"]
         cmd += ["--db", str(db), "--port", str(port), "--episodes-per-reviewer", "1", "--clip-s", "10"]
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL)
         try:
             url = f"http://127.0.0.1:{port}"
-            deadline = time.monotonic() + 60
-            while True:
-                try:
-                    if httpx.get(f"{url}/api/health", timeout=1).status_code == 200:
-                        break
-                except httpx.TransportError:
-                    pass
-                if proc.poll() is not None or time.monotonic() > deadline:
-                    print("the review server did not start", file=sys.stderr)
-                    return 1
-                time.sleep(0.2)
+            if wait_until_up(proc, url, timeout_s=60) != "up":
+                print("the review server did not start", file=sys.stderr)
+                return 1
             report = run_load(url, reviewers=args.reviewers, duration_s=args.duration, seed=args.seed)
         finally:
             proc.terminate()

@@ -64,7 +64,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import socket
 import subprocess
 import sys
 import tempfile
@@ -90,6 +89,7 @@ from phaselabel.export.streams import read_streams, rows_from_file
 from phaselabel.export.tables import format_table
 from phaselabel.layout import STREAMS_FILE, episode_dir
 from support.confidence_study import STUDY_FRAMES, scored_rows
+from support.review_process import free_port, wait_until_up
 
 #: KLM keystroke time, s (Card, Moran & Newell 1980: average non-secretary typist, 40 words a minute).
 K_S = 0.28
@@ -304,16 +304,10 @@ def wrong_left(study: Study, folder: Path) -> tuple[int, int]:
 
 
 # ---------------------------------------------------------------------------------------------- the server
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 @contextmanager
 def serving(study: Study, db: Path, *, order: str, clip_s: float, still_speed: float, log: Path) -> Iterator[str]:
     """``phaselabel review`` on the study's labels (a subprocess on loopback); yields its URL."""
-    port = _free_port()
+    port = free_port()
     cmd = [sys.executable, "-m", "phaselabel", "review", str(study.labels), "--dataset", str(study.dataset)]
     cmd += ["--profile", "galaxea", "--db", str(db), "--port", str(port), "--seed", "7", "--clip-s", str(clip_s)]
     cmd += ["--min-clip-s", str(0.4 * clip_s), "--max-clip-s", str(2 * clip_s), "--still-speed", str(still_speed)]
@@ -323,16 +317,8 @@ def serving(study: Study, db: Path, *, order: str, clip_s: float, still_speed: f
     with open(log, "ab") as err:
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err)
         try:
-            deadline = time.monotonic() + 60
-            while True:
-                try:
-                    if httpx.get(f"{url}/api/health", timeout=1).status_code == 200:
-                        break
-                except httpx.TransportError:
-                    pass
-                if proc.poll() is not None or time.monotonic() > deadline:
-                    raise RuntimeError(f"the review server did not start; see {log}")
-                time.sleep(0.2)
+            if wait_until_up(proc, url, timeout_s=60) != "up":
+                raise RuntimeError(f"the review server did not start; see {log}")
             yield url
         finally:
             proc.terminate()

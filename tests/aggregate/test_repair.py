@@ -14,9 +14,9 @@ from phaselabel.config import AggregateConfig
 from phaselabel.reason.schema import ArmAnswer, Holding, PhaseAnswer
 from phaselabel.segment.gripper import GripperEvent
 from phaselabel.segment.pipeline import Phase
+from support.aggregate_builders import FPS, phases
 from support.answered import answered
 
-FPS = 10.0
 SPEC_ONLY = AggregateConfig(split_at_events=False)
 N = 10  # frames per phase
 
@@ -26,34 +26,18 @@ def _episode(
 ) -> tuple[list[Phase], list[PhaseAnswer], list[GripperEvent]]:
     """Phases of N frames; left answers (verb, object, event); left gripper events (frame, kind)."""
     events = [GripperEvent(arm="left", kind=k, frame=f, t_s=f / FPS) for f, k in grips]  # type: ignore[arg-type]
-    phases, answers = [], []
-    for i, (verb, obj, event) in enumerate(left):
-        lo, hi = i * N, (i + 1) * N
-        phases.append(
-            Phase(
-                index=i,
-                start_frame=lo,
-                end_frame=hi,
-                start_s=lo / FPS,
-                end_s=hi / FPS,
-                label="LEFT",
-                arm_state="LEFT",
-                base_label="STABLE",
-                torso_label="STABLE",
-                context=(),
-                events=tuple(e for e in events if lo <= e.frame < hi),
-            )
+    spans = [(i * N, (i + 1) * N, "LEFT") for i in range(len(left))]
+    answers = [
+        PhaseAnswer(
+            summary=f"phase {i}",
+            nav_target=None,
+            left=ArmAnswer(verb=verb, object=obj, contact=obj is not None, event=event),  # type: ignore[arg-type]
+            right=ArmAnswer(verb="idle", object=None, contact=False, event="STABLE"),
+            holding=Holding(left=None, right=None, same_object=False),
         )
-        answers.append(
-            PhaseAnswer(
-                summary=f"phase {i}",
-                nav_target=None,
-                left=ArmAnswer(verb=verb, object=obj, contact=obj is not None, event=event),  # type: ignore[arg-type]
-                right=ArmAnswer(verb="idle", object=None, contact=False, event="STABLE"),
-                holding=Holding(left=None, right=None, same_object=False),
-            )
-        )
-    return phases, answers, events
+        for i, (verb, obj, event) in enumerate(left)
+    ]
+    return phases(spans, events), answers, events
 
 
 def _run(left: Sequence[tuple[str, str | None, str]], grips: Sequence[tuple[int, str]] = ()) -> Aggregation:

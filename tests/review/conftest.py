@@ -14,8 +14,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import httpx
 import pytest
+
+from support.review_process import free_port as _free_port
+from support.review_process import wait_until_up
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = [
@@ -74,9 +76,7 @@ def labels_copy(labelled: Labelled, tmp_path: Path) -> Path:
 @pytest.fixture
 def free_port() -> int:
     """A loopback TCP port that was free a moment ago."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+    return _free_port()
 
 
 @contextmanager
@@ -239,15 +239,11 @@ def _start_cli(args: list[str], port: int, env: dict[str, str]) -> subprocess.Po
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
     )
-    deadline = time.monotonic() + 30
-    while time.monotonic() < deadline:
-        try:
-            if httpx.get(f"http://127.0.0.1:{port}/api/health", timeout=1).status_code == 200:
-                return proc
-        except httpx.TransportError:
-            time.sleep(0.1)
-        if proc.poll() is not None:
-            raise RuntimeError(proc.stderr.read().decode() if proc.stderr else "server exited")
+    state = wait_until_up(proc, f"http://127.0.0.1:{port}", timeout_s=30)
+    if state == "up":
+        return proc
+    if state == "exited":
+        raise RuntimeError(proc.stderr.read().decode() if proc.stderr else "server exited")
     proc.kill()
     raise RuntimeError("server did not come up")
 
