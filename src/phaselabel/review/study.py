@@ -28,7 +28,7 @@ import re
 import secrets
 import sqlite3
 import threading
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import asdict, astuple, dataclass, fields
 from datetime import datetime, timezone
@@ -135,15 +135,15 @@ class PlaybackConfig:
     still_margin_s: float = 0.5
 
     def __post_init__(self) -> None:
-        checks = (
-            ("still_speed", 1.0, 8.0, "a factor in [1, 8]"),
-            ("still_min_s", 0.0, math.inf, "a positive number of seconds"),
-            ("still_margin_s", 0.0, math.inf, "seconds >= 0"),
+        checks: tuple[tuple[str, str, Callable[[float], bool]], ...] = (
+            ("still_speed", "a factor in [1, 8]", lambda v: 1.0 <= v <= 8.0),
+            ("still_min_s", "a positive number of seconds", lambda v: v > 0),
+            ("still_margin_s", "seconds >= 0", lambda v: v >= 0),
         )
-        for name, lo, hi, what in checks:
+        for name, what, ok in checks:
             value = getattr(self, name)
             number = not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
-            if not number or not lo <= value <= hi or (name == "still_min_s" and value == 0):
+            if not number or not ok(value):
                 raise ConfigError(f"PlaybackConfig.{name} must be {what}, got {value!r}")
 
     def to_dict(self) -> dict[str, float]:

@@ -1287,27 +1287,19 @@
     const box = $("legend");
     box.textContent = "";
     const kinds = ["approach", "grasp", "hold", "release", "retract", "contact", "tool-use", "idle", "navigate", "turn"];
-    for (const k of kinds) {
+    const items = [
+      ...kinds.map((k) => [`kind-${k}`, k]),
+      ["event-close", "gripper closes (dashed: opens)"],
+      ["seg-swatch corrected", "corrected"], ["seg-swatch low-conf", "low confidence (?)"],
+      ["seg-swatch flag-wrong", "marked wrong"], ["seg-swatch flag-unsure", "marked unsure"],
+      ["still-swatch", "still: every stream idle, played faster"],
+    ];
+    for (const [cls, text] of items) {
       const item = el("span", "legend-item");
-      item.appendChild(el("span", `swatch kind-${k}`));
-      item.appendChild(document.createTextNode(k));
-      box.appendChild(item);
-    }
-    const ev = el("span", "legend-item");
-    ev.appendChild(el("span", "swatch event-close"));
-    ev.appendChild(document.createTextNode("gripper closes (dashed: opens)"));
-    box.appendChild(ev);
-    for (const [cls, text] of [["corrected", "corrected"], ["low-conf", "low confidence (?)"],
-      ["flag-wrong", "marked wrong"], ["flag-unsure", "marked unsure"]]) {
-      const item = el("span", "legend-item");
-      item.appendChild(el("span", `swatch seg-swatch ${cls}`));
+      item.appendChild(el("span", `swatch ${cls}`));
       item.appendChild(document.createTextNode(text));
       box.appendChild(item);
     }
-    const still = el("span", "legend-item");
-    still.appendChild(el("span", "swatch still-swatch"));
-    still.appendChild(document.createTextNode("still: every stream idle, played faster"));
-    box.appendChild(still);
     box.appendChild(el("span", "legend-hint", "press ? for keyboard shortcuts"));
   }
 
