@@ -32,8 +32,8 @@ clip's questions: a stream with a wrong row in the clip is Not fair, and so is t
 merged or an edge moved; a correction in the clip has answered its question so already (the page does that, and
 the script checks it never does so elsewhere); any other such question gets ``N`` (with its number key when the
 page is not on it); ``A`` then answers the rest Fair and opens the next clip (``Enter`` when nothing is left).
-The reviewer's profile and the playback speed are set up once outside the count
-(the page has no key for the speed). The keys used are checked against the page's help overlay first.
+The reviewer's profile and the playback speed are set up once outside the count (a person sets
+the speed once, with ``=``, for a whole session). The keys used are checked against the page's help overlay first.
 
 Measured: every key sent (a chord such as ``Shift+ArrowRight`` counts its keys); per action the page's response
 time, from the key event's timestamp to the first DOM change showing the action's effect (a MutationObserver and
